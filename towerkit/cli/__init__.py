@@ -1,0 +1,1 @@
+"""The `towerkit` command line (typer): thin wrappers over the library."""

@@ -1,0 +1,34 @@
+"""One error hierarchy: every user-facing failure is a TowerkitError (exit code 2 in the CLI).
+
+Each subclass also subclasses the matching builtin so callers can catch either.
+"""
+
+from __future__ import annotations
+
+
+class TowerkitError(Exception):
+    """Base of every error towerkit raises on purpose (bad input, mismatched files)."""
+
+
+class DescriptorError(TowerkitError, ValueError):
+    """An airport or camera descriptor is invalid; `problems` holds one line per problem."""
+
+    def __init__(self, message: str, problems: list[str] | None = None) -> None:
+        super().__init__(message)
+        self.problems: list[str] = problems if problems is not None else [message]
+
+
+class DataError(TowerkitError, ValueError):
+    """A dataset, CSV or video is missing, malformed or inconsistent."""
+
+
+class ModelMismatchError(TowerkitError, ValueError):
+    """A trained model does not belong to the cameras or airport it is being used with."""
+
+
+class BundleError(TowerkitError, ValueError):
+    """A deployment bundle is malformed, tampered with or unsafe."""
+
+
+class DetectorError(TowerkitError, LookupError):
+    """A detector backend is unknown, broken or misconfigured."""

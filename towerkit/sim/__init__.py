@@ -1,0 +1,1 @@
+"""The simulator: approach trajectories, aircraft shapes, camera observations, detector noise, video, datasets."""
