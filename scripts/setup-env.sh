@@ -6,7 +6,9 @@ cd "$(dirname "$0")/.."
 PY="${PYTHON:-python3}"
 VENV=.venv
 STAMP="$VENV/.towerkit-setup-stamp"
-want="$(cat pyproject.toml plugins/*/pyproject.toml 2>/dev/null | sha256sum | cut -d' ' -f1)"
+shopt -s nullglob
+PLUGINS=(plugins/*/pyproject.toml)
+want="$(cat pyproject.toml "${PLUGINS[@]}" | sha256sum | cut -d' ' -f1)"
 if [ -x "$VENV/bin/python" ] && [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$want" ]; then
   exit 0
 fi
@@ -17,9 +19,7 @@ if ! "$VENV/bin/python" -c "import torch, sys; sys.exit(0 if torch.__version__.s
   "${PIP[@]}" install "torch==2.13.0" 2> >(grep -v "^WARNING: Location" >&2)
 fi
 "${PIP[@]}" install -e ".[test]" 2> >(grep -v "^WARNING: Location" >&2)
-for plugin in plugins/*/; do
-  if [ -f "$plugin/pyproject.toml" ]; then
-    "${PIP[@]}" install --no-deps -e "$plugin" 2> >(grep -v "^WARNING: Location" >&2)
-  fi
+for plugin in "${PLUGINS[@]}"; do
+  "${PIP[@]}" install --no-deps -e "$(dirname "$plugin")" 2> >(grep -v "^WARNING: Location" >&2)
 done
 echo "$want" > "$STAMP"
