@@ -1,25 +1,71 @@
-"""`towerkit demo`: the main job on the embedded default airport (Changi)."""
+"""`towerkit demo`: the main job on the embedded default airport (Changi): simulate, train, evaluate, bundle, render
+a clip and run the bundle on it (towerkit.pipeline.demo), then print a Table II-style summary and where things are."""
 
 from __future__ import annotations
 
+import sys
+import time
 from pathlib import Path
 
 import typer
 from rich.console import Console
+from rich.table import Table
 
-console = Console()
+console = Console() if sys.stdout.isatty() else Console(width=150)  # logs keep the Table II rows on one line
 
 
 def demo(
     airport: str = typer.Option("WSSS", help="Airport ICAO of the embedded descriptors"),
+    runway: str = typer.Option("02L", help="Runway end the cameras watch"),
     out: Path = typer.Option(Path("out/demo"), help="Where the demo writes its outputs"),
+    train_minutes: float = typer.Option(3.0, "--train-minutes", help="Training budget in minutes"),
+    scenarios: int = typer.Option(25, "--scenarios", help="Scenarios to simulate (5 times of day x starts)"),
+    clip_seconds: float = typer.Option(8.0, "--clip-seconds", help="Length of the rendered two-camera clip"),
+    seed: int = typer.Option(0, "--seed", help="Seed of the simulation and the training"),
 ) -> None:
-    """Validate and summarise the airport and its cameras (later stages extend this to the whole pipeline)."""
-    from towerkit.cli import airport as airport_cli
-    from towerkit.cli import camera as camera_cli
-    from towerkit.descriptors import Registry
+    """Simulate Changi approaches, train, evaluate, build the bundle and run it on a rendered clip (minutes)."""
+    from rich.markup import escape
 
-    registry = Registry.default()
-    airport_cli.show(airport, root=registry.root)
-    for camera in registry.cameras_at(airport):
-        camera_cli.coverage(camera.id, span_m=camera_cli.B738_SPAN_M, root=registry.root)
+    from towerkit.pipeline.demo import STEPS, DemoConfig, run_demo, table_ii_rows
+    from towerkit.pipeline.evaluation import REFERENCE
+    from towerkit.train import RichReporter
+
+    config = DemoConfig(airport=airport, runway=runway, train_minutes=train_minutes, scenarios=scenarios,
+                        clip_seconds=clip_seconds, seed=seed)
+    started = time.perf_counter()
+
+    def step(name: str, index: int, total: int) -> None:
+        console.print(f"[bold]\\[{index + 1}/{total}] {name}[/bold]  ({time.perf_counter() - started:.0f} s)")
+
+    def warn(message: str) -> None:
+        console.print(f"[yellow]warning:[/yellow] {escape(message)}")
+
+    result = run_demo(out, config, step=step, train_reporter=lambda: RichReporter(console), notify=warn)
+    report = result.report
+    ours = report.method(REFERENCE)
+    table = Table("NM", "n", "lat 1e-5 deg", "lon 1e-5 deg", "along m", "cross m", "euclidean m", "paper euclid. m",
+                  "multi-view LS m", "CRB rms m", title=f"Table II style: {airport} {runway} test scenarios (learned)")
+    for row in table_ii_rows(report, REFERENCE):
+        table.add_row(*row.values())
+    if ours is not None:
+        mape = ours.mape_lat_pct, ours.mape_lon_pct
+        table.caption = (f"all {ours.overall.n} frame-sets: euclidean median {ours.overall.euclidean_m.median:.1f} m, "
+                         f"p95 {ours.overall.euclidean_m.p95:.1f} m; MAPE lat/lon {mape[0]:.3f}/{mape[1]:.3f} % "
+                         f"(paper 0.2 %)")
+    console.print(table)
+    clip = result.clip
+    console.print(f"bundle (onnxruntime) vs evaluated torch model on every test frame-set: at most "
+                  f"{result.bundle_gap_m * 1000:.2f} mm apart")
+    median = "-" if clip.median_error_m is None else f"{clip.median_error_m:.0f} m"
+    p95 = "-" if clip.p95_error_m is None else f"{clip.p95_error_m:.0f} m"
+    console.print(f"rendered clip ({clip.frames} frame-sets, contrast detector, no torch): located {clip.located}, "
+                  f"{clip.two_cameras} with both cameras, error median {median}, p95 {p95}, "
+                  f"{clip.frame_sets_per_s:.0f} frame-sets/s with annotation")
+    where = Table(show_header=False, box=None, title="outputs", title_justify="left")
+    for label, path in (("report", result.report_dir / "report.md"), ("metrics", result.report_dir / "metrics.json"),
+                        ("bundle", result.bundle), ("annotated video", result.annotated), ("tracks", result.tracks),
+                        ("dataset", result.data_dir), ("training run", result.run_dir)):
+        where.add_row(label, str(path))
+    console.print(where)
+    steps = ", ".join(f"{name} {result.seconds.get(name, 0):.0f} s" for name in STEPS)
+    console.print(f"done in {time.perf_counter() - started:.0f} s ({steps})")

@@ -5,7 +5,13 @@ from __future__ import annotations
 import typer
 
 from towerkit import __version__
-from towerkit.cli import airport, camera, demo
+from towerkit.cli import airport, camera, demo, detect
+from towerkit.cli import bundle as bundle_cli
+from towerkit.cli import evaluate as evaluate_cli
+from towerkit.cli import render as render_cli
+from towerkit.cli import run as run_cli
+from towerkit.cli import simulate as simulate_cli
+from towerkit.cli import train as train_cli
 from towerkit.cli.errors import report_and_exit
 
 app = typer.Typer(
@@ -16,6 +22,16 @@ app = typer.Typer(
 app.add_typer(airport.app, name="airport")
 app.add_typer(camera.app, name="camera")
 app.command("demo")(demo.demo)
+app.command("detect")(detect.detect)
+app.command("detect-eval")(detect.detect_eval)
+app.add_typer(detect.detectors_app, name="detectors")
+app.add_typer(bundle_cli.app, name="bundle")
+app.command("run")(run_cli.run)
+app.command("simulate")(simulate_cli.simulate)
+app.command("train")(train_cli.train)
+app.command("evaluate")(evaluate_cli.evaluate)
+app.add_typer(evaluate_cli.benchmark_app, name="benchmark")
+app.add_typer(render_cli.app, name="render")
 
 
 def _version(value: bool) -> None:

@@ -1,0 +1,182 @@
+"""Bundle build / verify / inspect and safe loading: tampering, traversal, symlinks, schema versions."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import stat
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from .bundle_helpers import make_run
+from .conftest import REPO
+
+pytest.importorskip("torch")
+
+from towerkit.bundle import build_bundle, open_bundle, verify_bundle  # noqa: E402
+from towerkit.bundle.detector import DetectorSpec  # noqa: E402
+from towerkit.errors import BundleError, ModelMismatchError  # noqa: E402
+
+TOWERKIT = Path(sys.executable).with_name("towerkit")
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory, registry):
+    return make_run(tmp_path_factory.mktemp("run") / "run", registry)
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory, run_dir):
+    out = tmp_path_factory.mktemp("bundle") / "WSSS-02L.tkb"
+    return build_bundle(run_dir, out, DetectorSpec(backend="contrast", settings={"k_sigma": 6.5}))
+
+
+@pytest.fixture()
+def bundle_copy(built, tmp_path):
+    target = tmp_path / "copy.tkb"
+    shutil.copytree(built.path, target)
+    return target
+
+
+def cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([str(TOWERKIT), *args], capture_output=True, text=True, cwd=REPO)
+
+
+def test_built_bundle_verifies_and_records_everything(built, registry):
+    report = verify_bundle(built.path)
+    assert report.ok, report.first_failure
+    assert [c.name for c in report.checks] == [
+        "files, checksums and schemas", "models load", "model signatures", "smoke inference", "detector backend"]
+    m = built.manifest
+    assert (m.airport.icao, m.airport.runway, m.camera_ids) == ("WSSS", "02L", ("wsss-cam1", "wsss-cam2"))
+    from towerkit.descriptors import descriptor_sha256
+
+    assert m.cameras[0].sha256 == descriptor_sha256(registry.camera("wsss-cam1"))
+    listed = {f.path for f in m.files}
+    on_disk = {p.relative_to(built.path).as_posix() for p in built.path.rglob("*") if p.is_file()}
+    assert on_disk == listed | {"manifest.json"}
+    assert m.estimator.inputs[0].shape == ("batch", "cameras", 32) and m.estimator.opset >= 17
+    assert m.metrics["test"]["euclidean_m_mean"] == 123.0 and m.training["dataset"]["note"] == "random test model"
+    assert built.parity_estimate <= 1e-5
+    bundle = open_bundle(built.path)
+    assert bundle.detector.settings == {"k_sigma": 6.5} and bundle.cameras[1].id == "wsss-cam2"
+
+
+def test_zip_bundle_round_trips(run_dir, tmp_path):
+    result = build_bundle(run_dir, tmp_path / "WSSS-02L.zip")
+    assert zipfile.is_zipfile(result.path)
+    assert verify_bundle(result.path).ok
+    with pytest.raises(BundleError, match="already exists"):
+        build_bundle(run_dir, result.path)
+
+
+def test_tampered_file_fails_verify_naming_it(bundle_copy):
+    path = bundle_copy / "models" / "estimator.onnx"
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    report = verify_bundle(bundle_copy)
+    assert not report.ok
+    assert "'models/estimator.onnx' was altered" in report.first_failure.detail
+    result = cli("bundle", "verify", str(bundle_copy))
+    assert result.returncode == 2
+    assert "models/estimator.onnx" in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    with pytest.raises(BundleError, match="models/estimator.onnx"):
+        open_bundle(bundle_copy)
+
+
+def test_descriptor_edit_with_fixed_checksums_is_still_caught(bundle_copy):
+    """Someone who edits a camera pose and recomputes the file checksum still fails the descriptor hash."""
+    import hashlib
+
+    path = bundle_copy / "cameras" / "wsss-cam1.yaml"
+    text = path.read_text().replace("azimuth_deg: 207.3", "azimuth_deg: 208.3")
+    assert "208.3" in text
+    path.write_text(text)
+    manifest = json.loads((bundle_copy / "manifest.json").read_text())
+    for entry in manifest["files"]:
+        if entry["path"] == "cameras/wsss-cam1.yaml":
+            entry["sha256"], entry["size_bytes"] = hashlib.sha256(text.encode()).hexdigest(), len(text.encode())
+    (bundle_copy / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(BundleError, match=r"cameras/wsss-cam1.yaml: descriptor content does not match"):
+        open_bundle(bundle_copy)
+
+
+def test_unlisted_file_and_unknown_schema_are_refused(bundle_copy):
+    (bundle_copy / "extra.onnx").write_bytes(b"x")
+    with pytest.raises(BundleError, match="'extra.onnx' is not listed"):
+        open_bundle(bundle_copy)
+    (bundle_copy / "extra.onnx").unlink()
+    manifest = json.loads((bundle_copy / "manifest.json").read_text())
+    manifest["schema_version"] = 99
+    (bundle_copy / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(BundleError, match="unknown schema_version 99"):
+        open_bundle(bundle_copy)
+
+
+def test_wrong_smoke_expectation_fails_the_smoke_check(bundle_copy):
+    manifest = json.loads((bundle_copy / "manifest.json").read_text())
+    manifest["smoke"]["expected_normalised"][0][0] += 1e-3
+    (bundle_copy / "manifest.json").write_text(json.dumps(manifest))
+    report = verify_bundle(bundle_copy)
+    assert [c.name for c in report.checks if not c.ok] == ["smoke inference"]
+    assert "1.00e-03" in report.first_failure.detail
+
+
+def _zip_with(tmp_path: Path, built_path: Path, extra: zipfile.ZipInfo, data: bytes = b"x") -> Path:
+    out = tmp_path / "evil.zip"
+    with zipfile.ZipFile(out, "w") as archive:
+        for file in sorted(built_path.rglob("*")):
+            if file.is_file():
+                archive.write(file, file.relative_to(built_path).as_posix())
+        archive.writestr(extra, data)
+    return out
+
+
+@pytest.mark.parametrize("name", ["../evil.txt", "models/../../evil.txt", "/etc/evil", "C:/evil.txt", "a\\..\\b"])
+def test_zip_with_unsafe_paths_is_refused(built, tmp_path, name):
+    archive = _zip_with(tmp_path, built.path, zipfile.ZipInfo(name))
+    with pytest.raises(BundleError, match="refused archive entry"):
+        open_bundle(archive)
+    assert not (tmp_path.parent / "evil.txt").exists()
+    assert not verify_bundle(archive).ok
+
+
+def test_zip_with_symlink_entry_is_refused(built, tmp_path):
+    info = zipfile.ZipInfo("models/link.onnx")
+    info.external_attr = (stat.S_IFLNK | 0o777) << 16
+    archive = _zip_with(tmp_path, built.path, info, b"/etc/passwd")
+    with pytest.raises(BundleError, match="symlinks are not allowed"):
+        open_bundle(archive)
+
+
+def test_directory_with_symlink_is_refused(bundle_copy):
+    os.symlink("/etc/hostname", bundle_copy / "cameras" / "link.yaml")
+    with pytest.raises(BundleError, match="cameras/link.yaml is a symlink"):
+        open_bundle(bundle_copy)
+
+
+def test_build_refuses_changed_camera_descriptor(run_dir, descriptor_tree, tmp_path):
+    path = descriptor_tree / "cameras" / "WSSS" / "wsss-cam2.yaml"
+    path.write_text(path.read_text().replace("elevation_deg: 1.92", "elevation_deg: 2.02"))
+    with pytest.raises(ModelMismatchError, match="wsss-cam2.*differs from the descriptor the model was trained with"):
+        build_bundle(run_dir, tmp_path / "b.tkb", root=descriptor_tree)
+    assert not (tmp_path / "b.tkb").exists()
+
+
+def test_cli_build_inspect(run_dir, tmp_path):
+    out = tmp_path / "cli.zip"
+    result = cli("bundle", "build", "--model", str(run_dir), "--out", str(out), "--setting", "k_sigma=6",
+                 "--tiling", "roi_tile_px=192")
+    assert result.returncode == 0, result.stderr
+    assert "ONNX vs torch" in result.stdout and zipfile.is_zipfile(out)
+    assert open_bundle(out).detector.tiling.roi_tile_px == 192
+    shown = cli("bundle", "inspect", str(out))
+    assert shown.returncode == 0 and "wsss-cam2" in shown.stdout and "features float32[batch, cameras, 32]" in shown.stdout
+    bad = cli("bundle", "build", "--model", str(run_dir), "--out", str(tmp_path / "x.tkb"), "--detector", "nope")
+    assert bad.returncode == 2 and "unknown detector 'nope'" in bad.stderr

@@ -1,0 +1,106 @@
+"""Runtime outputs (CSV / GeoJSON / JSON lines, valid at every row), box choice, and the detections CSV reader."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from towerkit.errors import DataError
+from towerkit.runtime.detection import BoxSelector
+from towerkit.runtime.feeds import read_detections
+from towerkit.runtime.outputs import CsvSink, GeoJsonSink, JsonLinesSink, PositionRow, open_sink
+
+
+def _row(frame: int, located: bool = True, height: bool = False) -> PositionRow:
+    if not located:
+        return PositionRow(frame, frame / 30, None, None, None, None, None, None, None, (), 0.5)
+    return PositionRow(frame, frame / 30, 1.3 + frame * 1e-5, 103.95, 300.0 if height else None,
+                       283.0 if height else None, -9000.0 + frame, 1.5, 5.01, ("cam-a", "cam-b"), 2.25)
+
+
+def test_csv_partial_is_readable_after_every_row_and_renamed_at_close(tmp_path):
+    out = tmp_path / "tracks.csv"
+    sink = CsvSink(out, with_height=False)
+    for frame in range(3):
+        sink.write(_row(frame, located=frame != 1))
+        table = pd.read_csv(tmp_path / "tracks.csv.partial")
+        assert len(table) == frame + 1
+    assert not out.exists()
+    sink.close()
+    table = pd.read_csv(out, keep_default_na=True)
+    assert list(table.columns) == ["frame", "t_s", "lat_deg", "lon_deg", "along_m", "cross_m", "dtt_nm", "n_cameras",
+                                   "cameras", "latency_ms"]
+    assert np.isnan(table.loc[1, "lat_deg"]) and table.loc[1, "n_cameras"] == 0
+    assert table.loc[2, "cameras"] == "cam-a;cam-b" and table.loc[2, "lat_deg"] == pytest.approx(1.30002)
+    assert not (tmp_path / "tracks.csv.partial").exists()
+
+
+def test_geojson_is_valid_json_after_every_row(tmp_path):
+    out = tmp_path / "tracks.geojson"
+    sink = GeoJsonSink(out, with_height=True, properties={"airport": "WSSS"})
+    partial = tmp_path / "tracks.geojson.partial"
+    assert json.loads(partial.read_text())["features"] == []
+    for frame in range(4):
+        sink.write(_row(frame, located=frame != 2, height=True))
+        document = json.loads(partial.read_text())
+        assert len(document["features"]) == frame + (frame < 2)
+    sink.close()
+    document = json.loads(out.read_text())
+    assert document["type"] == "FeatureCollection" and document["properties"] == {"airport": "WSSS"}
+    first = document["features"][0]
+    assert first["geometry"] == {"type": "Point", "coordinates": [103.95, 1.3, 300.0]}  # lon, lat, ellipsoidal h
+    assert first["properties"]["h_msl_m"] == 283.0 and "lat_deg" not in first["properties"]
+    assert [f["properties"]["frame"] for f in document["features"]] == [0, 1, 3]
+
+
+def test_json_lines_to_a_stream_with_nulls():
+    stream = io.StringIO()
+    sink = JsonLinesSink(stream, with_height=False)
+    sink.write(_row(0))
+    sink.write(_row(1, located=False))
+    sink.close()
+    first, second = (json.loads(line) for line in stream.getvalue().splitlines())
+    assert first["lat_deg"] == pytest.approx(1.3) and first["cameras"] == "cam-a;cam-b"
+    assert second["lat_deg"] is None and second["n_cameras"] == 0 and "h_ell_m" not in second
+
+
+def test_open_sink_by_suffix(tmp_path):
+    assert isinstance(open_sink(tmp_path / "a.csv", False), CsvSink)
+    assert isinstance(open_sink(tmp_path / "a.geojson", False), GeoJsonSink)
+    assert isinstance(open_sink("-", False), JsonLinesSink)
+    with pytest.raises(DataError, match=r"unknown format '.txt'"):
+        open_sink(tmp_path / "a.txt", False)
+
+
+def test_box_selector_keeps_the_tracked_aircraft():
+    selector = BoxSelector(gate_px=20.0)
+    assert selector.choose(np.zeros((0, 4)), np.zeros(0)) is None
+    first = selector.choose(np.array([[100, 100, 10, 4], [500, 300, 12, 5]]), np.array([0.9, 0.5]))
+    assert list(first[:2]) == [100, 100]
+    # a stronger distractor far away does not steal the track; the nearby box continues it
+    nxt = selector.choose(np.array([[800, 50, 20, 8], [104, 101, 10, 4]]), np.array([0.99, 0.4]))
+    assert list(nxt[:2]) == [104, 101]
+    # lost for good (nothing within the gate): the strongest box wins
+    far = selector.choose(np.array([[900, 900, 9, 3], [700, 700, 9, 3]]), np.array([0.2, 0.6]))
+    assert list(far[:2]) == [700, 700]
+
+
+def test_read_detections_groups_by_frame_and_reports_bad_rows(tmp_path):
+    good = tmp_path / "boxes.csv"
+    good.write_text("frame,t_s,camera_id,x_px,y_px,w_px,h_px,score\n"
+                    "0,0.0,cam-a,10,20,5,2,0.9\n0,0.0,cam-a,50,20,5,2,0.4\n2,0.0667,cam-b,11,21,5,2,0.8\n")
+    rows = read_detections(good)
+    assert rows.camera_ids == ("cam-a", "cam-b") and (rows.first_frame, rows.last_frame) == (0, 2)
+    assert rows.frames[0][1]["cam-a"][0].shape == (2, 4) and 1 not in rows.frames
+    bad = tmp_path / "bad.csv"
+    bad.write_text("frame,t_s,camera_id,x_px,y_px,w_px,h_px,score\n0,0.0,cam-a,10,twenty,5,2,0.9\n")
+    with pytest.raises(DataError, match=r"bad.csv: row 2: y_px is 'twenty'"):
+        read_detections(bad)
+    missing = tmp_path / "missing.csv"
+    missing.write_text("frame,camera_id,x_px\n0,a,1\n")
+    with pytest.raises(DataError, match="missing column"):
+        read_detections(missing)

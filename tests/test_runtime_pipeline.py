@@ -1,0 +1,230 @@
+"""The runtime over real (synthetic) mp4 feeds: feeds that end, stall or fail; detections CSV; torch blocked."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+import threading
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from .bundle_helpers import approach_boxes, make_run, write_clip
+from .conftest import REPO
+
+LONG, SHORT = 24, 12  # frames of camera 1 and of camera 2 (whose feed ends half-way)
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory, registry):
+    """A 3-D (height) bundle of a random model, and clips of the nominal approach for both cameras."""
+    pytest.importorskip("torch")
+    from towerkit.bundle import build_bundle
+
+    root = tmp_path_factory.mktemp("runtime")
+    run_dir = make_run(root / "run", registry, with_height=True)
+    bundle_path = build_bundle(run_dir, root / "WSSS-02L.tkb").path
+    clips = {}
+    for camera_id, n in (("wsss-cam1", LONG), ("wsss-cam2", SHORT)):
+        boxes = approach_boxes(registry, camera_id, n)
+        clips[camera_id] = write_clip(root / f"{camera_id}.mp4", boxes[:, :2], boxes[:, 2], seed=len(clips))
+    return {"root": root, "run": run_dir, "bundle": bundle_path, "clips": clips}
+
+
+def _run(setup, out: Path, **kwargs):
+    from towerkit.bundle import open_bundle
+    from towerkit.runtime import RuntimeConfig, open_sink, run_video
+
+    bundle = open_bundle(setup["bundle"])
+    rows, warnings = [], []
+    sink = open_sink(out, bundle.manifest.output.with_height)
+    summary = run_video(bundle, setup["clips"], [sink], RuntimeConfig(**kwargs.pop("config", {})), warnings.append,
+                        on_row=kwargs.pop("on_row", rows.append), **kwargs)
+    return summary, rows, warnings
+
+
+def test_feed_ending_half_way_leaves_complete_output_with_the_other_camera(setup, tmp_path):
+    out = tmp_path / "tracks.csv"
+    summary, rows, warnings = _run(setup, out)
+    assert out.is_file() and not (tmp_path / "tracks.csv.partial").exists()
+    table = pd.read_csv(out)
+    assert list(table["frame"]) == list(range(LONG))
+    assert list(table.columns[:6]) == ["frame", "t_s", "lat_deg", "lon_deg", "h_ell_m", "h_msl_m"]
+    np.testing.assert_allclose(table["t_s"], np.arange(LONG) / 30.0, atol=1e-4)
+    both, after = table[table["frame"] < SHORT], table[table["frame"] >= SHORT]
+    assert (both["cameras"] == "wsss-cam1;wsss-cam2").all()
+    assert (after["cameras"] == "wsss-cam1").all() and after["lat_deg"].notna().all()
+    assert table["lat_deg"].between(1.2, 1.4).all() and table["lon_deg"].between(103.8, 104.1).all()
+    assert (table["h_ell_m"] - table["h_msl_m"]).round(2).eq(round(setup_airport_n(), 2)).all()
+    assert summary.dropped == {"wsss-cam2": f"frame {SHORT}: feed ended"}
+    assert len(warnings) == 1 and "wsss-cam2 dropped at frame 12: feed ended" in warnings[0]
+    assert summary.passes.get("roi", 0) > summary.passes.get("full", 0)  # tiling to acquire, then ROI
+
+
+def setup_airport_n() -> float:
+    from towerkit.descriptors import Registry
+
+    return Registry.from_root(REPO).airport("WSSS").geoid_undulation_m
+
+
+def test_detections_csv_gives_the_same_output_and_matches_torch(setup, tmp_path):
+    """`towerkit detect` CSVs of the same clips replayed through the runtime give the video run's positions,
+    and those equal the torch Positioner's for the same boxes."""
+    from towerkit.bundle import open_bundle
+    from towerkit.detect.run import detect_video
+    from towerkit.runtime import RuntimeConfig, open_sink, run_detections
+    from towerkit.train import Positioner
+
+    _, video_rows, _ = _run(setup, tmp_path / "video.csv")
+    parts = []
+    for camera_id, clip in setup["clips"].items():
+        detect_video(clip, camera_id, "contrast", {}, tmp_path / f"{camera_id}.csv", mode="roi")
+        parts.append(pd.read_csv(tmp_path / f"{camera_id}.csv"))
+    boxes = pd.concat(parts).sort_values(["frame", "camera_id"])
+    boxes.to_csv(tmp_path / "boxes.csv", index=False)
+    bundle = open_bundle(setup["bundle"])
+    csv_rows = []
+    run_detections(bundle, tmp_path / "boxes.csv", [open_sink(tmp_path / "replay.jsonl", True)],
+                   RuntimeConfig(), on_row=csv_rows.append)
+    assert [r.frame for r in csv_rows] == [r.frame for r in video_rows]
+    assert [r.cameras for r in csv_rows] == [r.cameras for r in video_rows]
+    gap = max(abs(a.lat_deg - b.lat_deg) + abs(a.lon_deg - b.lon_deg) for a, b in zip(csv_rows, video_rows))
+    assert gap < 1e-6  # the CSV keeps boxes to 1e-4 px
+    first = boxes[boxes["frame"] == 0]
+    chosen = {r.camera_id: (r.x_px, r.y_px, r.w_px, r.h_px) for r in first.sort_values("score").itertuples()}
+    reference = Positioner.load(setup["run"]).predict(chosen)
+    assert abs(reference.lat_deg - csv_rows[0].lat_deg) < 1e-7 and abs(reference.lon_deg - csv_rows[0].lon_deg) < 1e-7
+    assert abs(reference.h_ell_m - csv_rows[0].h_ell_m) < 1e-3
+    lines = (tmp_path / "replay.jsonl").read_text().splitlines()
+    assert len(lines) == len(csv_rows) and json.loads(lines[0])["cameras"] == "wsss-cam1;wsss-cam2"
+
+
+class _Frames:
+    """A FrameSource over decoded frames that stalls (blocks) or raises after `good` frames."""
+
+    def __init__(self, frames, good: int, then: str) -> None:
+        self.frames, self.good, self.then, self.index = frames, good, then, 0
+        self.released = threading.Event()
+
+    def read(self):
+        if self.index >= self.good:
+            if self.then == "stall":
+                self.released.wait(10.0)
+                return False, None
+            if self.then == "error":
+                raise OSError("camera link lost")
+            return False, None
+        self.index += 1
+        return True, self.frames[self.index - 1]
+
+    def release(self) -> None:
+        self.released.set()
+
+
+def _decode(path: Path, n: int) -> list[np.ndarray]:
+    import cv2
+
+    capture = cv2.VideoCapture(str(path))
+    frames = [capture.read()[1] for _ in range(n)]
+    capture.release()
+    return frames
+
+
+@pytest.mark.parametrize("failure, reason", [("stall", "no frame for 0.3 s (feed stalled)"),
+                                             ("error", "feed error: OSError: camera link lost")])
+def test_stalled_or_failing_feed_is_dropped_and_the_other_goes_on(setup, tmp_path, failure, reason):
+    from towerkit.bundle import open_bundle
+    from towerkit.runtime import RuntimeConfig, open_sink, run_sources
+
+    frames1 = _decode(setup["clips"]["wsss-cam1"], 10)
+    frames2 = _decode(setup["clips"]["wsss-cam2"], 4)
+    bundle = open_bundle(setup["bundle"])
+    warnings = []
+    out = tmp_path / "tracks.geojson"
+    sources = {"wsss-cam1": _Frames(frames1, 10, "end"), "wsss-cam2": _Frames(frames2, 4, failure)}
+    summary = run_sources(bundle, sources, [open_sink(out, True)], RuntimeConfig(stall_timeout_s=0.3), warnings.append)
+    assert summary.frames == 10 and summary.dropped == {"wsss-cam2": f"frame 4: {reason}"}
+    assert warnings == [f"camera wsss-cam2 dropped at frame 4: {reason}; continuing with wsss-cam1"]
+    features = json.loads(out.read_text())["features"]
+    assert [f["properties"]["frame"] for f in features] == list(range(10))
+    assert [f["properties"]["n_cameras"] for f in features] == [2] * 4 + [1] * 6
+    assert all(len(f["geometry"]["coordinates"]) == 3 for f in features)
+    if failure == "error":  # a failed source is released by its reader; a stalled one is still blocked in read()
+        assert sources["wsss-cam2"].released.wait(2.0)
+    assert summary.wall_s < 5.0
+    sources["wsss-cam2"].released.set()  # let the stalled reader thread finish
+
+
+def test_interrupted_run_keeps_every_row_and_partial_is_always_valid(setup, tmp_path):
+    out = tmp_path / "tracks.geojson"
+    seen = []
+
+    def on_row(row):
+        seen.append(len(json.loads((tmp_path / "tracks.geojson.partial").read_text())["features"]))
+        if len(seen) == 5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        _run(setup, out, on_row=on_row)
+    assert seen == [1, 2, 3, 4, 5]  # the partial file parsed after every row
+    assert len(json.loads(out.read_text())["features"]) == 5
+
+
+def test_annotated_video(setup, tmp_path):
+    import cv2
+
+    out = tmp_path / "annotated.mp4"
+    from towerkit.geo import RunwayFrame
+
+    frame = RunwayFrame.of(__import__("towerkit.descriptors", fromlist=["Registry"]).Registry.from_root(REPO).airport("WSSS"), "02L")
+    lat, lon, h = (float(v) for v in frame.runway_to_geodetic(-11000.0, 0.0, 580.0))
+    summary, rows, _ = _run(setup, tmp_path / "t.csv", annotate=out, config={"max_frames": 6},
+                            truth={i: (lat, lon, h) for i in range(6)})
+    capture = cv2.VideoCapture(str(out))
+    size = (capture.get(cv2.CAP_PROP_FRAME_WIDTH), capture.get(cv2.CAP_PROP_FRAME_HEIGHT))
+    count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
+    ok, first = capture.read()
+    capture.release()
+    assert summary.frames == 6 and count == 6 and size == (1920.0, 540.0 + 56.0) and ok
+    banner = first[540:]
+    magenta = (banner[..., 0] > 200) & (banner[..., 1] < 120) & (banner[..., 2] > 200)
+    cyan = (banner[..., 0] > 200) & (banner[..., 1] > 180) & (banner[..., 2] < 80)
+    assert magenta[:28].any() and cyan[28:].any()  # PRED line, then the GT line
+
+
+BLOCK_TORCH = textwrap.dedent("""
+    import importlib.abc, sys
+    class BlockTorch(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name == "torch" or name.startswith("torch."):
+                raise ImportError("torch is blocked in this test")
+    sys.meta_path.insert(0, BlockTorch())
+    from towerkit.cli.main import app
+    for args in ({args}):
+        try:
+            app(list(args), standalone_mode=False)
+        except SystemExit as exc:
+            assert not exc.code, exc.code
+    print("LOADED", sorted(m for m in sys.modules if m.split(".")[0] in ("torch", "onnxruntime", "cv2")), file=sys.stderr)
+""")
+
+
+def test_runtime_and_verify_run_with_torch_blocked(setup):
+    clips = setup["clips"]
+    commands = [
+        ["bundle", "verify", str(setup["bundle"])],
+        ["run", "--bundle", str(setup["bundle"]), "--video", f"wsss-cam1={clips['wsss-cam1']}",
+         "--video", f"wsss-cam2={clips['wsss-cam2']}", "--out", "-", "--max-frames", "8"],
+    ]
+    code = BLOCK_TORCH.format(args=", ".join(repr(tuple(c)) for c in commands))
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    loaded = next(line for line in result.stderr.splitlines() if line.startswith("LOADED"))
+    assert "'torch'" not in loaded and "'onnxruntime'" in loaded
+    rows = [json.loads(line) for line in result.stdout.splitlines() if line.startswith("{")]
+    assert [r["frame"] for r in rows] == list(range(8)) and all(r["lat_deg"] is not None for r in rows)
+    assert set(rows[0]) >= {"frame", "t_s", "lat_deg", "lon_deg", "h_ell_m", "dtt_nm", "cameras", "latency_ms"}

@@ -1,0 +1,136 @@
+"""Add / remove a camera: only the new calibration net + aux head change; everything else stays bit-identical."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from safetensors.torch import load_file
+
+from tests.test_train_fit import FAST, SMALL_NET
+from tests.train_synthetic_data import camera_with, observations_csv, write_dataset
+from towerkit.errors import DataError, ModelMismatchError
+from towerkit.train.camera_ops import with_simulated_camera
+from towerkit.train import AddCameraConfig, PhaseConfig, Positioner, add_camera, load_dataset, load_run, remove_camera, train
+
+NEW_ID = "wsss-cam0"
+QUICK_ADD = AddCameraConfig(threads=1, batch_size=32, val_scenarios=1, samples_per_epoch=None,
+                            phase=PhaseConfig(epochs=4, lr=3e-3, warmup_epochs=0.0, patience=4))
+
+
+@pytest.fixture(scope="module")
+def new_camera():
+    """A third camera between the two WSSS cameras, looking down the same approach."""
+    return camera_with(NEW_ID, base_id="wsss-cam1", lat_deg=1.357, lon_deg=103.9865, height_m=60.0, azimuth_deg=208.0)
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory, new_camera) -> Path:
+    return write_dataset(tmp_path_factory.mktemp("cams") / "data", seed=2, extra_cameras=(new_camera,))
+
+
+@pytest.fixture(scope="module")
+def base_run(data_dir: Path, tmp_path_factory, wsss) -> Path:
+    """A two-camera model trained on the dataset without the new camera's boxes."""
+    two = load_dataset(data_dir).select_cameras(["wsss-cam1", "wsss-cam2"])
+    out = tmp_path_factory.mktemp("cams") / "base"
+    train(two, wsss, "02L", out, FAST, SMALL_NET)
+    return out
+
+
+@pytest.fixture(scope="module")
+def added(base_run: Path, data_dir: Path, new_camera, tmp_path_factory):
+    return add_camera(base_run, new_camera, data_dir, tmp_path_factory.mktemp("cams") / "added", QUICK_ADD)
+
+
+def _frozen(name: str) -> bool:
+    return not name.startswith((f"calibration.{NEW_ID}.", f"aux.{NEW_ID}."))
+
+
+def test_add_camera_leaves_every_other_tensor_bit_identical(base_run: Path, added):
+    before = load_file(base_run / "model.safetensors")
+    after = load_file(added.run_dir / "model.safetensors")
+    assert set(before) == {name for name in after if _frozen(name)}
+    for name, tensor in before.items():
+        assert after[name].dtype == tensor.dtype and after[name].numpy().tobytes() == tensor.numpy().tobytes(), name
+    new_tensors = [name for name in after if not _frozen(name)]
+    assert any(name.endswith("mlp.0.weight") for name in new_tensors)
+    assert added.phase.epochs_run >= 1
+
+
+def test_add_camera_trains_the_new_camera(added, base_run: Path, data_dir: Path):
+    alone = added.camera_alone
+    assert alone["n"] > 0 and added.with_camera["n"] == added.without_camera["n"] > 0
+    frames = load_dataset(data_dir).frames
+    config = load_run(base_run)[1]
+    test = frames.of_scenarios(config.dataset["split"]["test"]).with_any_detection()
+    mean = frames.of_scenarios(config.dataset["split"]["train"]).runway_m[:, :2].mean(axis=0)
+    constant_error = float(np.linalg.norm(test.runway_m[:, :2] - mean, axis=1).mean())
+    assert alone["mean_error_m"] < 0.3 * constant_error  # the new camera alone, through the frozen estimator
+    losses = [row["train_loss"] for row in added.phase.history if row["head"] == "estimator"]
+    assert losses[-1] < losses[0]
+    config = json.loads((added.run_dir / "config.json").read_text())
+    assert [c["id"] for c in config["cameras"]] == [NEW_ID, "wsss-cam1", "wsss-cam2"]
+    assert config["lineage"][-1].startswith(f"added camera {NEW_ID}")
+    assert set(config["metrics"]["add_camera"][NEW_ID]) == {
+        "without_camera", "with_camera", "with_camera_all_frames", "camera_alone"
+    }
+    positioner = Positioner.load(added.run_dir)
+    assert positioner.camera_ids == (NEW_ID, "wsss-cam1", "wsss-cam2")
+
+
+def test_add_camera_from_observations_csv(base_run: Path, data_dir: Path, new_camera, tmp_path: Path):
+    path = observations_csv(data_dir, tmp_path / "obs.csv", (NEW_ID, "wsss-cam1", "wsss-cam2"))
+    result = add_camera(base_run, new_camera, path, tmp_path / "from_csv", QUICK_ADD)
+    assert result.camera_alone["n"] > 0 and result.without_camera["n"] > 0
+    before = load_file(base_run / "model.safetensors")
+    after = load_file(result.run_dir / "model.safetensors")
+    assert all(np.array_equal(after[name].numpy(), tensor.numpy()) for name, tensor in before.items())
+
+
+def test_add_camera_simulates_the_new_camera_for_a_dataset_without_it(base_run: Path, data_dir: Path, new_camera,
+                                                                     tmp_path: Path, wsss):
+    two = tmp_path / "two-cameras"
+    write_dataset(two, seed=2)  # same scenarios, no boxes for the new camera: the simulator observes it from truth
+    result = add_camera(base_run, new_camera, two, tmp_path / "simulated", QUICK_ADD)
+    assert result.camera_alone["n"] > 0 and result.without_camera["n"] > 0
+    # the simulator's re-observation equals the boxes it wrote when the camera was in the dataset (CSV: 4 decimals)
+    simulated = with_simulated_camera(load_dataset(two), new_camera, wsss).frames
+    recorded = load_dataset(data_dir).frames
+    assert simulated.camera_ids == recorded.camera_ids
+    np.testing.assert_array_equal(simulated.detected, recorded.detected)
+    np.testing.assert_allclose(simulated.boxes_px, recorded.boxes_px, atol=1e-4)
+
+
+def test_add_camera_refuses_mismatches(base_run: Path, data_dir: Path, new_camera, tmp_path: Path, registry):
+    with pytest.raises(ModelMismatchError, match="already has camera 'wsss-cam1'"):
+        add_camera(base_run, registry.camera("wsss-cam1"), data_dir, tmp_path / "x", QUICK_ADD)
+    changed = new_camera.model_copy(update={"fps": 25.0})
+    with pytest.raises(ModelMismatchError, match=f"dataset camera {NEW_ID} was simulated from a different descriptor"):
+        add_camera(base_run, changed, data_dir, tmp_path / "x", QUICK_ADD)
+    with pytest.raises(DataError, match="no rows for camera wsss-cam9"):
+        add_camera(base_run, camera_with("wsss-cam9"), observations_csv(data_dir, tmp_path / "o.csv", ("wsss-cam1",)),
+                   tmp_path / "x", QUICK_ADD)
+    egll = new_camera.model_copy(update={"airport": "EGLL", "runway": "27L"})
+    with pytest.raises(ModelMismatchError, match="watches EGLL 27L, the model WSSS 02L"):
+        add_camera(base_run, egll, data_dir, tmp_path / "x", QUICK_ADD)
+    assert not (tmp_path / "x").exists()
+
+
+def test_remove_camera_keeps_the_rest(added, tmp_path: Path):
+    config = remove_camera(added.run_dir, "wsss-cam2", tmp_path / "removed")
+    assert config.camera_ids == (NEW_ID, "wsss-cam1")
+    before = load_file(added.run_dir / "model.safetensors")
+    after = load_file(tmp_path / "removed" / "model.safetensors")
+    assert set(after) == {name for name in before if ".wsss-cam2." not in name}
+    assert all(np.array_equal(after[name].numpy(), before[name].numpy()) for name in after)
+    model, _ = load_run(tmp_path / "removed")
+    position = Positioner.load(tmp_path / "removed").predict({"wsss-cam1": (900.0, 540.0, 9.0, 3.0)})
+    assert position.cameras_used == ("wsss-cam1",) and model.camera_ids == (NEW_ID, "wsss-cam1")
+    with pytest.raises(ModelMismatchError, match="no camera 'wsss-cam2'"):
+        remove_camera(tmp_path / "removed", "wsss-cam2", tmp_path / "again")
+    remove_camera(tmp_path / "removed", NEW_ID, tmp_path / "one")
+    with pytest.raises(ModelMismatchError, match="only camera"):
+        remove_camera(tmp_path / "one", "wsss-cam1", tmp_path / "none")

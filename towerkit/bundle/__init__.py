@@ -1,0 +1,44 @@
+"""Per-airport deployment bundles: ONNX models, descriptors, detector choice and a checksummed manifest.
+
+Building (`build_bundle`, `towerkit bundle build`) exports a training run with torch; everything else here
+(`open_bundle`, `verify_bundle`, the `OnnxPositioner`) needs only onnxruntime, so a tower runs without torch.
+
+Example::
+
+    from towerkit.bundle import open_bundle, verify_bundle
+
+    report = verify_bundle("WSSS-02L.tkb")
+    assert report.ok, report.first_failure
+    bundle = open_bundle("WSSS-02L.tkb")
+    along_cross_m = bundle.positioner().estimate_m(boxes_px, mask)   # (B, N, 4), (B, N) bool
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+__all__ = ["Bundle", "DetectorSpec", "Manifest", "OnnxPositioner", "build_bundle", "open_bundle", "verify_bundle"]
+
+_WHERE = {
+    "Bundle": "towerkit.bundle.load", "open_bundle": "towerkit.bundle.load",
+    "DetectorSpec": "towerkit.bundle.detector", "Manifest": "towerkit.bundle.manifest",
+    "OnnxPositioner": "towerkit.bundle.inference", "verify_bundle": "towerkit.bundle.verify",
+    "build_bundle": "towerkit.bundle.build",
+}
+
+if TYPE_CHECKING:
+    from towerkit.bundle.build import build_bundle
+    from towerkit.bundle.detector import DetectorSpec
+    from towerkit.bundle.inference import OnnxPositioner
+    from towerkit.bundle.load import Bundle, open_bundle
+    from towerkit.bundle.manifest import Manifest
+    from towerkit.bundle.verify import verify_bundle
+
+
+def __getattr__(name: str) -> Any:
+    """Import on first use, so `import towerkit.bundle` stays cheap and `build_bundle` alone pulls in torch."""
+    if name in _WHERE:
+        import importlib
+
+        return getattr(importlib.import_module(_WHERE[name]), name)
+    raise AttributeError(f"module 'towerkit.bundle' has no attribute {name!r}")

@@ -1,0 +1,167 @@
+"""Reading and writing bundle containers (a directory, or a zip archive) with the path checks of DESIGN.md 7.
+
+Nothing is ever extracted: a zip is read member by member into memory (ONNX sessions are built from bytes), so an
+archive cannot write outside anywhere. Every member name is still checked, because a bundle that carries a
+`../` entry, an absolute path or a symlink was made to attack whoever unpacks it, and it is refused outright.
+Directory bundles may not contain symlinks either (a link could point a checksummed name at any file).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import stat
+import tempfile
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from towerkit.bundle.manifest import MANIFEST_FILE, unsafe_path_reason
+from towerkit.errors import BundleError
+
+#: Refuse archives that claim to unpack to more than this (a zip bomb guard; real bundles are a few MB).
+MAX_TOTAL_BYTES = 2 * 1024**3
+
+
+@dataclass(frozen=True)
+class BundleFiles:
+    """The files of a bundle as bytes by relative POSIX path (`kind` is "directory" or "zip")."""
+
+    location: Path
+    kind: str
+    files: Mapping[str, bytes] = field(repr=False)
+
+    def read(self, path: str) -> bytes:
+        try:
+            return self.files[path]
+        except KeyError:
+            raise BundleError(f"{self.location}: missing file {path!r} (listed in {MANIFEST_FILE})") from None
+
+
+def read_bundle_files(location: Path | str) -> BundleFiles:
+    """All files of the bundle at `location` (a directory or a .zip), after the safety checks."""
+    location = Path(location)
+    if location.is_symlink():
+        raise BundleError(f"{location}: is a symlink; pass the bundle itself")
+    if location.is_dir():
+        return BundleFiles(location, "directory", _read_directory(location))
+    if location.is_file():
+        if not zipfile.is_zipfile(location):
+            raise BundleError(f"{location}: neither a bundle directory nor a zip archive")
+        return BundleFiles(location, "zip", _read_zip(location))
+    raise BundleError(f"{location}: no such bundle (build one with `towerkit bundle build`)")
+
+
+def _read_directory(root: Path) -> dict[str, bytes]:
+    files: dict[str, bytes] = {}
+    total = 0
+    for dirpath, dirnames, filenames in os.walk(root, followlinks=False):
+        for name in sorted(dirnames + filenames):
+            full = Path(dirpath) / name
+            relative = full.relative_to(root).as_posix()
+            mode = os.lstat(full).st_mode
+            if stat.S_ISLNK(mode):
+                raise BundleError(f"{root}: {relative} is a symlink; bundles may not contain links")
+            if stat.S_ISDIR(mode):
+                continue
+            if not stat.S_ISREG(mode):
+                raise BundleError(f"{root}: {relative} is not a regular file")
+            problem = unsafe_path_reason(relative)
+            if problem:
+                raise BundleError(f"{root}: {problem}")
+            total += os.lstat(full).st_size
+            if total > MAX_TOTAL_BYTES:
+                raise BundleError(f"{root}: holds more than {MAX_TOTAL_BYTES} bytes; not a towerkit bundle")
+            files[relative] = full.read_bytes()
+    return files
+
+
+def _read_zip(path: Path) -> dict[str, bytes]:
+    try:
+        archive = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise BundleError(f"{path}: not a readable zip archive ({exc})") from None
+    with archive:
+        members = archive.infolist()
+        seen: set[str] = set()
+        for info in members:  # check every name before reading any content
+            name = info.filename
+            problem = unsafe_path_reason(name.removesuffix("/") if info.is_dir() else name)
+            if problem:
+                raise BundleError(f"{path}: refused archive entry {name!r}: {problem}")
+            mode = info.external_attr >> 16
+            if stat.S_ISLNK(mode):
+                raise BundleError(f"{path}: refused archive entry {name!r}: symlinks are not allowed in bundles")
+            if name in seen:
+                raise BundleError(f"{path}: archive entry {name!r} appears twice")
+            seen.add(name)
+        if sum(i.file_size for i in members) > MAX_TOTAL_BYTES:
+            raise BundleError(f"{path}: unpacks to more than {MAX_TOTAL_BYTES} bytes; not a towerkit bundle")
+        files: dict[str, bytes] = {}
+        for info in members:
+            if info.is_dir():
+                continue
+            try:
+                files[info.filename] = archive.read(info)
+            except (zipfile.BadZipFile, OSError, ValueError) as exc:  # CRC errors, truncated members
+                raise BundleError(f"{path}: archive entry {info.filename!r} is corrupt ({exc})") from None
+    return files
+
+
+# writing -------------------------------------------------------------------------------------------------
+def write_bundle(files: Mapping[str, bytes], out: Path | str, as_zip: bool, overwrite: bool = False) -> Path:
+    """Write `files` as a directory or a zip at `out`, atomically (temp next to it, then rename)."""
+    out = Path(out)
+    for name in files:
+        problem = unsafe_path_reason(name)
+        if problem:
+            raise BundleError(f"cannot write bundle: {problem}")
+    if (out.exists() or out.is_symlink()) and not overwrite:
+        raise BundleError(f"{out}: already exists; pass --force to replace it")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if as_zip:
+        _write_zip(files, out)
+    else:
+        _write_directory(files, out)
+    return out
+
+
+def _write_zip(files: Mapping[str, bytes], out: Path) -> None:
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            with zipfile.ZipFile(handle, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+                for name in sorted(files):
+                    info = zipfile.ZipInfo(name, date_time=(2020, 1, 1, 0, 0, 0))
+                    info.external_attr = (stat.S_IFREG | 0o644) << 16
+                    info.compress_type = zipfile.ZIP_DEFLATED
+                    archive.writestr(info, files[name])
+            handle.flush()
+            os.fsync(handle.fileno())
+        if out.is_dir() and not out.is_symlink():
+            shutil.rmtree(out)
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _write_directory(files: Mapping[str, bytes], out: Path) -> None:
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
+    try:
+        tmp.chmod(0o755)  # mkdtemp makes it private; a bundle is meant to be read by the tower's service user
+        for name, data in files.items():
+            target = tmp / name
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(data)
+        old = None
+        if out.exists() or out.is_symlink():
+            old = out.with_name(f".{out.name}.old-{os.getpid()}")
+            os.replace(out, old)
+        os.replace(tmp, out)
+        if old is not None:
+            shutil.rmtree(old) if old.is_dir() and not old.is_symlink() else old.unlink()
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

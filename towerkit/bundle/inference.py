@@ -1,0 +1,87 @@
+"""The bundle's models on onnxruntime: pixel boxes of any subset of cameras -> runway-frame metres. No torch.
+
+Shapes: B = batch of frame-sets, N = the bundle's camera slots (sorted ids), F = feature size, O = outputs.
+Each camera's calibration graph runs only on the rows where that camera detected the aircraft; absent slots are
+passed to the estimator as zeros with mask False (the estimator skips them, docs/ARCHITECTURE.md). The estimator's
+normalised output becomes metres in float64 with the training mean/std from the manifest, so 18 km + 1 m keeps
+its metre.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from towerkit.bundle.manifest import OutputSpec
+from towerkit.bundle.sessions import make_session
+from towerkit.errors import DataError
+
+
+class OnnxPositioner:
+    """Calibration graphs (one per camera) and the estimator graph, run on onnxruntime."""
+
+    def __init__(
+        self,
+        camera_ids: Sequence[str],
+        calibration_models: Mapping[str, bytes],
+        estimator_model: bytes,
+        output: OutputSpec,
+        threads: int = 1,
+    ) -> None:
+        self.camera_ids = tuple(camera_ids)
+        self.output = output
+        self._calibration = [make_session(calibration_models[c], f"calibration model of {c}", threads) for c in self.camera_ids]
+        self._estimator = make_session(estimator_model, "estimator model", threads)
+        self.feature_dim = int(self._estimator.get_inputs()[0].shape[2])
+        self._mean = np.asarray(output.mean_m, dtype=np.float64)
+        self._std = np.asarray(output.std_m, dtype=np.float64)
+
+    @property
+    def n_outputs(self) -> int:
+        return len(self.output.names)
+
+    @property
+    def sessions(self) -> dict[str, Any]:
+        """The onnxruntime sessions by role (for benchmarks and signature checks)."""
+        return {**{f"calibration:{c}": s for c, s in zip(self.camera_ids, self._calibration)}, "estimator": self._estimator}
+
+    def _check(self, boxes_px: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        boxes = np.asarray(boxes_px, dtype=np.float32)
+        present = np.asarray(mask, dtype=bool)
+        n = len(self.camera_ids)
+        if boxes.ndim != 3 or boxes.shape[1:] != (n, 4) or present.shape != boxes.shape[:2]:
+            raise DataError(
+                f"positioner input must be boxes (B, {n}, 4) and mask (B, {n}) for cameras {list(self.camera_ids)}; "
+                f"received {boxes.shape} and {present.shape}"
+            )
+        return boxes, present
+
+    def features(self, boxes_px: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """(B, N, 4) pixel boxes, (B, N) mask -> (B, N, F) float32 features (zeros where the mask is False)."""
+        boxes, present = self._check(boxes_px, mask)
+        out = np.zeros((boxes.shape[0], boxes.shape[1], self.feature_dim), dtype=np.float32)
+        for i, session in enumerate(self._calibration):
+            rows = np.flatnonzero(present[:, i])
+            if len(rows):
+                out[rows, i] = session.run(None, {"boxes_px": np.ascontiguousarray(boxes[rows, i])})[0]
+        return out
+
+    def estimate_normalised(self, boxes_px: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """(B, N, 4), (B, N) -> (B, O) float32 estimator output; rows without any camera are NaN."""
+        boxes, present = self._check(boxes_px, mask)
+        result = np.full((boxes.shape[0], self.n_outputs), np.nan, dtype=np.float32)
+        rows = np.flatnonzero(present.any(axis=1))
+        if len(rows):
+            features = self.features(boxes[rows], present[rows])
+            result[rows] = self._estimator.run(None, {"features": features, "mask": present[rows]})[0]
+        return result
+
+    def to_metres(self, normalised: np.ndarray) -> np.ndarray:
+        """(B, O) normalised -> (B, O) float64 runway-frame metres (output.names order)."""
+        return np.asarray(normalised, dtype=np.float64) * self._std + self._mean
+
+    def estimate_m(self, boxes_px: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """(B, N, 4), (B, N) -> (B, O) float64 metres: along_m, cross_m[, up_m]; NaN rows where no camera saw it."""
+        return self.to_metres(self.estimate_normalised(boxes_px, mask))

@@ -1,0 +1,100 @@
+"""`towerkit detect`, `towerkit detect-eval` and `towerkit detectors list`: thin wrappers over towerkit.detect.
+
+Registered in main.py as two commands and one group:
+    app.command("detect")(detect.detect)
+    app.command("detect-eval")(detect.detect_eval)
+    app.add_typer(detect.detectors_app, name="detectors")
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from towerkit.errors import DetectorError
+
+console = Console()
+detectors_app = typer.Typer(no_args_is_help=True, help="Detector backends (entry points towerkit.detectors).")
+
+MODES = ("auto", "direct", "tiled", "roi")
+
+
+def detect(
+    video: Path = typer.Argument(..., help="Video file of one camera (mp4/avi)"),
+    camera: str = typer.Option(..., "--camera", help="Camera id written into every row (e.g. wsss-cam1)"),
+    detector: str = typer.Option("contrast", "--detector", help="Backend name (see `towerkit detectors list`)"),
+    setting: list[str] = typer.Option([], "--setting", help="Backend setting key=value (repeatable)"),
+    out: Path = typer.Option(..., "--out", help="Detections CSV to write"),
+    mode: str = typer.Option("auto", "--mode", help="auto | direct | tiled | roi"),
+    max_frames: int = typer.Option(None, "--max-frames", min=1, help="Stop after this many frames"),
+) -> None:
+    """Detect aircraft in every frame of VIDEO and write one CSV row per box."""
+    from towerkit.detect.run import detect_video
+    from towerkit.detect.settings import parse_settings
+
+    if mode not in MODES:
+        raise DetectorError(f"--mode must be one of {', '.join(MODES)}; received {mode!r}")
+    settings = parse_settings(setting)
+    columns = (TextColumn("detect"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
+    with Progress(*columns, console=console, transient=True) as bar:
+        task = bar.add_task("frames", total=None)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total or None)
+
+        run = detect_video(video, camera, detector, settings, out, mode=mode, max_frames=max_frames,  # type: ignore[arg-type]
+                           progress=progress)
+    console.print(f"{run.out}: {run.boxes} boxes in {run.frames_with_boxes}/{run.frames} frames "
+                  f"({run.detector}, {run.mode}, {run.ms_per_frame:.1f} ms/frame)")
+
+
+def detect_eval(
+    detections: Path = typer.Option(..., "--detections", help="Detections CSV from `towerkit detect`"),
+    truth: Path = typer.Option(..., "--truth", help="Truth CSV (frame, camera_id, dtt_nm, visible, true_*_px)"),
+    camera: str = typer.Option(None, "--camera", help="Score only this camera"),
+    scenario: str = typer.Option(None, "--scenario", help="Scenario id, when the truth file holds several"),
+    min_gate_px: float = typer.Option(3.0, "--min-gate-px", min=0.0, help="Smallest match radius (px)"),
+    csv_out: Path = typer.Option(None, "--csv", help="Also write the table to this CSV"),
+) -> None:
+    """Recall, precision, centre error and false detections per distance bin (0,2], ..., (8,10] NM."""
+    from towerkit.detect.io import write_csv_atomic
+    from towerkit.detect.metrics import score_files
+
+    scores = score_files(detections, truth, camera, scenario, min_gate_px)
+    table = Table("bin NM", "frames", "visible", "found", "recall", "precision", "centre err med px",
+                  "p95 px", "w err med px", "h err med px", "false / 100 frames")
+    for row in scores.table.itertuples(index=False):
+        table.add_row(row.bin_nm, str(row.frames), str(row.visible), str(row.found), _pct(row.recall),
+                      _pct(row.precision), _num(row.centre_err_median_px), _num(row.centre_err_p95_px),
+                      _num(row.w_err_median_px), _num(row.h_err_median_px), _num(row.false_per_100_frames))
+    console.print(table)
+    if scores.ignored_detections:
+        console.print(f"{scores.ignored_detections} detections lie in frames the truth does not list (ignored)")
+    if csv_out is not None:
+        write_csv_atomic(scores.table, csv_out)
+
+
+@detectors_app.command("list")
+def list_detectors(
+    check: bool = typer.Option(False, "--check", help="Import every backend to show broken plugins"),
+) -> None:
+    """Installed detector backends: name, distribution, version and status."""
+    from towerkit.detect.registry import list_detectors as entries
+
+    table = Table("name", "distribution", "version", "status", "target / error")
+    for entry in entries(check=check):
+        table.add_row(entry.name, entry.distribution, entry.version, entry.status, entry.error or entry.target)
+    console.print(table)
+
+
+def _pct(value: float) -> str:
+    return "-" if value is None or math.isnan(value) else f"{100 * value:.1f}%"
+
+
+def _num(value: float) -> str:
+    return "-" if value is None or math.isnan(value) else f"{value:.2f}"

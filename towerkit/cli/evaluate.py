@@ -1,0 +1,137 @@
+"""`towerkit evaluate` and `towerkit benchmark paper`: parse, call towerkit.pipeline, print the headline table.
+
+torch loads only when a command runs (imports are inside the functions).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+console = Console()
+benchmark_app = typer.Typer(no_args_is_help=True, help="Benchmarks with a fixed protocol (DESIGN.md section 6).")
+
+
+def _suite_progress() -> Any:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    return Progress(TextColumn("[bold]{task.description:<34}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                    console=console, transient=True)
+
+
+def _run_with_progress(work: Any) -> Any:
+    """Run work(progress_callback) under one rich progress bar over the evaluation steps."""
+    with _suite_progress() as bar:
+        task = bar.add_task("evaluating", total=None)
+
+        def advance(name: str, done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total, description=name)
+
+        return work(advance)
+
+
+def _summary(output: Any) -> Table:
+    report = output.report
+    names = [m.method for m in report.nominal]
+    table = Table("NM", *names, "paper", "bound RMS", title="Euclidean error (m, mean) per bin of distance to touchdown")
+    checks = {c.bin_label: c for c in report.paper_checks}
+    for i, label in enumerate(g.label for g in report.nominal[0].by_distance):
+        means = [m.by_distance[i].euclidean_m.mean for m in report.nominal]
+        check = checks.get(label)
+        table.add_row(
+            label, *("-" if v is None else f"{v:.1f}" for v in means),
+            "-" if check is None else f"{check.paper_euclidean_mean_m:g}",
+            "-" if check is None or check.bound_horizontal_rms_m is None else f"{check.bound_horizontal_rms_m:.1f}",
+        )
+    return table
+
+
+def evaluate(
+    model: Path = typer.Option(..., "--model", help="Trained run directory (model.safetensors, config.json)"),
+    data: Path = typer.Option(..., "--data", help="Dataset directory; its test scenarios are scored"),
+    out: Path = typer.Option(..., "--out", help="Report directory to write (report.md, metrics.json, PNG figures)"),
+    extra: list[str] = typer.Option([], "--extra", help="More runs to score beside it, as NAME=RUN_DIR"),
+    baselines: bool = typer.Option(True, "--baselines/--no-baselines", help="Geometric and monocular baselines"),
+    bound: bool = typer.Option(True, "--bound/--no-bound", help="Per-frame Cramer-Rao bound"),
+    robustness: bool = typer.Option(True, "--robustness/--no-robustness", help="Camera missing, miscalibration, noise x2"),
+    root: Path = typer.Option(None, "--root", help="Descriptor tree (default: the embedded one)"),
+) -> None:
+    """Score a trained model on a dataset's test scenarios against the paper, the baselines and the bound."""
+    from towerkit.descriptors import Registry
+    from towerkit.errors import DataError
+    from towerkit.evaluate.suite import SuiteOptions
+    from towerkit.pipeline.evaluation import REFERENCE, evaluate_runs
+
+    models = {REFERENCE: model}
+    for item in extra:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            raise DataError(f"--extra must be NAME=RUN_DIR (got {item!r})")
+        models[name] = Path(path)
+    options = SuiteOptions(
+        baselines=baselines, bound=bound, camera_missing=robustness,
+        miscalibration_deg=SuiteOptions().miscalibration_deg if robustness else (),
+        noise_factor=SuiteOptions().noise_factor if robustness else None,
+    )
+    registry = Registry.from_root(root) if root else Registry.default()
+    output = _run_with_progress(lambda progress: evaluate_runs(models, data, out, options, registry, progress))
+    console.print(_summary(output))
+    console.print(f"wrote {out / 'report.md'}, {out / 'metrics.json'} and figures", soft_wrap=True)
+
+
+@benchmark_app.command("paper")
+def paper(
+    out: Path = typer.Option(..., "--out", help="Report directory (also holds data/ and runs/)"),
+    quick: bool = typer.Option(False, "--quick", help="Reduced protocol (10 scenarios, short training): minutes"),
+    data: Path = typer.Option(None, "--data", help="Reuse this dataset directory instead of simulating"),
+    model: Path = typer.Option(None, "--model", help="Reuse this trained run instead of training the two-view model"),
+    one_view: bool = typer.Option(True, "--one-view/--no-one-view", help="Also train the one-camera model"),
+    root: Path = typer.Option(None, "--root", help="Descriptor tree (default: the embedded one)"),
+) -> None:
+    """Run the paper protocol (DESIGN.md section 6): simulate, train, evaluate, baselines, bound, robustness."""
+    from towerkit.descriptors import Registry
+    from towerkit.pipeline.benchmark import BenchmarkConfig, run_paper_benchmark
+    from towerkit.train import RichReporter
+
+    overrides: dict[str, Any] = {"data_dir": data, "model_dir": model}
+    if not one_view:
+        overrides["one_view_cameras"] = ()
+    config = BenchmarkConfig.quick_config(**overrides) if quick else BenchmarkConfig.paper(**overrides)
+    registry = Registry.from_root(root) if root else Registry.default()
+
+    def stage(name: str, done: int, total: int) -> None:
+        if name != "done":
+            console.rule(f"[{done + 1}/{total}] {name}")
+
+    def work(progress: Any) -> Any:
+        return run_paper_benchmark(out, config, registry, stage, lambda: RichReporter(console), progress)
+
+    outcome = _run_staged(work)
+    console.print(_summary(outcome.output))
+    timing = ", ".join(f"{k} {v / 60:.1f} min" for k, v in outcome.seconds.items())
+    console.print(f"wrote {out / 'report.md'} ({timing})", soft_wrap=True)
+
+
+def _run_staged(work: Any) -> Any:
+    """The evaluation stage gets its own progress bar; training stages use the trainer's bars (one live display
+    at a time), so the bar is created lazily on the first evaluation step."""
+    state: dict[str, Any] = {}
+
+    def progress(name: str, done: int, total: int) -> None:
+        if "bar" not in state:
+            state["bar"] = _suite_progress()
+            state["bar"].start()
+            state["task"] = state["bar"].add_task("evaluating", total=total)
+        state["bar"].update(state["task"], completed=done, total=total, description=name)
+        if name == "done":
+            state.pop("bar").stop()
+
+    try:
+        return work(progress)
+    finally:
+        if "bar" in state:
+            state["bar"].stop()

@@ -1,0 +1,82 @@
+"""`towerkit simulate`: fly the scenario grid, observe it with the airport's cameras, write a box-level dataset."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+
+console = Console()
+
+
+def simulate(
+    airport: str = typer.Option("WSSS", help="Airport ICAO code (airports/<ICAO>.yaml)"),
+    runway: str = typer.Option("02L", help="Landing runway end; every camera watching it observes the approaches"),
+    scenarios: int = typer.Option(25, min=1, max=10000, help="Number of scenarios (cycled over the 5 times of day)"),
+    seed: int = typer.Option(0, min=0, help="Master seed: the same seed gives byte-identical files"),
+    out: Path = typer.Option(..., help="Dataset directory to write (manifest.json, scenarios.csv, truth.csv, boxes.csv)"),
+    aircraft: str = typer.Option("B738", help="Aircraft type code (B738, A320, A321, B789, B77W, A359, B744, A388)"),
+    max_seconds: float = typer.Option(None, min=0.0, help="Keep only the first S seconds of each approach"),
+    render: bool = typer.Option(False, "--render", help="Also render each scenario's video per camera (slow)"),
+    root: Path = typer.Option(None, help="Descriptor tree holding airports/ and cameras/ (default: the embedded one)"),
+) -> None:
+    """Generate the dataset (docs/DATASET.md); prints rows written and frames with a detection per camera."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from towerkit.descriptors import Registry
+    from towerkit.errors import DataError
+    from towerkit.sim.aircraft import aircraft_type
+    from towerkit.sim.dataset import DatasetConfig, generate_dataset
+    from towerkit.sim.trajectory import ApproachConfig
+
+    registry = Registry.from_root(root) if root else Registry.default()
+    airport_descriptor = registry.airport(airport)
+    airport_descriptor.runway(runway)
+    cameras = registry.cameras_at(airport, runway)
+    if not cameras:
+        raise DataError(f"no camera watches {airport} {runway} (add cameras/{airport}/<id>.yaml with runway: {runway})")
+    rates = sorted({c.fps for c in cameras})
+    if len(rates) != 1:
+        raise DataError(f"the cameras watching {airport} {runway} run at different frame rates {rates}; one dataset has one rate")
+    code = aircraft_type(aircraft).code
+    config = DatasetConfig(
+        n_scenarios=scenarios, seed=seed, approach=ApproachConfig(aircraft=code, fps=rates[0]),
+        max_seconds=max_seconds if max_seconds else None,
+    )
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, console=console, transient=True) as bar:
+        task = bar.add_task(f"simulating {airport} {runway}", total=scenarios)
+
+        def advance(done: int, total: int, scenario_id: str) -> None:
+            bar.update(task, completed=done, description=f"simulated {scenario_id}")
+
+        summary = generate_dataset(airport_descriptor, runway, cameras, config, out, progress=advance)
+    frames = summary.truth_rows
+    detections = ", ".join(f"{cid} {n}/{frames}" for cid, n in summary.detected.items())
+    console.print(
+        f"wrote {summary.n_scenarios} scenarios, {summary.truth_rows} truth rows, {summary.boxes_rows} box rows "
+        f"(frames with a detection: {detections}) to {summary.out_dir} in {summary.seconds:.1f} s",
+        soft_wrap=True,
+    )
+    if render:
+        _render(summary.out_dir, airport_descriptor, cameras, max_seconds if max_seconds else None)
+
+
+def _render(dataset_dir: Path, airport, cameras, max_seconds: float | None) -> None:  # type: ignore[no-untyped-def]
+    """Render every scenario's video per camera (towerkit.sim.render) from the dataset just written."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from towerkit.sim.dataset_video import render_dataset_videos
+
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, console=console, transient=True) as bar:
+        task = bar.add_task("rendering", total=None)
+
+        def advance(scenario_id: str, done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total, description=f"rendering {scenario_id}")
+
+        result = render_dataset_videos(dataset_dir, airport, cameras, max_seconds=max_seconds, progress=advance)
+    count = sum(len(v) for v in result.videos.values())
+    frames = sum(result.frames.values())
+    console.print(f"rendered {count} videos ({frames} frames per camera) to {Path(dataset_dir) / 'video'}", soft_wrap=True)

@@ -1,0 +1,129 @@
+"""`towerkit train` and the `camera add` / `camera remove` commands: parse, call towerkit.train, print.
+
+torch loads only when one of these commands runs (the imports are inside the functions).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+console = Console()
+
+
+def _bins_table(title: str, summary: dict[str, Any]) -> Table:
+    table = Table("to touchdown NM", "n", "along m", "cross m", "euclidean m", title=title)
+    for row in summary.get("bins", []):
+        table.add_row(
+            f"{row['bin_nm'] - 2:g}-{row['bin_nm']:g}", str(row["n"]),
+            *(f"{row[f'{k}_mean']:.1f} +- {row[f'{k}_std']:.1f}" for k in ("along_m", "cross_m", "euclidean_m")),
+        )
+    table.caption = (
+        f"all: mean {summary.get('mean_error_m', float('nan')):.1f} m, median {summary.get('median_error_m', float('nan')):.1f} m, "
+        f"p95 {summary.get('p95_error_m', float('nan')):.1f} m (n={summary.get('n', 0)})"
+    )
+    return table
+
+
+def train(
+    data: Path = typer.Option(..., "--data", help="Dataset directory written by `towerkit simulate`"),
+    out: Path = typer.Option(..., "--out", help="Run directory to write (model.safetensors, config.json, history.csv)"),
+    epochs: int = typer.Option(None, "--epochs", help="Max estimator epochs (calibration 0.3x, fine-tune 0.25x)"),
+    seed: int = typer.Option(0, "--seed", help="Seed (same seed + data + threads -> identical weights)"),
+    with_height: bool = typer.Option(False, "--with-height", help="Also predict ellipsoidal height"),
+    batch_size: int = typer.Option(512, "--batch-size", help="Mini-batch size"),
+    max_minutes: float = typer.Option(None, "--max-minutes", help="Wall-clock budget (makes runs non-reproducible)"),
+    samples_per_epoch: int = typer.Option(None, "--samples-per-epoch", help="Frame-sets drawn per epoch (default all)"),
+    val_scenarios: int = typer.Option(3, "--val-scenarios", help="Train scenarios held out for validation"),
+    finetune: bool = typer.Option(True, "--finetune/--no-finetune", help="Joint fine-tune after the estimator"),
+    threads: int = typer.Option(2, "--threads", help="torch CPU threads"),
+    root: Path = typer.Option(None, "--root", help="Descriptor tree (default: the embedded one)"),
+) -> None:
+    """Train the calibration nets and the LSTM estimator on a dataset, validating on held-out scenarios."""
+    from towerkit.descriptors import Registry
+    from towerkit.model import NetworkConfig
+    from towerkit.train import RichReporter, TrainConfig, load_dataset, resolve_airport
+    from towerkit.train import train as run_training
+
+    dataset = load_dataset(data)
+    registry = Registry.from_root(root) if root else Registry.default()
+    airport, runway = resolve_airport(dataset, registry)
+    config = training_config(TrainConfig(), epochs, seed, batch_size, max_minutes, samples_per_epoch, val_scenarios,
+                             finetune, threads)
+    console.print(f"training on {data}: {len(dataset.frames)} frame-sets, cameras {list(dataset.frames.camera_ids)}")
+    with RichReporter(console) as reporter:
+        result = run_training(dataset, airport, runway, out, config, NetworkConfig(with_height=with_height), reporter)
+    for phase in result.metrics["phases"]:
+        console.print(
+            f"{phase['name']}: {phase['epochs_run']} epochs, best epoch {phase['best_epoch']}, {phase['stopped']}, "
+            f"{phase['seconds']:.0f} s"
+        )
+    if "test" in result.metrics:
+        console.print(_bins_table("test scenarios", result.metrics["test"]))
+    console.print(f"wrote {out} in {result.seconds / 60:.1f} min")
+
+
+def training_config(
+    base: Any, epochs: int | None, seed: int, batch_size: int, max_minutes: float | None,
+    samples_per_epoch: int | None, val_scenarios: int, finetune: bool, threads: int,
+) -> Any:
+    """TrainConfig from the CLI options (--epochs N scales the default schedule)."""
+    update: dict[str, Any] = {
+        "seed": seed, "batch_size": batch_size, "max_minutes": max_minutes, "samples_per_epoch": samples_per_epoch,
+        "val_scenarios": val_scenarios, "threads": threads,
+    }
+    if epochs is not None:
+        update["estimator"] = base.estimator.model_copy(update={"epochs": epochs})
+        update["calibration"] = base.calibration.model_copy(update={"epochs": max(1, round(epochs * 0.3))})
+        update["finetune"] = base.finetune.model_copy(update={"epochs": max(1, round(epochs * 0.25))})
+    if not finetune:
+        update["finetune"] = base.finetune.model_copy(update={"epochs": 0})
+    return type(base).model_validate({**base.model_dump(), **{k: v for k, v in update.items()}})
+
+
+def camera_add(
+    camera_yaml: Path = typer.Argument(..., help="The new camera's descriptor (YAML)"),
+    model: Path = typer.Option(..., "--model", help="Trained run directory"),
+    out: Path = typer.Option(..., "--out", help="New run directory to write"),
+    data: Path = typer.Option(None, "--data", help="Dataset directory holding boxes for the new camera"),
+    observations: Path = typer.Option(None, "--observations", help="Recorded detections + truth CSV"),
+    epochs: int = typer.Option(None, "--epochs", help="Max epochs (default 6)"),
+    seed: int = typer.Option(0, "--seed"),
+    max_minutes: float = typer.Option(None, "--max-minutes", help="Wall-clock budget"),
+) -> None:
+    """Add a camera to a trained model, training only its calibration net (the rest stays bit-identical)."""
+    from towerkit.descriptors import load_camera
+    from towerkit.errors import DataError
+    from towerkit.train import AddCameraConfig, RichReporter, add_camera
+
+    if (data is None) == (observations is None):
+        raise DataError("give exactly one of --data DATASET_DIR or --observations CSV")
+    camera = load_camera(camera_yaml)
+    base = AddCameraConfig()
+    config = base.model_copy(update={
+        "seed": seed, "max_minutes": max_minutes,
+        **({"phase": base.phase.model_copy(update={"epochs": epochs})} if epochs is not None else {}),
+    })
+    config = AddCameraConfig.model_validate(config.model_dump())
+    with RichReporter(console) as reporter:
+        result = add_camera(model, camera, data or observations, out, config, reporter)
+    console.print(_bins_table(f"held-out frames without {camera.id}", result.without_camera))
+    console.print(_bins_table(f"same frames with {camera.id}", result.with_camera))
+    console.print(_bins_table(f"{camera.id} alone", result.camera_alone))
+    console.print(f"wrote {out} in {result.seconds:.0f} s")
+
+
+def camera_remove(
+    camera_id: str = typer.Argument(..., help="Camera id to drop"),
+    model: Path = typer.Option(..., "--model", help="Trained run directory"),
+    out: Path = typer.Option(..., "--out", help="New run directory to write"),
+) -> None:
+    """Remove a camera from a trained model (the estimator handles any camera count)."""
+    from towerkit.train import remove_camera
+
+    config = remove_camera(model, camera_id, out)
+    console.print(f"wrote {out}: cameras {list(config.camera_ids)}")

@@ -1,0 +1,262 @@
+"""Detection benchmark on rendered clips: accuracy per time of day and distance bin, and speed per frame.
+
+Not a unit test (minutes of CPU): run it by hand when a detector or the renderer changes.
+
+    python -m towerkit.detect.bench live   [--codec raw|jpeg95] [--setting k=v ...] [--mode tiled]   # no files
+    python -m towerkit.detect.bench render --out runs/detect-clips [--fourcc mp4v|MJPG]   # ~2 min: 5 times x 2 cams
+    python -m towerkit.detect.bench score  --clips runs/detect-clips [--setting k=v ...] [--mode tiled]
+    python -m towerkit.detect.bench speed  --clips runs/detect-clips
+
+Every command flies the benchmark's five test scenarios (DESIGN.md section 6: WSSS 02L, B737-800, one per time of day,
+`scenario_grid(25, seed)`), keeps every `every`-th frame between 10 and 2 NM to touchdown and renders each with the
+simulator's renderer (`towerkit.sim`). `live` detects on the frames as rendered (`raw`) or after a JPEG round trip
+(`jpeg95`: what OpenCV's MJPG writer does), without files. `render` writes `<HHMM>/<camera_id>.mp4` (mp4v, so the detector sees codec
+artefacts like a real feed) and `<HHMM>/truth.csv` (the detect-eval schema, frames renumbered from 0, the source
+frame in `src_frame`). `score` runs a detector over every clip and prints recall, centre error and false
+detections per time of day and camera; `speed` times the full tiled pass and the ROI pass on rendered frames.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["Stream", "benchmark_streams", "render_clips", "score_clips", "score_live", "time_passes"]
+
+CAMERAS = ("wsss-cam1", "wsss-cam2")
+
+
+@dataclass(frozen=True)
+class Stream:
+    """One camera of one benchmark scenario: the sampled source frames, their truth, and a frame renderer."""
+
+    time_of_day: str
+    camera_id: str
+    truth: pd.DataFrame  # the detect-eval truth schema, frames renumbered from 0, source frame in src_frame
+    frames: Callable[[], Iterator[np.ndarray]]  # a fresh generator of the BGR frames, in truth order
+
+
+def benchmark_streams(times: Sequence[str] | None = None, camera_ids: Sequence[str] = CAMERAS, every: int = 15,
+                      near_nm: float = 2.0, far_nm: float = 10.0, master_seed: int = 0) -> Iterator[Stream]:
+    """The benchmark's test scenarios (one per time of day), each camera a `Stream` of every `every`-th frame
+    with near_nm < distance to touchdown <= far_nm. Frames are rendered on demand (~10 ms each)."""
+    from towerkit.camera import CameraModel
+    from towerkit.descriptors import Registry
+    from towerkit.sim.aircraft import aircraft_type
+    from towerkit.sim.frame import FrameRenderer, Pose
+    from towerkit.sim.look import aircraft_look
+    from towerkit.sim.observe import camera_poses, observe_boxes
+    from towerkit.sim.render import RenderConfig, camera_background
+    from towerkit.sim.scenarios import PAPER_TIMES_OF_DAY, scenario_grid, trajectory_rng
+    from towerkit.sim.trajectory import ApproachConfig, simulate_approach
+
+    registry = Registry.default()
+    airport = registry.airport("WSSS")
+    config, approach = RenderConfig(), ApproachConfig()
+    aircraft = aircraft_type(approach.aircraft)
+    look = aircraft_look(aircraft)
+    tests = {s.time_of_day: s for s in scenario_grid(25, master_seed) if s.split == "test"}
+    for time_of_day in tuple(times or PAPER_TIMES_OF_DAY):
+        spec = tests[time_of_day]
+        trajectory = simulate_approach(airport, "02L", approach, trajectory_rng(spec.seed))
+        keep = np.flatnonzero((trajectory.dtt_nm > near_nm) & (trajectory.dtt_nm <= far_nm))[::every]
+        for camera_id in camera_ids:
+            camera = CameraModel.from_descriptor(registry.camera(camera_id), airport)
+            renderer = FrameRenderer(camera, look, camera_background(camera, time_of_day, config),
+                                     visibility_m=config.visibility_m, supersample=config.supersample,
+                                     lights=config.lights, noise_rng=np.random.default_rng([spec.seed, 1]))
+            centres, rotations = camera_poses(trajectory, camera)
+            boxes, visible = observe_boxes(trajectory, camera, aircraft)
+            truth = pd.DataFrame({
+                "frame": np.arange(len(keep)), "src_frame": keep, "camera_id": camera_id,
+                "dtt_nm": trajectory.dtt_nm[keep], "visible": visible[keep].astype(int),
+                "true_x_px": boxes[keep, 0], "true_y_px": boxes[keep, 1],
+                "true_w_px": boxes[keep, 2], "true_h_px": boxes[keep, 3],
+            })
+
+            def frames(renderer=renderer, centres=centres, rotations=rotations, seed=spec.seed) -> Iterator[np.ndarray]:
+                for k in keep:
+                    yield renderer.render(Pose(centres[k], rotations[k]), np.random.default_rng([seed, int(k)]))
+
+            yield Stream(time_of_day, camera_id, truth, frames)
+
+
+def render_clips(out_dir: Path, times: Sequence[str] | None = None, every: int = 15, fourcc: str = "mp4v"
+                 ) -> list[Path]:
+    """Write every benchmark stream as `<HHMM>/<camera_id>.mp4` (or .avi for MJPG) plus `<HHMM>/truth.csv`."""
+    from towerkit.detect.io import write_csv_atomic
+    from towerkit.sim.video import AtomicVideoWriter
+
+    suffix = ".mp4" if fourcc == "mp4v" else ".avi"
+    truths: dict[Path, list[pd.DataFrame]] = {}
+    for stream in benchmark_streams(times, every=every):
+        folder = Path(out_dir) / stream.time_of_day.replace(":", "")
+        folder.mkdir(parents=True, exist_ok=True)
+        first = next(stream.frames())
+        with AtomicVideoWriter(folder / f"{stream.camera_id}{suffix}", 30.0, (first.shape[1], first.shape[0]),
+                               fourcc) as writer:
+            for frame in stream.frames():
+                writer.write(frame)
+        truths.setdefault(folder, []).append(stream.truth)
+        print(f"rendered {folder.name}/{stream.camera_id}{suffix} ({len(stream.truth)} frames)", flush=True)
+    for folder, tables in truths.items():
+        write_csv_atomic(pd.concat(tables, ignore_index=True), folder / "truth.csv", float_format="%.6f")
+    return sorted(truths)
+
+
+def _transcode(frame: np.ndarray, codec: str) -> np.ndarray:
+    import cv2
+
+    if codec == "raw":
+        return frame
+    quality = int(codec.removeprefix("jpeg") or 95)  # OpenCV's MJPG writer encodes at JPEG quality 95
+    return cv2.imdecode(cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, quality])[1], cv2.IMREAD_COLOR)
+
+
+def score_live(times: Sequence[str] | None = None, every: int = 15, codec: str = "raw", detector: str = "contrast",
+               settings: dict[str, Any] | None = None, mode: str = "auto") -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Render, (optionally) JPEG-compress and detect every benchmark stream without files. Returns one row per
+    (time, camera) and the per-bin table of every stream pooled per time of day."""
+    from towerkit.detect.io import detections_frame
+    from towerkit.detect.metrics import score_detections
+    from towerkit.detect.registry import create_detector
+    from towerkit.detect.run import wrap_detector
+
+    rows, pooled = [], {}
+    for stream in benchmark_streams(times, every=every):
+        wrapped, _ = wrap_detector(create_detector(detector, **(settings or {})), mode)  # type: ignore[arg-type]
+        found, busy = [], 0.0
+        for i, frame in enumerate(stream.frames()):
+            frame = _transcode(frame, codec)
+            start = time.perf_counter()
+            found.append((i, i / 30.0, stream.camera_id, wrapped(frame)))
+            busy += time.perf_counter() - start
+        dets = detections_frame(found)
+        truth = stream.truth.assign(visible=stream.truth["visible"].astype(bool))
+        rows.append(_row(stream.time_of_day, stream.camera_id, score_detections(dets, truth).table,
+                         1000 * busy / max(len(found), 1)))
+        pooled.setdefault(stream.time_of_day, []).append((dets, truth))
+    per_time = []
+    for time_of_day, parts in pooled.items():
+        dets = pd.concat([d for d, _ in parts], ignore_index=True)
+        truth = pd.concat([t for _, t in parts], ignore_index=True)
+        per_time.append(score_detections(dets, truth).table.assign(time=time_of_day))
+    return pd.DataFrame(rows), pd.concat(per_time, ignore_index=True)
+
+
+def _row(time_of_day: str, camera_id: str, table: pd.DataFrame, ms_per_frame: float) -> dict[str, Any]:
+    row: dict[str, Any] = {"time": time_of_day, "camera": camera_id}
+    row.update({f"recall {r.bin_nm}": r.recall for r in table.itertuples() if r.bin_nm != "all"})
+    total = table[table["bin_nm"] == "all"].iloc[0]
+    row.update(recall=total["recall"], centre_med_px=total["centre_err_median_px"],
+               centre_p95_px=total["centre_err_p95_px"], w_err_med_px=total["w_err_median_px"],
+               h_err_med_px=total["h_err_median_px"], false_per_100=total["false_per_100_frames"],
+               frames=int(total["frames"]), ms_per_frame=ms_per_frame)
+    return row
+
+
+def score_clips(clip_dir: Path, detector: str = "contrast", settings: dict[str, Any] | None = None,
+                mode: str = "auto") -> pd.DataFrame:
+    """Detect on every clip under `clip_dir` and score it; one row per (time, camera) with the "all" bin's
+    figures plus recall per distance bin."""
+    from towerkit.detect.io import read_detections_csv, read_truth_csv
+    from towerkit.detect.metrics import score_detections
+    from towerkit.detect.run import detect_video
+
+    rows = []
+    for folder in sorted(p for p in Path(clip_dir).iterdir() if (p / "truth.csv").is_file()):
+        for video in sorted([*folder.glob("*.mp4"), *folder.glob("*.avi")]):
+            camera_id = video.stem
+            out = folder / f"detections-{camera_id}.csv"
+            run = detect_video(video, camera_id, detector, dict(settings or {}), out, mode=mode)  # type: ignore[arg-type]
+            table = score_detections(read_detections_csv(out), read_truth_csv(folder / "truth.csv", camera_id)).table
+            rows.append(_row(f"{folder.name[:2]}:{folder.name[2:]}", camera_id, table, run.ms_per_frame))
+    return pd.DataFrame(rows)
+
+
+def time_passes(frame: np.ndarray, detector: str = "contrast", settings: dict[str, Any] | None = None,
+                rounds: int = 3, repeats: int = 20) -> dict[str, float]:
+    """Median ms per frame of the full tiled pass, the ROI pass (after acquisition) and the whole-frame pass,
+    each the median over `rounds` of the mean of `repeats` calls, after a warm-up."""
+    from towerkit.detect.registry import create_detector
+    from towerkit.detect.roi import RoiTracker
+    from towerkit.detect.tiling import TiledDetector
+
+    backend = create_detector(detector, **(settings or {}))
+    tiled = TiledDetector(backend)
+    tracker = RoiTracker(TiledDetector(backend))
+    tracker(frame)
+
+    def median_ms(call) -> float:
+        call(frame)
+        means = []
+        for _ in range(rounds):
+            start = time.perf_counter()
+            for _ in range(repeats):
+                call(frame)
+            means.append(1000 * (time.perf_counter() - start) / repeats)
+        return float(np.median(means))
+
+    result = {"full_tiled_ms": median_ms(tiled), "roi_ms": median_ms(tracker), "whole_frame_ms": median_ms(backend)}
+    result["roi_pass"] = float(tracker.last_pass == "roi")
+    return result
+
+
+def _main(argv: Sequence[str] | None = None) -> None:
+    from towerkit.detect.settings import parse_settings
+
+    parser = argparse.ArgumentParser(prog="python -m towerkit.detect.bench", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    render = sub.add_parser("render", help="write the benchmark clips (videos + truth.csv)")
+    render.add_argument("--out", type=Path, required=True)
+    render.add_argument("--fourcc", default="mp4v", help="mp4v (the renderer's default) or MJPG")
+    live = sub.add_parser("live", help="render and detect without files (codec raw or jpegQ)")
+    live.add_argument("--codec", default="raw")
+    score = sub.add_parser("score", help="detect on the clips written by render")
+    score.add_argument("--clips", type=Path, required=True)
+    speed = sub.add_parser("speed", help="time the full tiled pass, the ROI pass and the whole-frame pass")
+    speed.add_argument("--clips", type=Path, required=True)
+    for p in (render, live):
+        p.add_argument("--every", type=int, default=15)
+        p.add_argument("--times", nargs="*", default=None)
+    for p in (live, score, speed):
+        p.add_argument("--detector", default="contrast")
+        p.add_argument("--setting", action="append", default=[])
+        p.add_argument("--mode", default="auto")
+    args = parser.parse_args(argv)
+    pd.set_option("display.width", 250)
+    pd.set_option("display.max_columns", 30)
+    show = {"index": False, "float_format": lambda v: f"{v:.3f}"}
+    if args.command == "render":
+        render_clips(args.out, args.times, every=args.every, fourcc=args.fourcc)
+    elif args.command == "live":
+        streams, bins = score_live(args.times, args.every, args.codec, args.detector, parse_settings(args.setting),
+                                   args.mode)
+        print(streams.to_string(**show))
+        print(bins[["time", "bin_nm", "frames", "visible", "found", "recall", "centre_err_median_px",
+                    "centre_err_p95_px", "w_err_median_px", "h_err_median_px", "false_per_100_frames"]]
+              .to_string(**show))
+    elif args.command == "score":
+        print(score_clips(args.clips, args.detector, parse_settings(args.setting), args.mode).to_string(**show))
+    else:
+        import cv2
+
+        for video in sorted([*args.clips.glob("*/*.mp4"), *args.clips.glob("*/*.avi")]):
+            capture = cv2.VideoCapture(str(video))
+            capture.set(cv2.CAP_PROP_POS_FRAMES, int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) // 2)
+            ok, frame = capture.read()
+            capture.release()
+            if ok:
+                timing = time_passes(frame, args.detector, parse_settings(args.setting))
+                print(video.relative_to(args.clips), {k: round(v, 2) for k, v in timing.items()}, flush=True)
+
+
+if __name__ == "__main__":
+    _main()

@@ -1,0 +1,60 @@
+"""The `Detector` protocol: the whole contract between towerkit and a detection backend.
+
+A backend is any object with `__call__(frame) -> Detections` and an `info` attribute; towerkit never subclasses
+or inspects it further, so a plugin needs nothing but this file and `Detections`. Backends are built by factories,
+`factory(**settings) -> Detector`, registered under the entry-point group `towerkit.detectors`; the settings come
+from the command line (`--setting k=v`) or a bundle, so a factory validates them (a frozen pydantic model is the
+usual way) and raises `DetectorError` naming the bad setting.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from towerkit.detect.detections import Detections
+from towerkit.errors import DetectorError
+
+__all__ = ["Detector", "DetectorFactory", "DetectorInfo", "check_frame"]
+
+
+class DetectorInfo(BaseModel):
+    """What a detector says about itself; tiling and the CLI read it, nothing else does."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str = Field(min_length=1)
+    version: str = "0"
+    input_size_px: tuple[int, int] | None = None  # (width, height) the backend wants, None = any size
+    wants_tiling: bool = False  # True when the backend should see 640-px tiles, not whole frames
+
+
+@runtime_checkable
+class Detector(Protocol):
+    """Finds aircraft in one frame: `frame` is H x W x 3 uint8 BGR (OpenCV order); boxes in that frame's pixels.
+
+    A detector must not modify `frame` and may keep state between calls (the oracle counts frames, a motion
+    detector keeps a background model), so give each video stream its own instance.
+    """
+
+    info: DetectorInfo
+
+    def __call__(self, frame: np.ndarray) -> Detections: ...
+
+
+class DetectorFactory(Protocol):
+    """Builds a detector from settings (strings, numbers, lists: what YAML and `--setting k=v` give)."""
+
+    def __call__(self, **settings: Any) -> Detector: ...
+
+
+def check_frame(frame: Any) -> np.ndarray:
+    """Return `frame` unchanged if it is an H x W x 3 uint8 array, else raise DetectorError saying what it was."""
+    if not isinstance(frame, np.ndarray) or frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
+        got = f"{type(frame).__name__} {getattr(frame, 'dtype', '')} {getattr(frame, 'shape', '')}".strip()
+        raise DetectorError(f"a frame must be an H x W x 3 uint8 BGR numpy array; received {got}")
+    if frame.shape[0] == 0 or frame.shape[1] == 0:
+        raise DetectorError(f"a frame must not be empty; received shape {frame.shape}")
+    return frame

@@ -1,0 +1,267 @@
+"""The paper's auto-segmentation: detect on tiles, then again on a tile centred on each hit, then merge.
+
+A 1920 x 1080 frame is padded (black, bottom and right) to 1920 x 1280 and cut into six 640 x 640 tiles, which
+are numpy views, not copies. Each tile goes through the detector; the boxes are mapped to frame pixels. An aircraft
+on a tile seam comes back cut in two, so a second pass runs the detector on a tile centred on each coarse hit
+(clamped to the frame); boxes too large for a tile are re-detected on a 2x tile downsampled to the tile size. A box
+that touches a tile edge lying inside the frame is cut by that edge: it is never final on its own, and the second
+pass replaces it. Duplicates are merged by deterministic NMS (`towerkit.detect.nms`). Boxes whose centre falls in
+the padding are dropped.
+
+ROI mode (`TiledDetector.detect(frame, hints=[(x, y), ...])`) runs the detector only on small tiles centred on
+the positions predicted from the previous frame and falls back to full tiling when any hint finds nothing;
+`towerkit.detect.roi.RoiTracker` makes the predictions.
+
+The geometry helpers are pure numpy functions; `TiledDetector` is the one wrapper, around any callable
+`frame -> Detections`. Neither ever writes to the caller's frame.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Sequence
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from towerkit.detect.detections import Detections
+from towerkit.detect.nms import nms, stable_order
+from towerkit.detect.protocol import DetectorInfo, check_frame
+from towerkit.errors import DetectorError
+
+__all__ = [
+    "TiledDetector", "TilingConfig", "centred_origin", "crop_window", "downsample", "drop_outside",
+    "inner_edge_mask", "pad_to_multiple", "tile_origins", "tiles",
+]
+
+DetectFn = Callable[[np.ndarray], Detections]
+
+
+class TilingConfig(BaseModel):
+    """How frames are cut and merged; the defaults are the paper's (640-px tiles, second pass on)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    tile_px: int = Field(640, ge=32)
+    second_pass: bool = True
+    nms_iou: float = Field(0.5, ge=0.0, le=1.0)
+    class_agnostic_nms: bool = True
+    roi_tile_px: int = Field(256, ge=32)  # ROI-mode tile side (smaller than tile_px: ROI mode must be cheap)
+    large_box_fraction: float = Field(0.5, gt=0.0, le=1.0)  # boxes >= this x tile go to a 2x downsampled tile
+    edge_margin_px: float = Field(1.5, ge=0.0)  # a box this close to an inner tile edge counts as cut by it
+
+    @model_validator(mode="after")
+    def _roi_not_larger(self) -> TilingConfig:
+        if self.roi_tile_px > self.tile_px:
+            raise ValueError(f"roi_tile_px ({self.roi_tile_px}) must not exceed tile_px ({self.tile_px})")
+        return self
+
+
+# pure geometry ------------------------------------------------------------------------------------------------
+def pad_to_multiple(frame: np.ndarray, tile_px: int) -> np.ndarray:
+    """`frame` grown with black rows/columns at the bottom/right to a multiple of `tile_px` (a new array), or a
+    read-only view of `frame` itself when it already is one."""
+    h, w = frame.shape[:2]
+    ph, pw = -(-h // tile_px) * tile_px, -(-w // tile_px) * tile_px
+    if (ph, pw) == (h, w):
+        view = frame.view()
+        view.setflags(write=False)
+        return view
+    out = np.zeros((ph, pw, *frame.shape[2:]), dtype=frame.dtype)
+    out[:h, :w] = frame
+    return out
+
+
+def tile_origins(height_px: int, width_px: int, tile_px: int) -> list[tuple[int, int]]:
+    """Top-left corners (x0, y0) of the grid of `tile_px` tiles covering a height x width image, row by row."""
+    return [(x0, y0) for y0 in range(0, height_px, tile_px) for x0 in range(0, width_px, tile_px)]
+
+
+def tiles(padded: np.ndarray, tile_px: int) -> Iterator[tuple[int, int, np.ndarray]]:
+    """(x0, y0, view) for each tile of an already padded frame; the views share memory and are read-only."""
+    for x0, y0 in tile_origins(padded.shape[0], padded.shape[1], tile_px):
+        view = padded[y0:y0 + tile_px, x0:x0 + tile_px]
+        view.setflags(write=False)
+        yield x0, y0, view
+
+
+def centred_origin(cx: float, cy: float, window_px: int, width_px: int, height_px: int) -> tuple[int, int]:
+    """Top-left corner of a `window_px` square centred on (cx, cy), clamped so it stays inside the frame
+    (at the top-left corner when the frame is smaller than the window)."""
+    x0 = int(np.floor(cx + 0.5)) - window_px // 2
+    y0 = int(np.floor(cy + 0.5)) - window_px // 2
+    return min(max(x0, 0), max(width_px - window_px, 0)), min(max(y0, 0), max(height_px - window_px, 0))
+
+
+def crop_window(frame: np.ndarray, x0: int, y0: int, window_px: int) -> np.ndarray:
+    """The `window_px` square at (x0, y0): a read-only view when it lies inside `frame`, else a copy with the
+    part outside the frame black (frames smaller than the window)."""
+    h, w = frame.shape[:2]
+    if x0 >= 0 and y0 >= 0 and x0 + window_px <= w and y0 + window_px <= h:
+        view = frame[y0:y0 + window_px, x0:x0 + window_px]
+        view.setflags(write=False)
+        return view
+    out = np.zeros((window_px, window_px, *frame.shape[2:]), dtype=frame.dtype)
+    xs, ys = max(x0, 0), max(y0, 0)
+    xe, ye = min(x0 + window_px, w), min(y0 + window_px, h)
+    if xe > xs and ye > ys:
+        out[ys - y0:ye - y0, xs - x0:xe - x0] = frame[ys:ye, xs:xe]
+    return out
+
+
+def downsample(image: np.ndarray, factor: int) -> np.ndarray:
+    """Block mean over `factor` x `factor` pixels (rounded), uint8 in and out; size must divide by `factor`.
+
+    Output pixel i covers input pixels factor*i .. factor*i + factor - 1, so an output coordinate u maps back to
+    factor * u + (factor - 1) / 2 in the input (pixel-centre convention)."""
+    if factor == 1:
+        return image
+    h, w = image.shape[:2]
+    blocks = image.reshape(h // factor, factor, w // factor, factor, *image.shape[2:]).astype(np.uint32)
+    total = blocks.sum(axis=(1, 3))
+    return ((total + factor * factor // 2) // (factor * factor)).astype(image.dtype)
+
+
+def inner_edge_mask(dets: Detections, x0: int, y0: int, window_px: int, width_px: int, height_px: int,
+                    margin_px: float) -> np.ndarray:
+    """(N,) bool: boxes (frame pixels) within `margin_px` of an edge of the window (x0, y0, window_px) that lies
+    inside the frame, i.e. boxes the window may have cut. Window edges on the frame border cut nothing."""
+    x, y, w, h = dets.xywh.T
+    return (
+        ((x - w / 2 <= x0 - 0.5 + margin_px) & (x0 > 0))
+        | ((y - h / 2 <= y0 - 0.5 + margin_px) & (y0 > 0))
+        | ((x + w / 2 >= x0 + window_px - 0.5 - margin_px) & (x0 + window_px < width_px))
+        | ((y + h / 2 >= y0 + window_px - 0.5 - margin_px) & (y0 + window_px < height_px))
+    )
+
+
+def drop_outside(dets: Detections, width_px: int, height_px: int) -> Detections:
+    """Boxes whose centre lies on the frame (pixel centres -0.5 .. size - 0.5); drops boxes found in padding."""
+    return dets.filter(_centre_inside(dets, width_px, height_px))
+
+
+# the wrapper ------------------------------------------------------------------------------------------------
+class TiledDetector:
+    """Runs any `frame -> Detections` callable tile by tile (full pass) or on ROI tiles (hints)."""
+
+    def __init__(self, detector: DetectFn, config: TilingConfig | None = None) -> None:
+        self.detector = detector
+        self.config = config or TilingConfig()
+        inner = getattr(detector, "info", None)
+        name = inner.name if isinstance(inner, DetectorInfo) else getattr(detector, "__name__", "detector")
+        self.info = DetectorInfo(name=f"tiled-{name}", version=inner.version if inner else "0")
+        self.last_pass = "none"  # "full" or "roi": which path the latest call took (benchmarks, trackers)
+
+    def __call__(self, frame: np.ndarray) -> Detections:
+        return self.detect(frame)
+
+    def detect(self, frame: np.ndarray, hints: Sequence[Sequence[float]] | None = None) -> Detections:
+        """Boxes in frame pixels. `hints`: predicted (x, y) or (x, y, w, h) of aircraft; ROI mode when given."""
+        check_frame(frame)
+        if hints:
+            found, misses = self._windows(frame, np.asarray([_as_box(h) for h in hints]),
+                                          self.config.roi_tile_px, refine=False)
+            if not misses:
+                self.last_pass = "roi"
+                return self._merge(found)
+        self.last_pass = "full"
+        return self._full(frame)
+
+    def _full(self, frame: np.ndarray) -> Detections:
+        cfg, (h, w) = self.config, frame.shape[:2]
+        padded = pad_to_multiple(frame, cfg.tile_px)
+        coarse_parts, cut_parts = [], []
+        for x0, y0, view in tiles(padded, cfg.tile_px):
+            local = self.detector(view).shifted(x0, y0)
+            coarse_parts.append(local)
+            cut_parts.append(inner_edge_mask(local, x0, y0, cfg.tile_px, w, h, cfg.edge_margin_px))
+        coarse, cut = Detections.concatenate(coarse_parts), np.concatenate(cut_parts)
+        keep = np.flatnonzero(_centre_inside(coarse, w, h))  # not in the padding
+        keep = keep[stable_order(coarse.filter(keep))]  # strongest first: its window may cover the others
+        coarse, cut = coarse.filter(keep), cut[keep]
+        if not cfg.second_pass or len(coarse) == 0:
+            return self._merge(coarse)
+        refined, _ = self._windows(frame, coarse.xywh, cfg.tile_px, refine=True)
+        # a coarse hit the second pass saw again is replaced by it; one cut by a seam is never final on its own
+        covered = _centres_in(coarse.xywh, refined.xywh, cfg.edge_margin_px)
+        return self._merge(Detections.concatenate([refined, coarse.filter(~covered & ~cut)]))
+
+    def _windows(self, frame: np.ndarray, boxes: np.ndarray, side: int, refine: bool) -> tuple[Detections, int]:
+        """Look again around each box, in the order given; returns the boxes found (frame pixels) and the number
+        of boxes whose window found nothing. In the second pass (`refine`) a window reports only the aircraft it
+        was opened for, and a hit already inside a box found whole by an earlier window is not looked at again
+        (the other half of a seam aircraft)."""
+        parts: list[Detections] = []
+        misses = 0
+        for box in boxes:
+            if refine and parts and _centres_in(box[None], Detections.concatenate(parts).xywh, 0.0)[0]:
+                continue
+            local = self._look(frame, box, side)
+            if refine:
+                local = local.filter(_about(local.xywh, box, self.config.edge_margin_px))
+            misses += len(local) == 0
+            parts.append(local)
+        return Detections.concatenate(parts), misses
+
+    def _look(self, frame: np.ndarray, box: np.ndarray, side: int) -> Detections:
+        """Detect on a window centred on `box`; boxes cut by the window are dropped, and when the one cut is
+        `box`'s own object it is looked at again on the next larger window (tile, then 2 x tile downsampled),
+        centred on the cut box."""
+        cfg, (h, w) = self.config, frame.shape[:2]
+        window_side, scale = self._window_for(max(box[2], box[3]), side)
+        centre = box[:2]
+        while True:
+            x0, y0 = centred_origin(centre[0], centre[1], window_side, w, h)
+            local = self.detector(downsample(crop_window(frame, x0, y0, window_side), scale))
+            if scale != 1:  # downsampled pixel u covers frame pixels scale*u .. scale*u + scale - 1
+                local = local.scaled(scale).shifted((scale - 1) / 2, (scale - 1) / 2)
+            local = local.shifted(x0, y0)
+            cut = inner_edge_mask(local, x0, y0, window_side, w, h, cfg.edge_margin_px * scale)
+            own_cut = cut & _about(local.xywh, box, cfg.edge_margin_px)
+            if not own_cut.any() or scale == 2:
+                return drop_outside(local.filter(~cut), w, h)
+            largest = int(np.argmax(np.where(own_cut, local.xywh[:, 2:].max(axis=1), -1.0)))
+            centre = local.xywh[largest, :2]
+            window_side, scale = (cfg.tile_px, 1) if window_side < cfg.tile_px else (2 * cfg.tile_px, 2)
+
+    def _window_for(self, size_px: float, side: int) -> tuple[int, int]:
+        """(window side, downsample factor) for a box of `size_px`: the smallest of side, tile, 2 x tile
+        (downsampled to tile) that holds the box with room around it."""
+        cfg = self.config
+        if size_px < cfg.large_box_fraction * side:
+            return side, 1
+        if size_px < cfg.large_box_fraction * cfg.tile_px:
+            return cfg.tile_px, 1
+        return 2 * cfg.tile_px, 2
+
+    def _merge(self, dets: Detections) -> Detections:
+        return nms(dets, self.config.nms_iou, self.config.class_agnostic_nms)
+
+
+def _as_box(hint: Sequence[float]) -> tuple[float, float, float, float]:
+    values = [float(v) for v in hint]
+    if len(values) == 2:
+        return values[0], values[1], 1.0, 1.0
+    if len(values) == 4:
+        return values[0], values[1], values[2], values[3]
+    raise DetectorError(f"a hint is (x, y) or (x, y, w, h) in pixels; received {hint!r}")
+
+
+def _centre_inside(dets: Detections, width_px: int, height_px: int) -> np.ndarray:
+    x, y = dets.xywh[:, 0], dets.xywh[:, 1]
+    return (x >= -0.5) & (x <= width_px - 0.5) & (y >= -0.5) & (y <= height_px - 0.5)
+
+
+def _centres_in(points_xywh: np.ndarray, boxes_xywh: np.ndarray, margin_px: float) -> np.ndarray:
+    """(N,) bool: centre of each box in `points_xywh` inside some box of `boxes_xywh` grown by margin_px."""
+    if len(boxes_xywh) == 0:
+        return np.zeros(len(points_xywh), dtype=bool)
+    half = boxes_xywh[None, :, 2:] / 2 + margin_px
+    delta = np.abs(points_xywh[:, None, :2] - boxes_xywh[None, :, :2])
+    return (delta <= half).all(axis=2).any(axis=1)
+
+
+def _about(found_xywh: np.ndarray, target: np.ndarray, margin_px: float) -> np.ndarray:
+    """(N,) bool: found boxes that are the target seen again (one holds the other's centre, within margin_px)."""
+    found_in_target = _centres_in(found_xywh, target[None], margin_px)
+    target_in_found = (np.abs(found_xywh[:, :2] - target[:2]) <= found_xywh[:, 2:] / 2 + margin_px).all(axis=1)
+    return found_in_target | target_in_found

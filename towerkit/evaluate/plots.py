@@ -1,0 +1,206 @@
+"""PNG figures of a report (matplotlib, Agg backend, imported on first use), numbered after the paper's.
+
+- Fig. 7 `training_curves.png`: latitude/longitude MAPE and validation error per epoch (RUN_DIR/history.csv);
+- Fig. 8 `trajectories.png`: predicted versus true tracks of the test scenarios in the runway frame;
+- Fig. 9 `error_vs_distance.png`: along-track, cross-track and Euclidean error per distance bin (box plots), with
+  the paper's mean and the Cramer-Rao bound;
+- Fig. 10 `latlon_error.png`: latitude and longitude errors per bin (box plots);
+- `methods.png`: mean Euclidean error per bin of every method, the paper and the bound (log scale).
+Boxes span the quartiles, whiskers the 5th to 95th percentiles; outliers are not drawn.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from towerkit.evaluate.bound import BoundBin
+from towerkit.evaluate.metrics import MethodResult
+from towerkit.evaluate.paper import PAPER_TABLE_II
+from towerkit.evaluate.result import write_bytes_atomic
+from towerkit.evaluate.samples import EvalSet
+from towerkit.evaluate.stats import BIN_EDGES_NM, distance_bin_index
+
+DPI = 110
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, path: Path) -> Path:
+    import io
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=DPI, bbox_inches="tight")
+    _pyplot().close(fig)
+    write_bytes_atomic(path, buffer.getvalue())
+    return path
+
+
+def _per_bin(values: np.ndarray, dtt_nm: np.ndarray) -> list[np.ndarray]:
+    bins = distance_bin_index(dtt_nm)
+    finite = np.isfinite(values)
+    return [values[(bins == i) & finite] for i in range(len(BIN_EDGES_NM) - 1)]
+
+
+def _boxplot(ax: Any, groups: list[np.ndarray], positions: Sequence[float], color: str, width: float = 0.6) -> None:
+    data = [g if g.size else np.array([np.nan]) for g in groups]
+    ax.boxplot(
+        data, positions=list(positions), widths=width, whis=(5, 95), showfliers=False, patch_artist=True,
+        boxprops={"facecolor": color, "alpha": 0.55}, medianprops={"color": "black"},
+    )
+
+
+def plot_error_vs_distance(
+    path: Path, result: MethodResult, samples: EvalSet, bound: Sequence[BoundBin] = (), title: str = ""
+) -> Path:
+    """Fig. 9: |along|, |cross| and Euclidean error per bin with the paper's means and the bound's RMS."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    x = np.arange(1, len(BIN_EDGES_NM))
+    paper = {"along": [r.along_m[0] for r in PAPER_TABLE_II], "cross": [r.cross_m[0] for r in PAPER_TABLE_II],
+             "euclidean": [r.euclidean_m[0] for r in PAPER_TABLE_II]}
+    bound_rms = {"along": [b.along_rms_m for b in bound], "cross": [b.cross_rms_m for b in bound],
+                 "euclidean": [b.horizontal_rms_m for b in bound]}
+    errors = {"along": np.abs(result.errors.along_m), "cross": np.abs(result.errors.cross_m),
+              "euclidean": result.errors.euclidean_m}
+    names = {"along": "(a) along-track |error| (m)", "cross": "(b) cross-track |error| (m)",
+             "euclidean": "(c) Euclidean error (m)"}
+    for ax, key in zip(axes, ("along", "cross", "euclidean")):
+        _boxplot(ax, _per_bin(errors[key], samples.dtt_nm), x, "tab:blue")
+        ax.plot(x, paper[key], "r^", label="paper mean")
+        if bound:
+            ax.plot(x, [np.nan if v is None else v for v in bound_rms[key]], "k--", marker="o", ms=3, label="bound RMS")
+        ax.set_xticks(x, [f"{e:g}" for e in BIN_EDGES_NM[1:]])
+        ax.set_xlabel("distance to touchdown bin (NM)")
+        ax.set_title(names[key], fontsize=10)
+        ax.set_yscale("symlog", linthresh=1.0)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(title or f"{result.method}: error versus distance to touchdown", fontsize=11)
+    return _save(fig, path)
+
+
+def plot_latlon_errors(path: Path, result: MethodResult, samples: EvalSet) -> Path:
+    """Fig. 10: latitude and longitude errors (1e-5 deg, signed) per bin, paper means marked."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    x = np.arange(1, len(BIN_EDGES_NM))
+    for ax, values, paper, name in (
+        (axes[0], result.errors.lat_1e5deg, [r.lat_1e5deg[0] for r in PAPER_TABLE_II], "latitude error (1e-5 deg)"),
+        (axes[1], result.errors.lon_1e5deg, [r.lon_1e5deg[0] for r in PAPER_TABLE_II], "longitude error (1e-5 deg)"),
+    ):
+        _boxplot(ax, _per_bin(values, samples.dtt_nm), x, "tab:green")
+        ax.plot(x, paper, "r^", label="paper mean")
+        ax.axhline(0.0, color="grey", lw=0.8)
+        ax.set_xticks(x, [f"{e:g}" for e in BIN_EDGES_NM[1:]])
+        ax.set_xlabel("distance to touchdown bin (NM)")
+        ax.set_title(name, fontsize=10)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"{result.method}: latitude and longitude errors", fontsize=11)
+    return _save(fig, path)
+
+
+def plot_trajectories(path: Path, result: MethodResult, samples: EvalSet, runway_frame: Any) -> Path:
+    """Fig. 8: true tracks (lines) and predictions (dots) of each test scenario, plan view in the runway frame,
+    and the along-track error over the approach."""
+    plt = _pyplot()
+    fig, (plan, err) = plt.subplots(2, 1, figsize=(12, 7.5), gridspec_kw={"height_ratios": [1.3, 1]})
+    along, cross, _ = runway_frame.geodetic_to_runway(result.pred_lat_deg, result.pred_lon_deg, samples.h_ell_m)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, scenario in enumerate(sorted(set(samples.scenario_id.tolist()))):
+        rows = np.flatnonzero(samples.scenario_id == scenario)
+        rows = rows[np.argsort(samples.frame[rows])]
+        colour = colours[k % len(colours)]
+        label = f"{scenario} ({samples.time_of_day[rows[0]]})"
+        plan.plot(samples.runway_m[rows, 0] / 1000.0, samples.runway_m[rows, 1], color=colour, lw=1.2, label=f"{label} truth")
+        step = max(1, len(rows) // 400)
+        plan.plot(along[rows][::step] / 1000.0, cross[rows][::step], ".", color=colour, ms=2.5, alpha=0.7)
+        err.plot(samples.dtt_nm[rows][::step], (along - samples.runway_m[:, 0])[rows][::step], ".", color=colour, ms=2,
+                 alpha=0.7, label=label)
+    plan.set_xlabel("along-track (km from threshold; approach is negative)")
+    plan.set_ylabel("cross-track (m, right of course)")
+    plan.set_title("predicted (dots) versus true (lines) tracks, runway frame", fontsize=10)
+    plan.grid(alpha=0.3)
+    plan.legend(fontsize=7, ncol=3)
+    err.set_xlabel("distance to touchdown (NM)")
+    err.set_ylabel("along-track error (m)")
+    err.invert_xaxis()
+    err.set_yscale("symlog", linthresh=10.0)
+    err.grid(alpha=0.3)
+    fig.suptitle(f"{result.method}: test scenarios", fontsize=11)
+    return _save(fig, path)
+
+
+def plot_methods(
+    path: Path, results: Mapping[str, MethodResult], samples: EvalSet, bound: Sequence[BoundBin] = ()
+) -> Path:
+    """Mean Euclidean error per bin of every method, the paper's Table II and the bound (log scale)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    x = np.array(BIN_EDGES_NM[1:])
+    for name, result in results.items():
+        means = [g.euclidean_m.mean for g in result.metrics.by_distance]
+        ax.plot(x, [np.nan if m is None else m for m in means], marker="o", label=name)
+    ax.plot(x, [r.euclidean_m[0] for r in PAPER_TABLE_II], "r^--", label="paper (Table II)")
+    if bound:
+        ax.plot(x, [np.nan if b.horizontal_rms_m is None else b.horizontal_rms_m for b in bound], "k--", label="bound: RMS")
+        ax.plot(x, [np.nan if b.horizontal_rms_profile_m is None else b.horizontal_rms_profile_m for b in bound],
+                "k:", label="bound: RMS, on the vertical profile")
+    ax.set_yscale("log")
+    ax.set_xticks(x, [f"{e:g}" for e in x])
+    ax.set_xlabel("distance to touchdown bin (NM)")
+    ax.set_ylabel("mean Euclidean error (m)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    ax.set_title("methods on the same test frames", fontsize=10)
+    return _save(fig, path)
+
+
+def plot_training_curves(path: Path, history: Any) -> Path | None:
+    """Fig. 7 from history.csv (pandas DataFrame): MAPE of latitude and longitude and validation error per epoch,
+    phases laid end to end. None when the history has no MAPE columns."""
+    if history is None or "val_mape_lat_pct" not in getattr(history, "columns", ()):
+        return None
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    offset = 0
+    for phase in list(dict.fromkeys(history["phase"].tolist())):
+        part = history[history["phase"] == phase]
+        for head in sorted(set(part["head"].astype(str))):
+            rows = part[part["head"].astype(str) == head].sort_values("epoch")
+            epochs = rows["epoch"].to_numpy() + offset
+            label = f"{phase}: {head}"
+            axes[0].plot(epochs, rows["val_mape_lat_pct"], marker=".", label=label)
+            axes[1].plot(epochs, rows["val_mape_lon_pct"], marker=".", label=label)
+            axes[2].plot(epochs, rows["val_mean_error_m"], marker=".", label=label)
+        offset += int(part["epoch"].max()) + 1
+    for ax, name in zip(axes, ("latitude MAPE (%)", "longitude MAPE (%)", "validation mean error (m)")):
+        ax.set_yscale("log")
+        ax.set_xlabel("epoch (phases in sequence)")
+        ax.set_title(name, fontsize=10)
+        ax.grid(alpha=0.3, which="both")
+    axes[2].legend(fontsize=7)
+    fig.suptitle("training curves (validation scenarios)", fontsize=11)
+    return _save(fig, path)
+
+
+FIGURE_CAPTIONS = {
+    "training_curves.png": "Fig. 7: latitude and longitude MAPE and validation error during training",
+    "trajectories.png": "Fig. 8: predicted versus true tracks of the test scenarios (runway frame)",
+    "error_vs_distance.png": "Fig. 9: along-track, cross-track and Euclidean error per distance bin, paper means "
+    "(triangles) and the Cramer-Rao bound (dashed)",
+    "latlon_error.png": "Fig. 10: latitude and longitude errors per distance bin",
+    "methods.png": "Mean Euclidean error of every method, the paper and the bound",
+}
+

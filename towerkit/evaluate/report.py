@@ -1,0 +1,212 @@
+"""report.md: the tables of an EvaluationReport in Markdown (pure: report in, text out).
+
+Table II follows the paper (lat/lon errors signed, along/cross as absolute values, Euclidean = horizontal geodesic
+distance; mean +- std per bin of true distance to touchdown) with the paper's numbers beside ours, then every
+method, the Cramer-Rao bound, the robustness conditions and the breakdowns.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+
+from towerkit.evaluate.bound import BoundBin
+from towerkit.evaluate.metrics import GroupMetrics, MethodMetrics
+from towerkit.evaluate.paper import PAPER_TABLE_II
+from towerkit.evaluate.result import EvaluationReport
+from towerkit.evaluate.stats import Summary
+
+DEFINITIONS = (
+    "Errors are prediction minus truth. Latitude/longitude errors are signed, in 1e-5 degrees. Along-track and "
+    "cross-track errors are resolved in the runway frame (pyproj azimuthal equidistant frame at the threshold, "
+    "rotated to the landing course); Table II shows their absolute values (|along|, |cross|) as the paper does, the "
+    "signed means are under 'Biases'. Euclidean error = horizontal geodesic distance (pyproj Geod.inv). Rows are bins "
+    "of TRUE distance to touchdown: '2 NM' = (0, 2] NM. std is the sample standard deviation; p95 the 95th percentile.",
+    "Cramer-Rao bound: per frame, F = sum over detecting cameras of J^T Sigma^-1 J, J = d(x, y, w, h)/d(along, cross, "
+    "up) by central differences through the projected aircraft shape, Sigma from the detector noise model (centre "
+    "sigma, size sigma 0.5 px + 3 %). Bin values are RMS over frames (sqrt of the mean variance): any unbiased "
+    "per-frame estimator has at least this RMS error. 'E|e|' is the mean Euclidean error an efficient estimator would "
+    "make. A method with a trajectory prior (aircraft fly the published vertical profile) or temporal filtering is "
+    "biased per frame and can beat this 3-D bound. 'on profile' is the bound for an estimator that knows the "
+    "aircraft flies the nominal vertical profile exactly (up = profile(along): unknowns along and cross); in the "
+    "level segment that is knowing the height, on the glide path it helps little (the elevation angle seen from "
+    "near touchdown barely changes with range). A learned model trained on such approaches can approach it.",
+    "A paper figure is marked 'impossible' when its RMS (sqrt(mean^2 + std^2)) is below the bound's RMS for frames "
+    "that every camera detected (the best case of this geometry and noise model): 'without a trajectory prior' for "
+    "the 3-D bound, 'even on the known profile' for the on-profile bound.",
+)
+
+
+def _f(value: float | None, digits: int = 1) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def _table(headers: Sequence[str], rows: Iterable[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _bin_name(label: str) -> str:
+    """'(2,4]' -> '4'."""
+    return label.rstrip("]").split(",")[-1]
+
+
+def _mps(summary: Summary | None, digits: int = 1) -> str:
+    return "-" if summary is None else summary.mean_pm_std(digits)
+
+
+def _pair(values: tuple[float, float]) -> str:
+    return f"{values[0]:g} ± {values[1]:g}"
+
+
+def table_ii(metrics: MethodMetrics) -> str:
+    rows = []
+    for g in metrics.by_distance:
+        rows.append([
+            _bin_name(g.label), str(g.n), _mps(g.lat_1e5deg), _mps(g.lon_1e5deg), _mps(g.along_abs_m),
+            _mps(g.cross_abs_m), _mps(g.euclidean_m), _f(g.euclidean_m.median), _f(g.euclidean_m.p95),
+        ])
+    return _table(
+        ["NM", "n", "lat err 1e-5 deg", "lon err 1e-5 deg", "along m", "cross m", "Euclidean m", "median m", "p95 m"],
+        rows,
+    )
+
+
+def paper_table_ii() -> str:
+    rows = [[f"{r.bin_nm:g}", _pair(r.lat_1e5deg), _pair(r.lon_1e5deg), _pair(r.along_m), _pair(r.cross_m),
+             _pair(r.euclidean_m)] for r in PAPER_TABLE_II]
+    return _table(["NM", "lat err 1e-5 deg", "lon err 1e-5 deg", "along m", "cross m", "Euclidean m"], rows)
+
+
+def comparison_table(report: EvaluationReport) -> str:
+    rows = []
+    for c in report.paper_checks:
+        if c.paper_below_profile_bound:
+            verdict = "**impossible** (even on the known profile)"
+        elif c.paper_below_bound:
+            verdict = "**impossible** per frame without a trajectory prior"
+        elif c.paper_below_bound is None:
+            verdict = "-"
+        else:
+            verdict = "possible"
+        ours = "-" if c.ours_euclidean_mean_m is None else f"{_f(c.ours_euclidean_mean_m)} (RMS {_f(c.ours_euclidean_rms_m)})"
+        rows.append([
+            f"{c.bin_nm:g}", f"{c.paper_euclidean_mean_m:g} ± {c.paper_euclidean_std_m:g} (RMS {c.paper_euclidean_rms_m:.1f})",
+            ours, {True: "yes", False: "no", None: "-"}[c.ours_at_or_below_paper],
+            _f(c.bound_horizontal_rms_m), _f(c.bound_profile_rms_m), verdict,
+        ])
+    return _table(
+        ["NM", "paper Euclidean m", f"ours ({report.reference_method}) m", "ours <= paper", "bound RMS m",
+         "bound RMS on the profile m", "paper figure"],
+        rows,
+    )
+
+
+def methods_table(methods: Sequence[MethodMetrics], reference: str | None = None) -> str:
+    headers = ["method", "n"] + [f"{_bin_name(g.label)} NM" for g in (methods[0].by_distance if methods else ())]
+    headers += ["all: mean", "median", "p95", "MAPE lat/lon %"]
+    rows = []
+    for m in methods:
+        name = f"**{m.method}**" if m.method == reference else m.method
+        mape = f"{_f(m.mape_lat_pct, 4)} / {_f(m.mape_lon_pct, 5)}"
+        rows.append([name, f"{m.n_predicted}/{m.n_frames}"] + [_mps(g.euclidean_m) for g in m.by_distance]
+                    + [_f(m.overall.euclidean_m.mean), _f(m.overall.euclidean_m.median), _f(m.overall.euclidean_m.p95), mape])
+    return _table(headers, rows)
+
+
+def along_table(methods: Sequence[MethodMetrics]) -> str:
+    headers = ["method"] + [f"{_bin_name(g.label)} NM" for g in (methods[0].by_distance if methods else ())]
+    rows = [[m.method] + [f"{_mps(g.along_abs_m)} / {_mps(g.cross_abs_m)}" for g in m.by_distance] for m in methods]
+    return _table(headers, rows)
+
+
+def bound_table(bins: Sequence[BoundBin]) -> str:
+    rows = [[
+        _bin_name(b.label), str(b.n), _f(b.along_rms_m), _f(b.cross_rms_m, 2), _f(b.up_rms_m, 2), _f(b.horizontal_rms_m),
+        _f(b.horizontal_median_m), _f(b.expected_euclidean_m), _f(b.horizontal_rms_profile_m),
+        _f(b.expected_euclidean_profile_m),
+    ] for b in bins]
+    return _table(
+        ["NM", "frames", "along RMS m", "cross RMS m", "up RMS m", "horizontal RMS m", "horizontal median m",
+         "E|e| m", "on profile: RMS m", "on profile: E|e| m"],
+        rows,
+    )
+
+
+def _group_rows(groups: Sequence[GroupMetrics]) -> list[list[str]]:
+    return [[g.label, str(g.n), _mps(g.euclidean_m), _f(g.euclidean_m.median), _f(g.euclidean_m.p95),
+             _mps(g.along_abs_m), _mps(g.cross_abs_m)] for g in groups]
+
+
+def breakdown_table(groups: Sequence[GroupMetrics], first: str) -> str:
+    return _table([first, "n", "Euclidean m", "median m", "p95 m", "along m", "cross m"], _group_rows(groups))
+
+
+def bias_table(metrics: MethodMetrics) -> str:
+    rows = [[_bin_name(g.label), _mps(g.along_m), _mps(g.cross_m), _mps(g.up_abs_m)] for g in metrics.by_distance]
+    return _table(["NM", "along (signed) m", "cross (signed) m", "|height| m"], rows)
+
+
+def robustness_section(report: EvaluationReport) -> list[str]:
+    if not report.robustness:
+        return []
+    lines = ["## Robustness", "",
+             "Euclidean error (m, mean ± std) per bin under each condition; the learned model is the reference "
+             f"model ({report.reference_method}).", ""]
+    first = report.robustness[0].methods[0] if report.robustness[0].methods else None
+    bins = [f"{_bin_name(g.label)} NM" for g in (first.by_distance if first else ())]
+    rows = []
+    for c in report.robustness:
+        for m in c.methods:
+            rows.append([c.condition, m.method, f"{m.n_predicted}/{m.n_frames}"] + [_mps(g.euclidean_m) for g in m.by_distance]
+                        + [_f(m.overall.euclidean_m.mean), _f(m.overall.euclidean_m.median)])
+    lines.append(_table(["condition", "method", "n"] + bins + ["all: mean", "median"], rows))
+    lines.append("")
+    lines += [f"- {c.condition}: {c.note}" for c in report.robustness if c.note]
+    lines.append("")
+    return lines
+
+
+def render_markdown(report: EvaluationReport, figures: Sequence[tuple[str, str]] = ()) -> str:
+    """The whole report.md; `figures` are (file name, caption) pairs next to it."""
+    ref = report.method(report.reference_method) if report.reference_method else None
+    lines = [f"# {report.title}", ""]
+    d = report.dataset
+    if d:
+        lines.append("Dataset: " + ", ".join(f"{k} {v}" for k, v in d.items()) + ".")
+    if report.model:
+        lines.append("Model: " + ", ".join(f"{k} {v}" for k, v in report.model.items()) + ".")
+    lines += ["Detector noise model: " + ", ".join(f"{k} {v}" for k, v in report.noise.items()) + ".", ""]
+    if ref is not None:
+        lines += [f"## Table II: {ref.method}, test scenarios", "", table_ii(ref), "",
+                  "Paper (Ali, Pham, Alam, Table II):", "", paper_table_ii(), ""]
+        lines += [f"MAPE: latitude {_f(ref.mape_lat_pct, 4)} %, longitude {_f(ref.mape_lon_pct, 5)} % "
+                  f"(paper: about {report.paper_mape_pct:g} % for both).", ""]
+    if report.paper_checks:
+        lines += ["## Ours, the paper and the physical limit", "", comparison_table(report), ""]
+    if report.nominal:
+        lines += ["## Methods on the same test frames", "",
+                  "Euclidean error (m, mean ± std) per bin; n = frames predicted / frames with a detection.", "",
+                  methods_table(report.nominal, report.reference_method), "",
+                  "Along-track / cross-track error (|.|, m, mean ± std):", "", along_table(report.nominal), ""]
+    if report.bound:
+        lines += ["## Cramér-Rao bound (one frame, this geometry and noise model)", "", "All test frames:", "",
+                  bound_table(report.bound), ""]
+        for label, bins in report.bound_by_camera_count.items():
+            lines += [f"Frames detected by {label}:", "", bound_table(bins), ""]
+    lines += robustness_section(report)
+    if ref is not None:
+        lines += [f"## Breakdowns ({ref.method})", "", "By time of day:", "", breakdown_table(ref.by_time_of_day, "time"), "",
+                  "By number of cameras that detected the aircraft:", "",
+                  breakdown_table(ref.by_camera_count, "cameras"), "", "Biases:", "", bias_table(ref), ""]
+    if figures:
+        lines += ["## Figures", ""]
+        for name, caption in figures:
+            lines += [f"![{caption}]({name})", "", f"*{caption}*", ""]
+    lines += ["## Definitions", ""] + [f"- {text}" for text in DEFINITIONS] + [""]
+    lines += [f"- {note}" for note in report.notes]
+    if report.timings_s:
+        lines += ["", "Timings (s): " + ", ".join(f"{k} {v:.1f}" for k, v in report.timings_s.items()) + "."]
+    lines.append("")
+    return "\n".join(lines)
+

@@ -1,0 +1,149 @@
+"""The frozen result of an evaluation: what metrics.json holds and report.md is rendered from.
+
+One `EvaluationReport` per run: the nominal methods (learned model(s), geometric multi-view, monocular per camera),
+the per-frame Cramer-Rao bound per distance bin, the robustness conditions, and the comparison with the paper's
+Table II. NaN never reaches the JSON: undefined numbers are null.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict
+
+from towerkit import __version__
+from towerkit.evaluate.bound import BoundBin
+from towerkit.evaluate.metrics import MethodMetrics
+from towerkit.evaluate.paper import PAPER_MAPE_PCT, PAPER_TABLE_II, paper_row
+from towerkit.evaluate.stats import BIN_EDGES_NM, bin_labels
+
+SCHEMA_VERSION = 1
+
+ConditionKind = Literal["camera_missing", "miscalibration", "noise"]
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class ConditionResult(_Frozen):
+    """One robustness condition and every method scored under it."""
+
+    condition: str
+    kind: ConditionKind
+    methods: tuple[MethodMetrics, ...]
+    note: str = ""
+
+
+class PaperCheck(_Frozen):
+    """One Table II row: the paper's Euclidean error, ours, and what the bound says about both.
+
+    `paper_below_bound`: the paper's RMS horizontal error (sqrt(mean^2 + std^2)) is below the RMS bound of our
+    geometry, i.e. no unbiased per-frame estimator can reach it here; `paper_below_profile_bound`: not even one that
+    knows the aircraft flies the nominal vertical profile exactly.
+    """
+
+    bin_label: str
+    bin_nm: float
+    paper_euclidean_mean_m: float
+    paper_euclidean_std_m: float
+    paper_euclidean_rms_m: float
+    ours_euclidean_mean_m: float | None
+    ours_euclidean_rms_m: float | None
+    bound_horizontal_rms_m: float | None
+    bound_profile_rms_m: float | None
+    paper_below_bound: bool | None
+    paper_below_profile_bound: bool | None
+    ours_at_or_below_paper: bool | None
+
+
+class EvaluationReport(_Frozen):
+    """Everything one evaluation measured (metrics.json)."""
+
+    schema_version: int = SCHEMA_VERSION
+    towerkit_version: str = __version__
+    title: str = "towerkit evaluation"
+    dataset: dict[str, Any]
+    model: dict[str, Any] = {}
+    noise: dict[str, Any]
+    reference_method: str | None = None
+    nominal: tuple[MethodMetrics, ...]
+    bound: tuple[BoundBin, ...] = ()
+    bound_by_camera_count: dict[str, tuple[BoundBin, ...]] = {}
+    robustness: tuple[ConditionResult, ...] = ()
+    paper_checks: tuple[PaperCheck, ...] = ()
+    paper_mape_pct: float = PAPER_MAPE_PCT
+    timings_s: dict[str, float] = {}
+    notes: tuple[str, ...] = ()
+
+    def method(self, name: str) -> MethodMetrics | None:
+        return next((m for m in self.nominal if m.method == name), None)
+
+    def to_json(self) -> str:
+        return json.dumps(self.model_dump(mode="json"), indent=2, allow_nan=False) + "\n"
+
+
+def paper_checks(ours: MethodMetrics | None, bound: tuple[BoundBin, ...]) -> tuple[PaperCheck, ...]:
+    """Compare our reference method and the bound with the paper, bin by bin (Table II rows)."""
+    checks = []
+    for label, edge in zip(bin_labels(BIN_EDGES_NM), BIN_EDGES_NM[1:]):
+        paper = paper_row(edge)
+        if paper is None:
+            continue
+        group = None if ours is None else ours.bin(edge)
+        b = next((row for row in bound if row.label == label), None)
+        mean = None if group is None else group.euclidean_m.mean
+        rms = None if group is None else group.euclidean_m.rms
+        bound_rms = None if b is None else b.horizontal_rms_m
+        known_rms = None if b is None else b.horizontal_rms_profile_m
+        checks.append(PaperCheck(
+            bin_label=label,
+            bin_nm=edge,
+            paper_euclidean_mean_m=paper.euclidean_m[0],
+            paper_euclidean_std_m=paper.euclidean_m[1],
+            paper_euclidean_rms_m=paper.euclidean_rms_m,
+            ours_euclidean_mean_m=mean,
+            ours_euclidean_rms_m=rms,
+            bound_horizontal_rms_m=bound_rms,
+            bound_profile_rms_m=known_rms,
+            paper_below_bound=None if bound_rms is None else paper.euclidean_rms_m < bound_rms,
+            paper_below_profile_bound=None if known_rms is None else paper.euclidean_rms_m < known_rms,
+            ours_at_or_below_paper=None if mean is None else mean <= paper.euclidean_m[0],
+        ))
+    return tuple(checks)
+
+
+def paper_table() -> list[dict[str, Any]]:
+    """The paper's Table II as JSON rows."""
+    return [
+        {"bin_nm": r.bin_nm, "lat_1e5deg": r.lat_1e5deg, "lon_1e5deg": r.lon_1e5deg, "along_m": r.along_m,
+         "cross_m": r.cross_m, "euclidean_m": r.euclidean_m}
+        for r in PAPER_TABLE_II
+    ]
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write a text file atomically (temp file in the same directory + os.replace)."""
+    write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def read_report(path: Path | str) -> EvaluationReport:
+    """Load a metrics.json written by `EvaluationReport.to_json`."""
+    return EvaluationReport.model_validate_json(Path(path).read_text(encoding="utf-8"))

@@ -1,0 +1,287 @@
+"""The evaluation protocol on one test set: every method, the bound and the robustness conditions -> one report.
+
+Learned models enter as `Predictor` callables (boxes, detected) -> (lat, lon, h | None), so this package never
+imports torch; the pipeline wraps `towerkit.train.Positioner` in one. Everything else (geometric and monocular
+baselines, the Cramer-Rao bound, the perturbations) is computed here from the camera descriptors.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Annotated, Any, Protocol
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from towerkit.descriptors import Airport, Camera
+from towerkit.evaluate.baselines import LeastSquaresConfig, assumed_attitude, least_squares_position
+from towerkit.evaluate.bound import BoundBin, FrameBound, cramer_rao_bound, summarise_bound
+from towerkit.evaluate.metrics import MethodMetrics, MethodResult, score, score_runway
+from towerkit.evaluate.projection import Attitude, BoxProjector
+from towerkit.evaluate.result import ConditionResult, EvaluationReport, paper_checks
+from towerkit.evaluate.robustness import PATTERNS, miscalibrated, miscalibration_offsets, redraw_detections
+from towerkit.evaluate.samples import EvalSet
+from towerkit.geo import RunwayFrame
+from towerkit.sim.aircraft import AircraftType
+from towerkit.sim.noise import NoiseConfig
+
+GEOMETRIC = "geometric multi-view"
+
+
+class Predictor(Protocol):
+    """A learned method: boxes (S, N, 4) px and detected (S, N) in the EvalSet's camera slots ->
+    (lat_deg (S,), lon_deg (S,), h_ell_m (S,) or None); NaN where it makes no prediction."""
+
+    def __call__(self, boxes_px: np.ndarray, detected: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]: ...
+
+
+Progress = Callable[[str, int, int], None]
+
+
+class SuiteOptions(BaseModel):
+    """What to run besides the learned models."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    baselines: bool = True
+    bound: bool = True
+    camera_missing: bool = True
+    miscalibration_deg: tuple[Annotated[float, Field(gt=0.0, le=10.0)], ...] = (0.2, 0.5)
+    miscalibration_patterns: tuple[str, ...] = PATTERNS
+    noise_factor: Annotated[float, Field(gt=0.0)] | None = 2.0
+    #: Stream of the re-drawn detections (robustness run (c)): independent of the stored ones.
+    noise_extra_seed: int = 1
+    least_squares: LeastSquaresConfig = LeastSquaresConfig()
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """What the classical methods and the bound know: the runway frame, camera descriptors (in the EvalSet's slot
+    order), the aircraft type and the detector noise model."""
+
+    airport: Airport
+    frame: RunwayFrame
+    cameras: tuple[Camera, ...]
+    aircraft: AircraftType
+    noise: NoiseConfig
+    #: Nominal height above the threshold as a function of along (m -> m): the prior of the on-profile bound.
+    profile_up_m: Callable[[np.ndarray], np.ndarray] | None = None
+
+    def profile_slope(self, along_m: np.ndarray) -> np.ndarray | None:
+        """d up / d along of the nominal profile at each along position (central difference over 1 m)."""
+        if self.profile_up_m is None:
+            return None
+        along = np.asarray(along_m, np.float64)
+        return (self.profile_up_m(along + 0.5) - self.profile_up_m(along - 0.5)) / 1.0
+
+    def projector(self, cameras: Sequence[Camera] | None = None) -> BoxProjector:
+        from towerkit.camera import CameraModel
+
+        models = [CameraModel.from_descriptor(c, self.airport) for c in (cameras or self.cameras)]
+        return BoxProjector.build(self.frame, models, self.aircraft.box_points_body())
+
+    @property
+    def assumed_pitch_deg(self) -> float:
+        return self.aircraft.angle_of_attack_deg - self.frame.runway.ils.glide_slope_deg
+
+    def image_sizes_px(self) -> dict[str, tuple[int, int]]:
+        return {c.id: (c.intrinsics.width_px, c.intrinsics.height_px) for c in self.cameras}
+
+
+@dataclass(frozen=True)
+class SuiteOutput:
+    """The report plus what the figures need: nominal per-frame results and the per-frame bound."""
+
+    report: EvaluationReport
+    samples: EvalSet
+    nominal: dict[str, MethodResult]
+    frame_bound: FrameBound | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def geometric_result(
+    name: str, geometry: Geometry, samples: EvalSet, config: LeastSquaresConfig,
+    cameras: Sequence[Camera] | None = None, slots: Sequence[int] | None = None, description: str = "",
+) -> MethodResult:
+    """Least-squares position from the boxes (all detecting cameras, or `slots`), scored on `samples`."""
+    projector = geometry.projector(cameras)
+    pitch = config.assumed_pitch_deg if config.assumed_pitch_deg is not None else geometry.assumed_pitch_deg
+    attitude = assumed_attitude(len(samples), geometry.frame.runway.course_deg, pitch)
+    estimate = least_squares_position(
+        projector, samples.boxes_px, samples.detected, geometry.noise, attitude, config, slots=slots
+    )
+    return score_runway(name, geometry.frame, samples, estimate.runway_m, description)
+
+
+def learned_result(name: str, predictor: Predictor, geometry: Geometry, samples: EvalSet, description: str = "") -> MethodResult:
+    lat, lon, h = predictor(samples.boxes_px, samples.detected)
+    return score(name, geometry.frame, samples, lat, lon, h, description)
+
+
+def frame_bound(geometry: Geometry, samples: EvalSet) -> FrameBound:
+    """The per-frame Cramer-Rao bound at the true positions and attitudes with each frame's detecting cameras."""
+    attitude = Attitude(samples.track_deg, samples.pitch_deg, samples.bank_deg)
+    return cramer_rao_bound(
+        geometry.projector(), samples.runway_m, attitude, samples.true_boxes_px, samples.detected, geometry.noise,
+        geometry.profile_slope(samples.runway_m[:, 0]),
+    )
+
+
+def bound_tables(bound: FrameBound, samples: EvalSet) -> dict[str, tuple[BoundBin, ...]]:
+    """Bound per distance bin over all frames and per number of detecting cameras."""
+    tables = {"all frames": summarise_bound(bound, samples.dtt_nm)}
+    counts = samples.n_cameras
+    for k in sorted(set(counts.tolist())):
+        rows = counts == k
+        label = f"{k} camera{'s' if k != 1 else ''}"
+        tables[label] = summarise_bound(bound.take(rows), samples.dtt_nm[rows])
+    return tables
+
+
+def _steps(options: SuiteOptions, predictors: Mapping[str, Predictor], samples: EvalSet) -> list[str]:
+    steps = [f"learned: {name}" for name in predictors]
+    if options.baselines:
+        steps += [GEOMETRIC] + [f"monocular {c}" for c in samples.camera_ids]
+    if options.bound:
+        steps.append("Cramer-Rao bound")
+    if options.camera_missing and len(samples.camera_ids) > 1:
+        steps += [f"without {c}" for c in samples.camera_ids]
+    steps += [f"miscalibration {d:g} deg {p}" for d in options.miscalibration_deg for p in options.miscalibration_patterns]
+    if options.noise_factor is not None:
+        steps.append(f"noise x{options.noise_factor:g}")
+    return steps
+
+
+def run_suite(
+    geometry: Geometry,
+    samples: EvalSet,
+    predictors: Mapping[str, Predictor],
+    options: SuiteOptions = SuiteOptions(),
+    reference: str | None = None,
+    scenario_seeds: Mapping[str, int] | None = None,
+    dataset_info: Mapping[str, Any] | None = None,
+    model_info: Mapping[str, Any] | None = None,
+    progress: Progress | None = None,
+) -> SuiteOutput:
+    """Score every method on `samples` (frames with >= 1 detection), then the bound and the robustness runs.
+
+    `reference` names the predictor the paper comparison and the robustness runs use (default: the first one).
+    """
+    if [c.id for c in geometry.cameras] != list(samples.camera_ids):
+        raise ValueError(f"geometry cameras {[c.id for c in geometry.cameras]} != sample slots {samples.camera_ids}")
+    samples = samples.with_any_detection()
+    reference = reference or next(iter(predictors), None)
+    steps = _steps(options, predictors, samples)
+    timings: dict[str, float] = {}
+    done = 0
+
+    def step(name: str) -> None:
+        nonlocal done
+        if progress is not None:
+            progress(name, done, len(steps))
+        done += 1
+
+    def timed(name: str, work: Callable[[], Any]) -> Any:
+        step(name)
+        started = time.perf_counter()
+        out = work()
+        timings[name] = round(time.perf_counter() - started, 3)
+        return out
+
+    nominal: dict[str, MethodResult] = {}
+    for name, predictor in predictors.items():
+        nominal[name] = timed(f"learned: {name}", lambda p=predictor, n=name: learned_result(n, p, geometry, samples))
+    ls = options.least_squares
+    if options.baselines:
+        nominal[GEOMETRIC] = timed(GEOMETRIC, lambda: geometric_result(
+            GEOMETRIC, geometry, samples, ls, description="least squares on box centres and widths, all detecting cameras"))
+        for slot, camera_id in enumerate(samples.camera_ids):
+            name = f"monocular {camera_id}"
+            nominal[name] = timed(name, lambda s=slot, n=name: geometric_result(
+                n, geometry, samples, ls, slots=[s], description="bearing + wingspan ranging, this camera alone"))
+    bound = bounds = None
+    if options.bound:
+        bound = timed("Cramer-Rao bound", lambda: frame_bound(geometry, samples))
+        bounds = bound_tables(bound, samples)
+    conditions = _robustness(geometry, samples, predictors, reference, nominal, options, scenario_seeds, timed)
+    best_count = f"{len(samples.camera_ids)} camera{'s' if len(samples.camera_ids) != 1 else ''}"
+    verdict_bound = () if bounds is None else bounds.get(best_count, bounds["all frames"])
+    ref_metrics = nominal[reference].metrics if reference in nominal else None
+    report = EvaluationReport(
+        dataset=dict(dataset_info or {}),
+        model=dict(model_info or {}),
+        noise=geometry.noise.model_dump(mode="json"),
+        reference_method=reference,
+        nominal=tuple(r.metrics for r in nominal.values()),
+        bound=() if bounds is None else bounds["all frames"],
+        bound_by_camera_count={} if bounds is None else {k: v for k, v in bounds.items() if k != "all frames"},
+        robustness=tuple(conditions),
+        paper_checks=paper_checks(ref_metrics, verdict_bound),
+        timings_s=timings,
+    )
+    if progress is not None:
+        progress("done", len(steps), len(steps))
+    return SuiteOutput(report, samples, nominal, bound)
+
+
+def _robustness(
+    geometry: Geometry,
+    samples: EvalSet,
+    predictors: Mapping[str, Predictor],
+    reference: str | None,
+    nominal: Mapping[str, MethodResult],
+    options: SuiteOptions,
+    scenario_seeds: Mapping[str, int] | None,
+    timed: Callable[[str, Callable[[], Any]], Any],
+) -> list[ConditionResult]:
+    ls = options.least_squares
+    learned = predictors.get(reference) if reference else None
+    out: list[ConditionResult] = []
+
+    def methods(subset: EvalSet, label: str, cameras: Sequence[Camera] | None = None) -> tuple[MethodMetrics, ...]:
+        rows = []
+        if learned is not None and reference is not None:
+            rows.append(learned_result(reference, learned, geometry, subset, label).metrics)
+        rows.append(geometric_result(GEOMETRIC, geometry, subset, ls, cameras=cameras, description=label).metrics)
+        return tuple(rows)
+
+    if options.camera_missing and len(samples.camera_ids) > 1:
+        for camera_id in samples.camera_ids:
+            subset = samples.without_cameras([camera_id]).with_any_detection()
+            label = f"without {camera_id}"
+            out.append(timed(label, lambda s=subset, lb=label: ConditionResult(
+                condition=lb, kind="camera_missing", methods=methods(s, lb),
+                note=f"{camera_id} out of service at test time: frames the other cameras detected")))
+    for offset in options.miscalibration_deg:
+        for pattern in options.miscalibration_patterns:
+            offsets = miscalibration_offsets(samples.camera_ids, offset, pattern)
+            wrong = [miscalibrated(c, *offsets[c.id]) for c in geometry.cameras]
+            label = f"miscalibration {offset:g} deg {pattern}"
+            note = ", ".join(f"{cid}: az {a:+g}, el {e:+g} deg" for cid, (a, e) in offsets.items())
+
+            def run(wrong: list[Camera] = wrong, label: str = label, note: str = note) -> ConditionResult:
+                rows = []
+                if reference in nominal:
+                    same = nominal[reference].metrics.model_copy(
+                        update={"description": "reads no descriptor: identical predictions to nominal"})
+                    rows.append(same)
+                rows.append(geometric_result(GEOMETRIC, geometry, samples, ls, cameras=wrong, description=label).metrics)
+                return ConditionResult(condition=label, kind="miscalibration", methods=tuple(rows),
+                                       note=f"descriptor errors ({note}); observations from the true pose")
+            out.append(timed(label, run))
+    if options.noise_factor is not None:
+        factor = options.noise_factor
+        label = f"noise x{factor:g}"
+        if scenario_seeds is None:
+            raise ValueError("the noise robustness run needs the scenarios' seeds (scenarios.csv seed column)")
+
+        def noisy() -> ConditionResult:
+            redrawn = redraw_detections(
+                samples, geometry.noise.scaled(factor), geometry.image_sizes_px(), scenario_seeds, options.noise_extra_seed
+            ).with_any_detection()
+            return ConditionResult(condition=label, kind="noise", methods=methods(redrawn, label),
+                                   note=f"detections re-drawn with NoiseConfig.scaled({factor:g}); the bound scales by {factor:g}")
+        out.append(timed(label, noisy))
+    return out

@@ -1,0 +1,109 @@
+"""The paper's three networks (section IV.B-C): CalibrationNet, AuxHead and CoordinateEstimator.
+
+Shapes: B = batch, N = camera slots (the model's cameras in sorted id order), F = feature_dim, O = outputs.
+
+Export design: one graph per camera for CalibrationNet (raw pixel box in, feature out, normalisation inside) and one
+CoordinateEstimator graph taking (B, N, F) features plus a (B, N) mask with a dynamic N. Adding a camera then adds
+one small graph and leaves every other graph byte-identical, and one estimator graph serves any camera count. The
+estimator uses only matmul / cumsum / compare ops and a plain LSTM, all of which ONNX exports directly.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from towerkit.model.config import NetworkConfig
+from towerkit.model.normalize import MIN_SIDE_PX
+
+_ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "silu": nn.SiLU, "gelu": nn.GELU, "tanh": nn.Tanh}
+
+
+def mlp(sizes: list[int], activation: str) -> nn.Sequential:
+    """Linear layers through `sizes` with the activation between them (none after the last)."""
+    layers: list[nn.Module] = []
+    for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+        layers.append(nn.Linear(n_in, n_out))
+        if i < len(sizes) - 2:
+            layers.append(_ACTIVATIONS[activation]())
+    return nn.Sequential(*layers)
+
+
+class CalibrationNet(nn.Module):
+    """One camera's box (x, y, w, h) in pixels -> a camera-independent feature vector.
+
+    The fixed box map of `towerkit.model.normalize` and the per-camera standardisation are buffers inside the
+    module, so callers (and the exported graph) feed raw full-frame pixel boxes. (B, 4) -> (B, F).
+    """
+
+    def __init__(self, config: NetworkConfig, width_px: int, height_px: int) -> None:
+        super().__init__()
+        self.mlp = mlp([4, *config.calibration_hidden, config.feature_dim], config.activation)
+        self.register_buffer("image_size_px", torch.tensor([float(width_px), float(height_px)]))
+        self.register_buffer("feature_mean", torch.zeros(4))
+        self.register_buffer("feature_std", torch.ones(4))
+
+    def set_standardisation(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Install the training-set mean/std of the fixed box features (4 values each)."""
+        self.feature_mean.copy_(torch.as_tensor(mean, dtype=self.feature_mean.dtype))
+        self.feature_std.copy_(torch.as_tensor(std, dtype=self.feature_std.dtype))
+
+    def box_features(self, boxes_px: torch.Tensor) -> torch.Tensor:
+        """(B, 4) pixel boxes -> (B, 4) standardised features (normalize.py documents the map)."""
+        size = self.image_size_px
+        centre = (boxes_px[:, :2] - (size - 1.0) / 2.0) / (size / 2.0)
+        log_size = torch.log(boxes_px[:, 2:].clamp_min(MIN_SIDE_PX) / size)
+        return (torch.cat([centre, log_size], dim=1) - self.feature_mean) / self.feature_std
+
+    def forward(self, boxes_px: torch.Tensor) -> torch.Tensor:
+        return self.mlp(self.box_features(boxes_px))
+
+
+class AuxHead(nn.Module):
+    """The reversed calibration network: feature (B, F) -> normalised runway-frame target (B, O)."""
+
+    def __init__(self, config: NetworkConfig) -> None:
+        super().__init__()
+        sizes = [config.feature_dim, *reversed(config.calibration_hidden), config.n_outputs]
+        self.mlp = mlp(sizes, config.activation)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return self.mlp(features)
+
+
+def compact_present(features: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Move each sample's present camera vectors to the front, keeping their (sorted id) order.
+
+    features (B, N, F), mask (B, N) bool -> compacted (B, N, F) (zeros after the present ones) and lengths (B,).
+    Done with a 0/1 permutation matmul rather than a gather or a packed sequence so that it exports to ONNX as-is.
+    """
+    present = mask.to(features.dtype)
+    n_slots = features.shape[1]
+    slot = torch.cumsum(present, dim=1) - 1.0  # target position of each present camera
+    positions = torch.arange(n_slots, device=features.device, dtype=features.dtype)
+    permutation = (slot.unsqueeze(1) == positions.view(1, -1, 1)).to(features.dtype) * present.unsqueeze(1)
+    # where() rather than multiply: an absent slot may hold non-finite garbage and 0 * inf is NaN.
+    clean = torch.where(mask.unsqueeze(-1), features, torch.zeros_like(features))
+    return torch.matmul(permutation, clean), present.sum(dim=1)
+
+
+class CoordinateEstimator(nn.Module):
+    """LSTM over the present cameras' features (sorted camera id order), last hidden state -> Linear -> outputs.
+
+    Absent cameras are skipped, not zero-filled: the present vectors are compacted to the front and the output is
+    read at step length - 1, so (the LSTM being causal) the padding after the last present camera has no effect and
+    the result equals running the LSTM on the present cameras alone. (B, N, F), (B, N) bool -> (B, O). A sample
+    with no camera at all gets the prediction of an empty sequence read at step 0; callers must not use it.
+    """
+
+    def __init__(self, config: NetworkConfig) -> None:
+        super().__init__()
+        self.lstm = nn.LSTM(config.feature_dim, config.lstm_hidden, config.lstm_layers, batch_first=True)
+        self.head = nn.Linear(config.lstm_hidden, config.n_outputs)
+
+    def forward(self, features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        compacted, lengths = compact_present(features, mask)
+        outputs, _ = self.lstm(compacted)
+        positions = torch.arange(features.shape[1], device=features.device, dtype=features.dtype)
+        last = (positions.view(1, -1) == (lengths.clamp_min(1.0) - 1.0).unsqueeze(1)).to(features.dtype)
+        return self.head((outputs * last.unsqueeze(-1)).sum(dim=1))

@@ -1,0 +1,288 @@
+"""`towerkit demo`: the whole chain on the embedded airport (Changi, WSSS 02L), in minutes, from nothing.
+
+1. simulate the scenario grid of DESIGN.md section 6 (both WSSS cameras, B738, 30 fps; box level, fast);
+2. train a model on it with a short schedule (a wall-clock budget, not the paper's hours);
+3. evaluate it on the test scenarios (`towerkit.pipeline.evaluation`: Table II, baselines, Cramer-Rao bound) and
+   write the report directory;
+4. build the airport's bundle (ONNX, checked against torch) and verify it;
+5. check the bundle against the evaluated torch model on every test frame-set (what is deployed is what was scored);
+6. render a short two-camera clip of a test approach and run the bundle on it (the live runtime with the `contrast`
+   detector, no torch), writing tracks.csv and the annotated video; score the clip's positions against its truth.
+
+Layout of OUT: data/, run/, report/ (report.md, metrics.json, figures), <ICAO>-<RWY>.tkb, clip/ (one mp4 per
+camera, truth.csv, tracks.csv, annotated.mp4). Every step overwrites its outputs, so a second run starts clean.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from towerkit.errors import DataError
+
+#: (step name, step index, number of steps) before each step starts.
+StepCallback = Callable[[str, int, int], None]
+STEPS = ("simulate", "train", "evaluate", "bundle", "bundle vs torch", "render clip", "run bundle on clip")
+
+
+class DemoConfig(BaseModel):
+    """What the demo does; the defaults finish in well under 10 minutes on two cores."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    airport: str = "WSSS"
+    runway: str = "02L"
+    scenarios: Annotated[int, Field(ge=10, le=100)] = 25  # the grid holds test scenarios from 10 on
+    seed: Annotated[int, Field(ge=0)] = 0
+    train_minutes: Annotated[float, Field(gt=0.0, le=60.0)] = 3.0
+    samples_per_epoch: Annotated[int, Field(gt=0)] = 30_000
+    threads: Annotated[int, Field(ge=1, le=64)] = 2
+    #: The clip starts where the test approach is this far from touchdown and lasts clip_seconds.
+    clip_start_nm: Annotated[float, Field(gt=0.5, le=10.0)] = 5.0
+    clip_seconds: Annotated[float, Field(gt=0.0, le=120.0)] = 8.0
+    detector: str = "contrast"
+
+
+@dataclass(frozen=True)
+class ClipScore:
+    """How the runtime did on the rendered clip (horizontal error against the renderer's truth)."""
+
+    frames: int
+    located: int
+    two_cameras: int
+    median_error_m: float | None
+    p95_error_m: float | None
+    frame_sets_per_s: float
+    median_latency_ms: float | None
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    out_dir: Path
+    data_dir: Path
+    run_dir: Path
+    report_dir: Path
+    bundle: Path
+    clip_dir: Path
+    tracks: Path
+    annotated: Path
+    report: Any  # towerkit.evaluate.result.EvaluationReport
+    bundle_gap_m: float
+    clip: ClipScore
+    seconds: dict[str, float] = field(default_factory=dict)
+    dropped: dict[str, str] = field(default_factory=dict)
+
+
+def demo_training(config: DemoConfig) -> Any:
+    """The short schedule: the benchmark's phases, a time budget and fixed-size epochs (early stopping on)."""
+    from towerkit.train.config import PhaseConfig, TrainConfig
+
+    return TrainConfig(
+        seed=config.seed, threads=config.threads, samples_per_epoch=config.samples_per_epoch, val_scenarios=2,
+        calibration=PhaseConfig(epochs=6, lr=2e-3, patience=3),
+        estimator=PhaseConfig(epochs=16, lr=1e-3, patience=5),
+        finetune=PhaseConfig(epochs=4, lr=2e-4, warmup_epochs=0.0, patience=2),
+        max_minutes=config.train_minutes,
+    )
+
+
+def run_demo(
+    out_dir: Path | str,
+    config: DemoConfig = DemoConfig(),
+    registry: Any = None,
+    step: StepCallback | None = None,
+    train_reporter: Callable[[], Any] | None = None,
+    notify: Callable[[str], None] = print,
+) -> DemoResult:
+    """Run the demo into `out_dir` (module docstring); `train_reporter()` makes a towerkit.train Reporter context
+    manager for the training step; `notify` receives the runtime's warnings."""
+    from towerkit.descriptors import Registry
+
+    registry = registry or Registry.default()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    seconds: dict[str, float] = {}
+    airport = registry.airport(config.airport)
+    cameras = registry.cameras_at(config.airport, config.runway)
+    if len(cameras) < 2:
+        raise DataError(f"the demo needs two cameras watching {config.airport} {config.runway} (found {len(cameras)})")
+
+    def begin(i: int) -> float:
+        if step is not None:
+            step(STEPS[i], i, len(STEPS))
+        return time.perf_counter()
+
+    started = begin(0)
+    data_dir = _simulate(out / "data", airport, cameras, config)
+    seconds["simulate"] = time.perf_counter() - started
+
+    started = begin(1)
+    run_dir = _train(data_dir, out / "run", registry, config, train_reporter)
+    seconds["train"] = time.perf_counter() - started
+
+    started = begin(2)
+    from towerkit.evaluate.suite import SuiteOptions
+    from towerkit.pipeline.evaluation import REFERENCE, evaluate_runs
+
+    options = SuiteOptions(camera_missing=True, miscalibration_deg=(), noise_factor=None)
+    output = evaluate_runs({REFERENCE: run_dir}, data_dir, out / "report", options, registry,
+                           title="towerkit demo (short training; not the paper's protocol)",
+                           notes=(f"demo: {config.scenarios} scenarios, {config.train_minutes:g} min of training",))
+    seconds["evaluate"] = time.perf_counter() - started
+
+    started = begin(3)
+    from towerkit.bundle import build_bundle, verify_bundle
+    from towerkit.bundle.detector import DetectorSpec
+
+    bundle_path = build_bundle(run_dir, out / f"{airport.icao}-{config.runway}.tkb", DetectorSpec(backend=config.detector),
+                               registry.root, overwrite=True).path
+    report = verify_bundle(bundle_path)
+    if not report.ok:
+        raise DataError(f"{bundle_path}: {report.first_failure.name}: {report.first_failure.detail}")
+    seconds["bundle"] = time.perf_counter() - started
+
+    started = begin(4)
+    gap_m = bundle_vs_torch(bundle_path, output, REFERENCE)
+    seconds["bundle vs torch"] = time.perf_counter() - started
+
+    started = begin(5)
+    clip_dir, videos, truth_csv = _render_clip(out / "clip", data_dir, airport, cameras, config)
+    seconds["render clip"] = time.perf_counter() - started
+
+    started = begin(6)
+    tracks, annotated = clip_dir / "tracks.csv", clip_dir / "annotated.mp4"
+    clip, dropped = _run_clip(bundle_path, videos, truth_csv, tracks, annotated, notify)
+    seconds["run bundle on clip"] = time.perf_counter() - started
+    return DemoResult(out, data_dir, run_dir, out / "report", bundle_path, clip_dir, tracks, annotated, output.report,
+                      gap_m, clip, seconds, dropped)
+
+
+def _simulate(data_dir: Path, airport: Any, cameras: list[Any], config: DemoConfig) -> Path:
+    from towerkit.sim.dataset import DatasetConfig, generate_dataset
+
+    generate_dataset(airport, config.runway, cameras, DatasetConfig(n_scenarios=config.scenarios, seed=config.seed), data_dir)
+    return data_dir
+
+
+def _train(data_dir: Path, run_dir: Path, registry: Any, config: DemoConfig, reporter_factory: Any) -> Path:
+    from towerkit.train import load_dataset, resolve_airport, train
+
+    dataset = load_dataset(data_dir)
+    airport, runway = resolve_airport(dataset, registry)
+    schedule = demo_training(config)
+    if reporter_factory is None:
+        train(dataset, airport, runway, run_dir, schedule)
+    else:
+        with reporter_factory() as reporter:
+            train(dataset, airport, runway, run_dir, schedule, reporter=reporter)
+    return run_dir
+
+
+def bundle_vs_torch(bundle_path: Path, output: Any, method: str) -> float:
+    """Largest horizontal distance (m) between the bundle's (onnxruntime) and the evaluated torch model's positions
+    over every test frame-set of the evaluation."""
+    from towerkit.bundle import open_bundle
+    from towerkit.geo import geodesic_inverse
+
+    bundle = open_bundle(bundle_path)
+    samples = output.samples
+    slots = [list(samples.camera_ids).index(c) for c in bundle.camera_ids]
+    boxes = np.nan_to_num(np.asarray(samples.boxes_px, np.float32)[:, slots], nan=0.0)
+    mask = np.asarray(samples.detected, bool)[:, slots]
+    metres = bundle.positioner(threads=2).estimate_m(boxes, mask)
+    ok = mask.any(axis=1)
+    up = metres[:, 2] if metres.shape[1] > 2 else samples.runway_m[:, 2]
+    lat, lon, _ = bundle.runway_frame().runway_to_geodetic(np.where(ok, metres[:, 0], 0.0), np.where(ok, metres[:, 1], 0.0),
+                                                           np.where(ok, up, 0.0))
+    torch_result = output.nominal[method]
+    _, distance = geodesic_inverse(torch_result.pred_lat_deg[ok], torch_result.pred_lon_deg[ok], lat[ok], lon[ok])
+    return float(np.max(distance, initial=0.0))
+
+
+def _render_clip(clip_dir: Path, data_dir: Path, airport: Any, cameras: list[Any], config: DemoConfig
+                 ) -> tuple[Path, dict[str, Path], Path]:
+    """Render clip_seconds of the first test approach from clip_start_nm, for every camera."""
+    from towerkit.camera import CameraModel
+    from towerkit.sim.aircraft import aircraft_type
+    from towerkit.sim.dataset import load_dataset
+    from towerkit.sim.render import render_scenario
+
+    dataset = load_dataset(data_dir)
+    tests = dataset.scenarios[dataset.scenarios["split"] == "test"]
+    row = tests.iloc[0] if len(tests) else dataset.scenarios.iloc[0]
+    trajectory = dataset.trajectory(str(row["scenario_id"]))
+    start = int(np.argmin(np.abs(trajectory.dtt_nm - config.clip_start_nm)))
+    frames = int(round(config.clip_seconds * cameras[0].fps))
+    clip = trajectory.slice(start, start + frames)
+    models = [CameraModel.from_descriptor(c, airport) for c in cameras]
+    result = render_scenario(clip, models, aircraft_type(str(dataset.manifest["aircraft_type"])), str(row["time_of_day"]),
+                             clip_dir, seed=int(row["seed"]))
+    return clip_dir, dict(result.videos), result.truth_csv
+
+
+def _run_clip(bundle_path: Path, videos: dict[str, Path], truth_csv: Path, tracks: Path, annotated: Path,
+              notify: Callable[[str], None]) -> tuple[ClipScore, dict[str, str]]:
+    import pandas as pd
+
+    from towerkit.bundle import open_bundle
+    from towerkit.geo import geodesic_inverse
+    from towerkit.runtime import RuntimeConfig, open_sink, run_video
+
+    bundle = open_bundle(bundle_path)
+    truth_table = pd.read_csv(truth_csv).drop_duplicates("frame").set_index("frame")
+    truth = {int(f): (float(r.lat_deg), float(r.lon_deg), float(r.h_ell_m)) for f, r in truth_table.iterrows()}
+    rows: list[Any] = []
+    summary = run_video(bundle, videos, [open_sink(tracks, bundle.manifest.output.with_height)], RuntimeConfig(),
+                        notify, annotated, rows.append, truth)
+    located = [r for r in rows if r.located and r.frame in truth]
+    errors = np.array([])
+    if located:
+        _, errors = geodesic_inverse(np.array([truth[r.frame][0] for r in located]),
+                                     np.array([truth[r.frame][1] for r in located]),
+                                     np.array([r.lat_deg for r in located]), np.array([r.lon_deg for r in located]))
+    latency = summary.stages.get("latency", {}).get("median_ms")
+    score = ClipScore(
+        frames=summary.frames, located=len(located), two_cameras=sum(len(r.cameras) == 2 for r in rows),
+        median_error_m=float(np.median(errors)) if errors.size else None,
+        p95_error_m=float(np.percentile(errors, 95)) if errors.size else None,
+        frame_sets_per_s=summary.frame_sets_per_s, median_latency_ms=latency,
+    )
+    return score, dict(summary.dropped)
+
+
+def table_ii_rows(report: Any, method: str) -> list[dict[str, Any]]:
+    """Table II of `method` per distance bin, with the paper's row, the multi-view baseline and the bound beside it:
+    [{bin, n, lat, lon, along, cross, euclidean, paper_euclidean, baseline_euclidean, bound_rms}] (strings)."""
+    from towerkit.evaluate.paper import paper_row
+    from towerkit.evaluate.stats import BIN_EDGES_NM
+    from towerkit.evaluate.suite import GEOMETRIC
+
+    ours = report.method(method)
+    baseline = report.method(GEOMETRIC)
+    bound = {b.label: b for b in report.bound}
+    rows = []
+    for edge in BIN_EDGES_NM[1:]:
+        group = ours.bin(edge) if ours is not None else None
+        paper = paper_row(edge)
+        base = baseline.bin(edge) if baseline is not None else None
+        bound_bin = bound.get(group.label) if group is not None else None
+
+        def mps(summary: Any) -> str:
+            return "-" if summary is None or summary.n == 0 else summary.mean_pm_std(1)
+
+        rows.append({
+            "bin": f"{edge:g}", "n": str(group.n if group else 0),
+            "lat": mps(group.lat_1e5deg if group else None), "lon": mps(group.lon_1e5deg if group else None),
+            "along": mps(group.along_abs_m if group else None), "cross": mps(group.cross_abs_m if group else None),
+            "euclidean": mps(group.euclidean_m if group else None),
+            "paper_euclidean": f"{paper.euclidean_m[0]:g} ± {paper.euclidean_m[1]:g}" if paper else "-",
+            "baseline_euclidean": mps(base.euclidean_m if base else None),
+            "bound_rms": "-" if bound_bin is None or bound_bin.horizontal_rms_m is None else f"{bound_bin.horizontal_rms_m:.1f}",
+        })
+    return rows

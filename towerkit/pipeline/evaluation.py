@@ -1,0 +1,136 @@
+"""Evaluate trained run directories on a dataset: wrap each `Positioner` as an evaluation Predictor, build the
+geometry the baselines and the bound need from the dataset's manifest and the descriptor tree, run the suite and
+write the report directory (`towerkit evaluate`)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from towerkit.descriptors import Registry, descriptor_sha256
+from towerkit.errors import DataError, ModelMismatchError
+from towerkit.evaluate.output import write_report_dir
+from towerkit.evaluate.samples import EvalSet, load_eval_set
+from towerkit.evaluate.suite import Geometry, Predictor, Progress, SuiteOptions, SuiteOutput, run_suite
+from towerkit.geo import RunwayFrame
+from towerkit.sim.aircraft import aircraft_type
+from towerkit.sim.noise import NoiseConfig
+from towerkit.sim.profile import vertical_profile
+from towerkit.sim.trajectory import ApproachConfig
+
+REFERENCE = "learned"
+
+
+def positioner_predictor(positioner: Any, camera_ids: Sequence[str]) -> Predictor:
+    """A Predictor over EvalSet slots `camera_ids` from a `towerkit.train.Positioner` (its own cameras may be a
+    subset: the others are ignored; frames none of its cameras detected get NaN)."""
+    slots = [list(camera_ids).index(c) if c in camera_ids else -1 for c in positioner.camera_ids]
+    missing = [c for c, s in zip(positioner.camera_ids, slots) if s < 0]
+    if missing:
+        raise ModelMismatchError(f"model cameras {missing} are not in the dataset (it has {list(camera_ids)})")
+
+    def predict(boxes_px: np.ndarray, detected: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        boxes = np.nan_to_num(np.asarray(boxes_px, np.float32)[:, slots], nan=0.0)
+        mask = np.asarray(detected, bool)[:, slots]
+        batch = positioner.predict_batch(boxes, mask)
+        lat, lon = np.asarray(batch.lat_deg, np.float64), np.asarray(batch.lon_deg, np.float64)
+        none = ~mask.any(axis=1)
+        lat, lon = np.where(none, np.nan, lat), np.where(none, np.nan, lon)
+        h = None if batch.h_ell_m is None else np.where(none, np.nan, np.asarray(batch.h_ell_m, np.float64))
+        return lat, lon, h
+
+    return predict
+
+
+def geometry_of(dataset: Any, registry: Registry) -> Geometry:
+    """Airport, runway, cameras (checked against the sha256 the dataset recorded), aircraft type and noise model of
+    a loaded `towerkit.sim.dataset.Dataset`."""
+    manifest = dataset.manifest
+    airport = registry.airport(str(manifest["airport"]))
+    runway = str(manifest["runway"])
+    cameras = []
+    for record in sorted(manifest["cameras"], key=lambda c: str(c["id"])):
+        camera_id = str(record["id"])
+        if camera_id not in registry.cameras:
+            raise DataError(f"{dataset.root / 'manifest.json'}: camera {camera_id} is not in the descriptor tree {registry.root}")
+        camera = registry.cameras[camera_id]
+        if record.get("sha256") and record["sha256"] != descriptor_sha256(camera):
+            raise DataError(
+                f"{dataset.root / 'manifest.json'}: camera {camera_id} was simulated from another descriptor than "
+                f"{registry.paths.get('camera:' + camera_id)} (sha256 differs); re-simulate or pass the matching --root"
+            )
+        cameras.append(camera)
+    noise = NoiseConfig.model_validate(manifest["noise_model"]["config"])
+    frame = RunwayFrame.of(airport, runway)
+    approach = ApproachConfig.model_validate(manifest["approach"]) if "approach" in manifest else ApproachConfig()
+    profile = vertical_profile(frame, approach.default_intercept_nm, approach.glide_slope_transition_m)
+    return Geometry(airport, frame, tuple(cameras), aircraft_type(str(manifest["aircraft_type"])), noise, profile.up_m)
+
+
+def dataset_info(dataset: Any, samples: EvalSet) -> dict[str, Any]:
+    m = dataset.manifest
+    return {
+        "path": str(dataset.root), "airport": m["airport"], "runway": m["runway"], "aircraft": m["aircraft_type"],
+        "cameras": ", ".join(samples.camera_ids), "seed": m["seed"],
+        "test scenarios": len(set(samples.scenario_id.tolist())), "test frames with a detection": len(samples),
+    }
+
+
+def load_positioner(run_dir: Path, geometry: Geometry) -> Any:
+    """Positioner of a run directory, verified against the geometry's airport and its cameras' descriptors."""
+    from towerkit.train import Positioner, read_config
+
+    config = read_config(run_dir)
+    if config.airport.icao != geometry.airport.icao or config.airport.runway != geometry.frame.runway.designator:
+        raise ModelMismatchError(
+            f"{run_dir}: model is for {config.airport.icao} {config.airport.runway}, the dataset for "
+            f"{geometry.airport.icao} {geometry.frame.runway.designator}"
+        )
+    by_id = {c.id: c for c in geometry.cameras}
+    missing = [c for c in config.camera_ids if c not in by_id]
+    if missing:
+        raise ModelMismatchError(f"{run_dir}: model cameras {missing} are not in the dataset (it has {sorted(by_id)})")
+    return Positioner.load(run_dir, cameras=[by_id[c] for c in config.camera_ids], airport=geometry.airport)
+
+
+def read_history(run_dir: Path) -> Any:
+    path = Path(run_dir) / "history.csv"
+    if not path.is_file():
+        return None
+    import pandas as pd
+
+    return pd.read_csv(path)
+
+
+def evaluate_runs(
+    models: Mapping[str, Path],
+    data_dir: Path,
+    out_dir: Path | None,
+    options: SuiteOptions = SuiteOptions(),
+    registry: Registry | None = None,
+    progress: Progress | None = None,
+    title: str = "towerkit evaluation",
+    notes: Sequence[str] = (),
+) -> SuiteOutput:
+    """Score the run directories `models` (name -> RUN_DIR; the first is the reference) and the baselines on the
+    test split of `data_dir`; write the report directory when `out_dir` is given."""
+    registry = registry or Registry.default()
+    samples, dataset = load_eval_set(data_dir, split="test")
+    samples = samples.with_any_detection()
+    geometry = geometry_of(dataset, registry)
+    predictors = {name: positioner_predictor(load_positioner(Path(run), geometry), samples.camera_ids)
+                  for name, run in models.items()}
+    seeds = {str(s): int(v) for s, v in zip(dataset.scenarios["scenario_id"], dataset.scenarios["seed"])}
+    reference = next(iter(models), None)
+    model_info = {} if reference is None else {"reference run": str(models[reference])}
+    output = run_suite(geometry, samples, predictors, options, reference, seeds, dataset_info(dataset, samples),
+                       model_info, progress)
+    report = output.report.model_copy(update={"title": title, "notes": tuple(notes)})
+    output = SuiteOutput(report, output.samples, output.nominal, output.frame_bound)
+    if out_dir is not None:
+        history = read_history(Path(models[reference])) if reference is not None else None
+        write_report_dir(out_dir, output, geometry.frame, history)
+    return output

@@ -1,0 +1,262 @@
+"""Inputs of the runtime: camera video feeds read in step, or a detections CSV.
+
+Each video feed is decoded on its own reader thread into a small queue (OpenCV releases the GIL while decoding,
+so two feeds decode in parallel with detection), and frame-sets are assembled in step: frame index k of every
+live camera, at t_s = k / fps. A camera whose feed ends, stalls (no frame within `stall_timeout_s`) or raises is
+dropped with a warning and the others go on; the run ends when no camera is left.
+
+Detections CSV (docs/RUNTIME.md), one row per box; frames without a box simply have no row:
+    frame, t_s, camera_id, x_px, y_px, w_px, h_px, score[, class_id]
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from towerkit.errors import DataError
+
+DETECTIONS_COLUMNS = ("frame", "t_s", "camera_id", "x_px", "y_px", "w_px", "h_px", "score")
+
+
+class FrameSource(Protocol):
+    """What a reader thread needs: `read() -> (ok, frame)` like cv2.VideoCapture, and `release()`."""
+
+    def read(self) -> tuple[bool, Any]: ...
+
+    def release(self) -> None: ...
+
+
+def is_stream_url(path: str) -> bool:
+    return "://" in path
+
+
+def open_video(path: str | Path) -> Any:
+    """A cv2.VideoCapture for a file or stream URL; DataError when OpenCV cannot open it."""
+    import cv2
+
+    text = str(path)
+    if not is_stream_url(text) and not Path(text).is_file():
+        raise DataError(f"video {text}: no such file")
+    capture = cv2.VideoCapture(text)
+    if not capture.isOpened():
+        raise DataError(f"video {text}: OpenCV cannot open it (unsupported codec or not a video)")
+    return capture
+
+
+def video_properties(capture: Any) -> tuple[float, int]:
+    """(fps, frame count) a capture reports; 0 where unknown (live streams)."""
+    import cv2
+
+    fps = float(capture.get(cv2.CAP_PROP_FPS) or 0.0)
+    count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+    return (fps if np.isfinite(fps) else 0.0), max(count, 0)
+
+
+_END = object()
+
+
+@dataclass
+class _Failure:
+    error: BaseException
+
+
+class ThreadedFeed:
+    """One camera's frames, decoded ahead on a daemon thread into a queue of at most `buffer` frames."""
+
+    def __init__(self, camera_id: str, source: FrameSource, buffer: int = 4) -> None:
+        self.camera_id = camera_id
+        self._source = source
+        self._queue: queue.Queue[Any] = queue.Queue(maxsize=max(buffer, 1))
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"feed-{camera_id}", daemon=True)
+        self._thread.start()
+
+    def _put(self, item: Any) -> bool:
+        while not self._stop.is_set():
+            try:
+                self._queue.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                ok, frame = self._source.read()
+                if not ok or frame is None:
+                    self._put(_END)
+                    return
+                if not self._put(frame):
+                    return
+        except BaseException as exc:  # noqa: BLE001 - reported to the consumer, which drops the camera
+            self._put(_Failure(exc))
+        finally:
+            try:
+                self._source.release()
+            except Exception:  # noqa: BLE001 - nothing useful to do with a failing release
+                pass
+
+    def next(self, timeout_s: float) -> tuple[str, Any]:
+        """("frame", array) | ("end", None) | ("error", exception) | ("stall", None) after `timeout_s`."""
+        try:
+            item = self._queue.get(timeout=timeout_s)
+        except queue.Empty:
+            return "stall", None
+        if item is _END:
+            return "end", None
+        if isinstance(item, _Failure):
+            return "error", item.error
+        return "frame", item
+
+    def close(self) -> None:
+        self._stop.set()
+        try:  # unblock a reader waiting on a full queue
+            while True:
+                self._queue.get_nowait()
+        except queue.Empty:
+            pass
+
+
+@dataclass(frozen=True)
+class FrameSet:
+    """Frame `frame` of every camera still live (`images`), taken at `t_s`; `ready_s` = perf_counter when complete."""
+
+    frame: int
+    t_s: float
+    images: dict[str, np.ndarray]
+    ready_s: float
+    wait_s: float = 0.0
+
+
+@dataclass
+class FeedSet:
+    """Feeds read in step; cameras drop out (with a `notify` message) when their feed ends, stalls or errors."""
+
+    feeds: dict[str, ThreadedFeed]
+    fps: float
+    sizes: Mapping[str, tuple[int, int]]
+    stall_timeout_s: float = 5.0
+    first_frame_timeout_s: float = 30.0
+    notify: Callable[[str], None] = print
+    dropped: dict[str, str] = field(default_factory=dict)
+
+    def drop(self, camera_id: str, frame: int, reason: str) -> None:
+        """Stop reading `camera_id` (its feed ended, stalled or errored, or its detector failed) and say so."""
+        if camera_id not in self.feeds:
+            return
+        self.feeds.pop(camera_id).close()
+        self.dropped[camera_id] = f"frame {frame}: {reason}"
+        self.notify(f"camera {camera_id} dropped at frame {frame}: {reason}; continuing with "
+                    f"{', '.join(sorted(self.feeds)) or 'no camera'}")
+
+    def __iter__(self) -> Iterator[FrameSet]:
+        frame = 0
+        try:
+            while self.feeds:
+                started = time.perf_counter()
+                timeout = self.first_frame_timeout_s if frame == 0 else self.stall_timeout_s
+                results = {camera_id: self.feeds[camera_id].next(timeout) for camera_id in sorted(self.feeds)}
+                if all(kind == "end" for kind, _ in results.values()):
+                    self.close()  # every feed ended together: the normal end of a clip, nothing to warn about
+                    self.feeds.clear()
+                    return
+                images: dict[str, np.ndarray] = {}
+                for camera_id, (kind, item) in results.items():
+                    if kind == "frame":
+                        problem = _shape_problem(item, self.sizes[camera_id])
+                        if problem is None:
+                            images[camera_id] = item
+                            continue
+                        if frame == 0:
+                            raise DataError(f"camera {camera_id}: {problem}")
+                        self.drop(camera_id, frame, problem)
+                    elif kind == "end":
+                        self.drop(camera_id, frame, "feed ended")
+                    elif kind == "stall":
+                        self.drop(camera_id, frame, f"no frame for {timeout:g} s (feed stalled)")
+                    else:
+                        self.drop(camera_id, frame, f"feed error: {type(item).__name__}: {item}")
+                if not images:
+                    return
+                ready = time.perf_counter()
+                yield FrameSet(frame, frame / self.fps, images, ready, ready - started)
+                frame += 1
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        for feed in self.feeds.values():
+            feed.close()
+
+
+def _shape_problem(image: Any, size: tuple[int, int]) -> str | None:
+    if not isinstance(image, np.ndarray) or image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+        return f"frames must be H x W x 3 uint8 (got {getattr(image, 'shape', type(image).__name__)})"
+    width, height = size
+    if image.shape[:2] != (height, width):
+        return (f"frames are {image.shape[1]}x{image.shape[0]} px but the camera descriptor says {width}x{height}; "
+                "feed the camera's full-resolution video")
+    return None
+
+
+# detections CSV -----------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class DetectionRows:
+    """A detections CSV grouped by frame: frame -> (t_s, camera_id -> (boxes (k, 4), scores (k,)))."""
+
+    frames: dict[int, tuple[float, dict[str, tuple[np.ndarray, np.ndarray]]]]
+    camera_ids: tuple[str, ...]
+
+    @property
+    def first_frame(self) -> int:
+        return min(self.frames) if self.frames else 0
+
+    @property
+    def last_frame(self) -> int:
+        return max(self.frames) if self.frames else -1
+
+
+def read_detections(path: Path | str) -> DetectionRows:
+    """Read and check a detections CSV (DataError naming the file, column and row)."""
+    import pandas as pd
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"detections file {path} does not exist")
+    try:
+        table = pd.read_csv(path, dtype={"camera_id": str})
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: not a readable CSV ({exc})") from None
+    missing = [c for c in DETECTIONS_COLUMNS if c not in table.columns]
+    if missing:
+        raise DataError(f"{path}: missing column(s) {', '.join(missing)}; expected {', '.join(DETECTIONS_COLUMNS)}")
+    for column in ("frame", "t_s", "x_px", "y_px", "w_px", "h_px", "score"):
+        values = pd.to_numeric(table[column], errors="coerce")
+        bad = ~np.isfinite(values.to_numpy(dtype=float))
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0])
+            raise DataError(f"{path}: row {row + 2}: {column} is {table[column].iloc[row]!r}, not a finite number")
+        table[column] = values
+    sizes = table[["w_px", "h_px"]].to_numpy(float)
+    if (sizes <= 0).any():
+        row = int(np.flatnonzero((sizes <= 0).any(axis=1))[0])
+        raise DataError(f"{path}: row {row + 2}: w_px and h_px must be > 0")
+    if (table["frame"] < 0).any() or (table["frame"] % 1 != 0).any():
+        raise DataError(f"{path}: frame must be a non-negative integer")
+    frames: dict[int, tuple[float, dict[str, tuple[np.ndarray, np.ndarray]]]] = {}
+    for frame, rows in table.groupby(table["frame"].astype(np.int64), sort=True):
+        per_camera = {
+            str(camera_id): (group[["x_px", "y_px", "w_px", "h_px"]].to_numpy(np.float64), group["score"].to_numpy(np.float32))
+            for camera_id, group in rows.groupby("camera_id", sort=True)
+        }
+        frames[int(frame)] = (float(rows["t_s"].iloc[0]), per_camera)
+    return DetectionRows(frames, tuple(sorted(table["camera_id"].astype(str).unique())))

@@ -1,0 +1,292 @@
+"""The live runtime: frame-sets in, one WGS84 position per frame-set out. onnxruntime + OpenCV; never torch.
+
+    feeds (threads, in step) -> detection per camera (threads; tiling, then ROI) -> one box per camera
+        -> calibration graphs + estimator (onnxruntime) -> runway frame -> WGS84 (pyproj) -> sinks (+ annotation)
+
+`run_video` reads camera videos (files or stream URLs); `run_detections` replays a detections CSV through the
+same locator, so both give the same rows. latency_ms of a row is the time from the frame-set being complete
+(every live camera's frame decoded, or the CSV rows read) to its position being computed.
+
+Example::
+
+    from towerkit.bundle import open_bundle
+    from towerkit.runtime import RuntimeConfig, open_sink, run_video
+
+    bundle = open_bundle("WSSS-02L.tkb")
+    sink = open_sink("tracks.csv", bundle.manifest.output.with_height)
+    summary = run_video(bundle, {"wsss-cam1": "cam1.mp4", "wsss-cam2": "cam2.mp4"}, [sink])
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from towerkit.bundle.load import Bundle
+from towerkit.detect.detections import Detections
+from towerkit.errors import DataError
+from towerkit.runtime.detection import BoxSelector, camera_detector, last_pass
+from towerkit.runtime.feeds import FeedSet, FrameSource, ThreadedFeed, open_video, read_detections, video_properties
+from towerkit.runtime.outputs import PositionRow, Sink
+from towerkit.runtime.timing import StageTimes
+
+Notify = Callable[[str], None]
+
+
+class RuntimeConfig(BaseModel):
+    """Runtime knobs (the bundle fixes the models and the detector; these fix how they are run here)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    onnx_threads: Annotated[int, Field(ge=1, le=64)] = 1
+    stall_timeout_s: Annotated[float, Field(gt=0)] = 5.0
+    first_frame_timeout_s: Annotated[float, Field(gt=0)] = 30.0
+    buffer_frames: Annotated[int, Field(ge=1, le=256)] = 4
+    max_frames: Annotated[int, Field(gt=0)] | None = None
+    gate_px: Annotated[float, Field(gt=0)] = 60.0
+    parallel_detection: bool = True
+    detector_settings: dict[str, Any] = {}
+
+
+@dataclass
+class RunSummary:
+    """What a run did: frame-sets processed and located, dropped cameras (why), per-stage times."""
+
+    frames: int = 0
+    located: int = 0
+    wall_s: float = 0.0
+    dropped: dict[str, str] = field(default_factory=dict)
+    stages: dict[str, dict[str, float]] = field(default_factory=dict)
+    passes: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def frame_sets_per_s(self) -> float:
+        return self.frames / self.wall_s if self.wall_s > 0 else 0.0
+
+
+class Locator:
+    """Chosen boxes of one frame-set -> PositionRow, through the bundle's ONNX models and the runway frame."""
+
+    def __init__(self, bundle: Bundle, threads: int = 1) -> None:
+        self.bundle = bundle
+        self.positioner = bundle.positioner(threads)
+        self.frame = bundle.runway_frame()
+        self.camera_ids = bundle.camera_ids
+        self.with_height = bundle.manifest.output.with_height
+        self._slot = {c: i for i, c in enumerate(self.camera_ids)}
+
+    def locate(self, frame: int, t_s: float, boxes: Mapping[str, np.ndarray], ready_s: float,
+               times: StageTimes | None = None) -> PositionRow:
+        """Position from the boxes present (camera id -> (x, y, w, h)); empty position when there is none."""
+        used = tuple(sorted(boxes))
+        if not used:
+            return PositionRow(frame, t_s, None, None, None, None, None, None, None, (), _ms_since(ready_s))
+        started = time.perf_counter()
+        batch = np.zeros((1, len(self.camera_ids), 4), dtype=np.float32)
+        mask = np.zeros((1, len(self.camera_ids)), dtype=bool)
+        for camera_id in used:
+            batch[0, self._slot[camera_id]] = boxes[camera_id]
+            mask[0, self._slot[camera_id]] = True
+        metres = self.positioner.estimate_m(batch, mask)[0]
+        estimated = time.perf_counter()
+        along, cross = float(metres[0]), float(metres[1])
+        up = float(metres[2]) if self.with_height else 0.0
+        lat, lon, h_ell = (float(np.asarray(v)) for v in self.frame.runway_to_geodetic(along, cross, up))
+        dtt = float(self.frame.distance_to_touchdown_nm(along))
+        if times is not None:
+            times.add("estimate", estimated - started)
+            times.add("geodesy", time.perf_counter() - estimated)
+        h_msl = h_ell - self.bundle.airport.geoid_undulation_m
+        return PositionRow(
+            frame, t_s, lat, lon, h_ell if self.with_height else None, h_msl if self.with_height else None,
+            along, cross, dtt, used, _ms_since(ready_s),
+        )
+
+
+def _ms_since(start_s: float) -> float:
+    return (time.perf_counter() - start_s) * 1000.0
+
+
+def _camera_fps(bundle: Bundle, camera_ids: Sequence[str]) -> float:
+    rates = {bundle.camera(c).fps for c in camera_ids}
+    if len(rates) != 1:
+        raise DataError(f"cameras {list(camera_ids)} have different frame rates {sorted(rates)}; they must be read in step")
+    return rates.pop()
+
+
+def check_cameras(bundle: Bundle, camera_ids: Sequence[str]) -> None:
+    unknown = sorted(set(camera_ids) - set(bundle.camera_ids))
+    if unknown:
+        raise DataError(f"camera(s) {unknown} are not in the bundle (its cameras: {', '.join(bundle.camera_ids)})")
+    if not camera_ids:
+        raise DataError(f"no camera feed given; the bundle's cameras are {', '.join(bundle.camera_ids)}")
+
+
+def run_video(bundle: Bundle, videos: Mapping[str, str | Path], sinks: Sequence[Sink],
+              config: RuntimeConfig = RuntimeConfig(), notify: Notify = print, annotate: Path | None = None,
+              on_row: Callable[[PositionRow], None] | None = None,
+              truth: Mapping[int, tuple[float, float, float]] | None = None) -> RunSummary:
+    """Run the bundle over camera videos (camera id -> file or URL); see the module docstring. `truth`
+    (frame -> lat, lon, h_ell) only adds the true position to the annotated video."""
+    check_cameras(bundle, list(videos))
+    fps = _camera_fps(bundle, list(videos))
+    sources: dict[str, FrameSource] = {}
+    try:
+        for camera_id, path in sorted(videos.items()):
+            capture = open_video(path)
+            sources[camera_id] = capture
+            video_fps, _ = video_properties(capture)
+            if video_fps and abs(video_fps - fps) > 0.01 * fps:
+                notify(f"camera {camera_id}: {path} plays at {video_fps:g} fps but the camera descriptor says {fps:g}; "
+                       f"timestamps use {fps:g}")
+    except BaseException:
+        for capture in sources.values():
+            capture.release()
+        raise
+    return run_sources(bundle, sources, sinks, config, notify, annotate, on_row, truth)
+
+
+def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Sequence[Sink],
+                config: RuntimeConfig = RuntimeConfig(), notify: Notify = print, annotate: Path | None = None,
+                on_row: Callable[[PositionRow], None] | None = None,
+                truth: Mapping[int, tuple[float, float, float]] | None = None) -> RunSummary:
+    """`run_video` over already opened frame sources (anything with read()/release(), e.g. cv2.VideoCapture)."""
+    try:
+        check_cameras(bundle, list(sources))
+        fps = _camera_fps(bundle, list(sources))
+        spec = bundle.detector.with_settings(config.detector_settings)
+        detectors = {camera_id: camera_detector(spec, camera_id) for camera_id in sorted(sources)}
+        locator = Locator(bundle, config.onnx_threads)
+        annotator = None
+        if annotate is not None:
+            from towerkit.runtime.annotate import Annotator
+
+            annotator = Annotator(annotate, bundle, sorted(sources), fps, truth)
+    except BaseException:
+        for source in sources.values():
+            source.release()
+        raise
+    sizes = {c: (bundle.camera(c).intrinsics.width_px, bundle.camera(c).intrinsics.height_px) for c in sources}
+    feeds = FeedSet({c: ThreadedFeed(c, s, config.buffer_frames) for c, s in sources.items()}, fps, sizes,
+                    config.stall_timeout_s, config.first_frame_timeout_s, notify)
+    selectors = {c: BoxSelector(config.gate_px) for c in sources}
+    summary, times = RunSummary(), StageTimes()
+    passes: dict[str, int] = {}
+    workers = ThreadPoolExecutor(max_workers=len(sources)) if config.parallel_detection and len(sources) > 1 else None
+
+    def detect(camera_id: str, image: np.ndarray) -> tuple[Detections, float]:
+        started = time.perf_counter()
+        found = detectors[camera_id](image)
+        return found, time.perf_counter() - started
+
+    started = time.perf_counter()
+    try:
+        for frameset in feeds:
+            times.add("wait_for_frames", frameset.wait_s)
+            if workers is not None:
+                futures = {c: workers.submit(detect, c, image) for c, image in frameset.images.items()}
+                outcomes = {c: _outcome(f.result) for c, f in futures.items()}
+            else:
+                outcomes = {c: _outcome(lambda c=c, image=image: detect(c, image)) for c, image in frameset.images.items()}
+            detections: dict[str, Detections] = {}
+            chosen: dict[str, np.ndarray] = {}
+            for camera_id, (found, error) in sorted(outcomes.items()):
+                if error is not None:
+                    feeds.drop(camera_id, frameset.frame, f"detector error: {type(error).__name__}: {error}")
+                    continue
+                dets, seconds = found
+                kind = last_pass(detectors[camera_id])
+                times.add(f"detect[{kind}]", seconds)
+                passes[kind] = passes.get(kind, 0) + 1
+                detections[camera_id] = dets
+                box = selectors[camera_id].choose(dets.xywh, dets.score)
+                if box is not None:
+                    chosen[camera_id] = box
+            row = locator.locate(frameset.frame, frameset.t_s, chosen, frameset.ready_s, times)
+            written = time.perf_counter()
+            for sink in sinks:
+                sink.write(row)
+            times.add("write", time.perf_counter() - written)
+            if annotator is not None:
+                drawn = time.perf_counter()
+                annotator.add(frameset.images, detections, chosen, row)
+                times.add("annotate", time.perf_counter() - drawn)
+            times.add("latency", row.latency_ms / 1000.0)
+            summary.frames += 1
+            summary.located += row.located
+            if on_row is not None:
+                on_row(row)
+            if config.max_frames is not None and summary.frames >= config.max_frames:
+                break
+    finally:
+        feeds.close()
+        if workers is not None:
+            workers.shutdown(wait=True, cancel_futures=True)
+        _close_all(sinks, annotator)
+    summary.wall_s = time.perf_counter() - started
+    summary.dropped = dict(feeds.dropped)
+    summary.stages = times.summary()
+    summary.passes = passes
+    return summary
+
+
+def _outcome(call: Callable[[], Any]) -> tuple[Any, BaseException | None]:
+    try:
+        return call(), None
+    except Exception as exc:  # noqa: BLE001 - a failing camera is dropped, the others go on
+        return None, exc
+
+
+def _close_all(sinks: Sequence[Sink], annotator: Any) -> None:
+    """Close every output even when one fails, then re-raise the first failure."""
+    failure: BaseException | None = None
+    for closer in [*(s.close for s in sinks), *([annotator.close] if annotator is not None else [])]:
+        try:
+            closer()
+        except BaseException as exc:  # noqa: BLE001
+            failure = failure or exc
+    if failure is not None:
+        raise failure
+
+
+def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], config: RuntimeConfig = RuntimeConfig(),
+                   notify: Notify = print, on_row: Callable[[PositionRow], None] | None = None) -> RunSummary:
+    """Replay a detections CSV (docs/RUNTIME.md) through the locator: one row per frame from its first to its
+    last frame; frames without rows are frame-sets nobody detected anything in."""
+    rows = read_detections(path)
+    check_cameras(bundle, list(rows.camera_ids))
+    fps = _camera_fps(bundle, list(rows.camera_ids))
+    locator = Locator(bundle, config.onnx_threads)
+    selectors = {c: BoxSelector(config.gate_px) for c in rows.camera_ids}
+    summary, times = RunSummary(), StageTimes()
+    started = time.perf_counter()
+    try:
+        for frame in range(rows.first_frame, rows.last_frame + 1):
+            ready = time.perf_counter()
+            t_s, per_camera = rows.frames.get(frame, (frame / fps, {}))
+            chosen = {}
+            for camera_id, (boxes, scores) in per_camera.items():
+                box = selectors[camera_id].choose(boxes, scores)
+                if box is not None:
+                    chosen[camera_id] = box
+            row = locator.locate(frame, t_s, chosen, ready, times)
+            for sink in sinks:
+                sink.write(row)
+            summary.frames += 1
+            summary.located += row.located
+            if on_row is not None:
+                on_row(row)
+            if config.max_frames is not None and summary.frames >= config.max_frames:
+                break
+    finally:
+        _close_all(sinks, None)
+    summary.wall_s = time.perf_counter() - started
+    summary.stages = times.summary()
+    return summary

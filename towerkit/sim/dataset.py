@@ -1,0 +1,320 @@
+"""Box-level datasets: the scenario grid flown, observed by every camera, noised, written as docs/ARCHITECTURE.md's
+dataset directory (schema: docs/DATASET.md), and read back with validation.
+
+Files are written with fixed float formats and no timestamps, so the same command gives byte-identical files.
+The manifest is removed first and written last: a directory with a manifest is a complete dataset.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import pandas as pd
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from towerkit import __version__
+from towerkit.camera import CameraModel
+from towerkit.descriptors import Airport, Camera, descriptor_sha256
+from towerkit.errors import DataError
+from towerkit.sim.aircraft import KNOTS_PER_MPS, aircraft_type
+from towerkit.sim.dataset_schema import (
+    BOX_COLUMNS,
+    SCENARIO_COLUMNS,
+    SCHEMA_VERSION,
+    TRUTH_COLUMNS,
+    check_consistency,
+    check_manifest,
+    read_table,
+)
+from towerkit.sim.noise import DetectorNoise, NoiseConfig
+from towerkit.sim.observe import observe_boxes
+from towerkit.sim.scenarios import PAPER_TIMES_OF_DAY, ScenarioSpec, noise_rng, scenario_grid, trajectory_rng, valid_time_of_day
+from towerkit.sim.tables import csv_text, quantise_values, write_json_atomic, write_text_atomic
+from towerkit.sim.trajectory import TRAJECTORY_FIELDS, ApproachConfig, Trajectory, simulate_approach
+
+Progress = Callable[[int, int, str], None]
+BOX_TRUTH_FIELDS = ("true_x_px", "true_y_px", "true_w_px", "true_h_px")
+BOX_FIELDS = ("x_px", "y_px", "w_px", "h_px")
+
+
+class DatasetConfig(BaseModel):
+    """What a dataset holds: the scenario grid, how each approach is flown, and the detector noise model."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    n_scenarios: Annotated[int, Field(ge=1, le=10000)] = 25
+    seed: Annotated[int, Field(ge=0)] = 0
+    times_of_day: tuple[str, ...] = PAPER_TIMES_OF_DAY
+    test_per_time_of_day: Annotated[int, Field(ge=0)] = 1
+    approach: ApproachConfig = ApproachConfig()
+    noise: NoiseConfig = NoiseConfig()
+    max_seconds: Annotated[float, Field(gt=0.0)] | None = None
+
+    @field_validator("times_of_day")
+    @classmethod
+    def _times(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        if not value or not all(valid_time_of_day(t) for t in value):
+            raise ValueError(f"times_of_day must be a non-empty list of HH:MM local times (got {list(value)})")
+        return value
+
+    @model_validator(mode="after")
+    def _one_row_per_frame(self) -> "DatasetConfig":
+        if self.noise.false_positives_per_frame > 0.0:
+            raise ValueError("boxes.csv holds one box per frame and camera: false_positives_per_frame must be 0")
+        return self
+
+
+@dataclass(frozen=True)
+class DatasetSummary:
+    """What generate_dataset wrote."""
+
+    out_dir: Path
+    n_scenarios: int
+    truth_rows: int
+    boxes_rows: int
+    visible: dict[str, int]
+    detected: dict[str, int]
+    seconds: float
+
+
+def quantise(trajectory: Trajectory) -> Trajectory:
+    """The trajectory exactly as truth.csv stores it (each value through its column's fixed decimal format).
+
+    Boxes are projected from this, so the stored truth reproduces the stored boxes exactly, and a camera added later
+    from truth.csv (observe_new_camera) sees what generate_dataset would have seen.
+    """
+    columns = {name: quantise_values(getattr(trajectory, name), int(TRUTH_COLUMNS[name])) for name in TRAJECTORY_FIELDS}
+    columns["t_s"] = trajectory.t_s  # t_s is frame / fps (written to 4 decimals; readers rebuild it from frame)
+    return Trajectory.from_columns(columns)
+
+
+def simulate_scenario(airport: Airport, runway: str, spec: ScenarioSpec, config: DatasetConfig) -> Trajectory:
+    """The (quantised, possibly truncated) trajectory of one scenario of the grid."""
+    trajectory = simulate_approach(airport, runway, config.approach, trajectory_rng(spec.seed))
+    if config.max_seconds is not None:
+        # The first max_seconds: samples with t_s < max_seconds (as the renderer counts frames), at least one.
+        trajectory = trajectory.slice(stop=max(1, int(math.floor(config.max_seconds * config.approach.fps + 1e-9))))
+    return quantise(trajectory)
+
+
+def _camera_rows(
+    trajectory: Trajectory, models: Sequence[CameraModel], noise: DetectorNoise, aircraft_code: str, seed: int,
+    extra_seed: int | None = None,
+) -> dict[str, np.ndarray]:
+    """Box columns (N x C rows, frame-major, cameras in the given order) of one scenario."""
+    aircraft = aircraft_type(aircraft_code)
+    n, c = len(trajectory), len(models)
+    truth_boxes = np.empty((n, c, 4))
+    boxes = np.empty((n, c, 4))
+    visible = np.empty((n, c), dtype=bool)
+    detected = np.empty((n, c), dtype=bool)
+    for j, model in enumerate(models):
+        xywh, seen = observe_boxes(trajectory, model, aircraft)
+        hit, noisy = noise.observe(xywh, seen, model.image_size_px, noise_rng(seed, model.id, extra_seed))
+        truth_boxes[:, j], visible[:, j], detected[:, j], boxes[:, j] = xywh, seen, hit, noisy
+    columns = {
+        "frame": np.repeat(np.arange(n), c),
+        "camera_id": np.tile(np.array([m.id for m in models], dtype=object), n),
+        "visible": visible.reshape(-1).astype(np.int64),
+        "detected": detected.reshape(-1).astype(np.int64),
+    }
+    for k, name in enumerate(BOX_TRUTH_FIELDS):
+        columns[name] = truth_boxes[:, :, k].reshape(-1)
+    for k, name in enumerate(BOX_FIELDS):
+        columns[name] = boxes[:, :, k].reshape(-1)
+    return columns
+
+
+def _concat(parts: list[dict[str, np.ndarray]], names: Sequence[str]) -> dict[str, np.ndarray]:
+    return {name: np.concatenate([p[name] for p in parts]) if parts else np.zeros(0) for name in names}
+
+
+def _manifest(
+    airport: Airport, runway: str, cameras: Sequence[Camera], config: DatasetConfig, rows: dict[str, int]
+) -> dict:
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "towerkit_version": __version__,
+        "airport": airport.icao,
+        "runway": runway,
+        "aircraft_type": aircraft_type(config.approach.aircraft).code,
+        "fps": config.approach.fps,
+        "seed": config.seed,
+        "n_scenarios": config.n_scenarios,
+        "times_of_day": list(config.times_of_day),
+        "max_seconds": config.max_seconds,
+        "noise_model": {"name": "DetectorNoise", "config": config.noise.model_dump(mode="json")},
+        "approach": config.approach.model_dump(mode="json"),
+        "box_convention": "centre x_px, y_px and size w_px, h_px of the tight box of the projected convex-hull "
+        "vertices of the aircraft mesh, full-frame pixels, pixel (0, 0) = centre of the top-left pixel",
+        "cameras": [
+            {"id": c.id, "sha256": descriptor_sha256(c), "width_px": c.intrinsics.width_px, "height_px": c.intrinsics.height_px}
+            for c in cameras
+        ],
+        "rows": rows,
+    }
+
+
+def _check_cameras(airport: Airport, runway: str, cameras: Sequence[Camera]) -> list[Camera]:
+    airport.runway(runway)
+    if not cameras:
+        raise DataError(f"no cameras given for {airport.icao} {runway}; a dataset needs at least one")
+    ids = [c.id for c in cameras]
+    if len(set(ids)) != len(ids):
+        raise DataError(f"camera ids repeat: {ids}")
+    wrong = [c.id for c in cameras if c.airport != airport.icao]
+    if wrong:
+        raise DataError(f"cameras {wrong} belong to another airport than {airport.icao}")
+    return sorted(cameras, key=lambda c: c.id)
+
+
+def generate_dataset(
+    airport: Airport,
+    runway: str,
+    cameras: Sequence[Camera],
+    config: DatasetConfig,
+    out_dir: Path,
+    progress: Progress | None = None,
+) -> DatasetSummary:
+    """Fly, observe and write the dataset directory; `progress(done, total, scenario_id)` after each scenario.
+
+    Samples are taken at `config.approach.fps`: normally the cameras' frame rate (then frame k is video frame k, and
+    `towerkit simulate` sets it so); a lower rate gives a sub-sampled box-level dataset (fast tests), which the
+    renderer refuses to turn into video.
+    """
+    started = time.perf_counter()
+    cameras = _check_cameras(airport, runway, cameras)
+    models = [CameraModel.from_descriptor(c, airport) for c in cameras]
+    noise = DetectorNoise(config.noise)
+    code = aircraft_type(config.approach.aircraft).code
+    specs = scenario_grid(config.n_scenarios, config.seed, config.times_of_day, config.test_per_time_of_day)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "manifest.json").unlink(missing_ok=True)
+
+    scenario_rows: list[dict[str, object]] = []
+    truth_parts: list[dict[str, np.ndarray]] = []
+    box_parts: list[dict[str, np.ndarray]] = []
+    for done, spec in enumerate(specs, start=1):
+        trajectory = simulate_scenario(airport, runway, spec, config)
+        n = len(trajectory)
+        truth_parts.append({"scenario_id": np.full(n, spec.scenario_id, dtype=object), "frame": np.arange(n), **trajectory.columns()})
+        rows = _camera_rows(trajectory, models, noise, code, spec.seed)
+        rows["scenario_id"] = np.full(n * len(models), spec.scenario_id, dtype=object)
+        box_parts.append(rows)
+        scenario_rows.append({
+            "scenario_id": spec.scenario_id, "split": spec.split, "time_of_day": spec.time_of_day, "aircraft_type": code,
+            "seed": spec.seed, "start_cross_m": float(trajectory.cross_m[0]), "start_up_m": float(trajectory.up_m[0]),
+            "start_speed_kt": float(trajectory.gs_mps[0] * KNOTS_PER_MPS), "n_samples": n,
+        })
+        if progress is not None:
+            progress(done, len(specs), spec.scenario_id)
+
+    truth = _concat(truth_parts, list(TRUTH_COLUMNS))
+    boxes = _concat(box_parts, list(BOX_COLUMNS))
+    scenarios = {name: np.array([row[name] for row in scenario_rows], dtype=object) for name in SCENARIO_COLUMNS}
+    write_text_atomic(out_dir / "scenarios.csv", csv_text({k: (scenarios[k], f) for k, f in SCENARIO_COLUMNS.items()}))
+    write_text_atomic(out_dir / "truth.csv", csv_text({k: (truth[k], f) for k, f in TRUTH_COLUMNS.items()}))
+    write_text_atomic(out_dir / "boxes.csv", csv_text({k: (boxes[k], f) for k, f in BOX_COLUMNS.items()}))
+    counts = {"scenarios": len(scenario_rows), "truth": len(truth["frame"]), "boxes": len(boxes["frame"])}
+    write_json_atomic(out_dir / "manifest.json", _manifest(airport, runway, cameras, config, counts))
+    ids = np.asarray(boxes["camera_id"], dtype=object)
+    return DatasetSummary(
+        out_dir=out_dir,
+        n_scenarios=len(scenario_rows),
+        truth_rows=counts["truth"],
+        boxes_rows=counts["boxes"],
+        visible={c.id: int(boxes["visible"][ids == c.id].sum()) for c in cameras},
+        detected={c.id: int(boxes["detected"][ids == c.id].sum()) for c in cameras},
+        seconds=time.perf_counter() - started,
+    )
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """A validated dataset directory: manifest, and the scenarios, truth and boxes tables (pandas)."""
+
+    root: Path
+    manifest: dict
+    scenarios: pd.DataFrame
+    truth: pd.DataFrame
+    boxes: pd.DataFrame = field(repr=False)
+
+    @property
+    def camera_ids(self) -> list[str]:
+        return [str(c["id"]) for c in self.manifest["cameras"]]
+
+    def scenario_ids(self, split: str | None = None) -> list[str]:
+        table = self.scenarios if split is None else self.scenarios[self.scenarios["split"] == split]
+        return [str(s) for s in table["scenario_id"]]
+
+    @property
+    def fps(self) -> float:
+        return float(self.manifest["fps"])
+
+    def trajectory(self, scenario_id: str) -> Trajectory:
+        """The stored truth of one scenario as a Trajectory: exactly what its boxes were projected from, with
+        t_s = frame / fps."""
+        rows = self.truth[self.truth["scenario_id"] == scenario_id]
+        if rows.empty:
+            raise DataError(f"{self.root}: no scenario {scenario_id!r} (has {', '.join(self.scenario_ids())})")
+        columns = {name: rows[name].to_numpy() for name in TRAJECTORY_FIELDS}
+        columns["t_s"] = rows["frame"].to_numpy() / self.fps
+        return Trajectory.from_columns(columns)
+
+
+def load_dataset(root: Path) -> Dataset:
+    """Read and validate a dataset directory (DataError naming the file and rule on any problem)."""
+    root = Path(root)
+    if not root.is_dir():
+        raise DataError(f"{root}: not a directory; make a dataset with `towerkit simulate --out {root}`")
+    path = root / "manifest.json"
+    if not path.is_file():
+        raise DataError(f"{path}: missing; is {root} a complete dataset written by `towerkit simulate`?")
+    try:
+        manifest = check_manifest(json.loads(path.read_text(encoding="utf-8")), path)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DataError(f"{path}: not valid JSON ({exc})") from None
+    scenarios = read_table(root / "scenarios.csv", SCENARIO_COLUMNS)
+    truth = read_table(root / "truth.csv", TRUTH_COLUMNS)
+    boxes = read_table(root / "boxes.csv", BOX_COLUMNS)
+    check_consistency(manifest, scenarios, truth, boxes, root)
+    return Dataset(root, manifest, scenarios, truth, boxes)
+
+
+def observe_new_camera(dataset_dir: Path, camera: Camera, airport: Airport, seed: int | None = None) -> pd.DataFrame:
+    """Boxes (boxes.csv columns, one row per truth row) of a camera that is not in the dataset, from the stored truth.
+
+    With seed None the camera's noise streams are those generate_dataset would have used for it and the truth is the
+    same (truth.csv stores exactly what was projected), so the result equals the rows generate_dataset would have
+    written for this camera; an integer seed draws independent noise instead.
+    """
+    dataset = load_dataset(dataset_dir)
+    manifest = dataset.manifest
+    if camera.airport != manifest["airport"] or airport.icao != manifest["airport"]:
+        raise DataError(
+            f"{dataset.root}: dataset is for airport {manifest['airport']}; got camera {camera.id} at {camera.airport} "
+            f"and airport {airport.icao}"
+        )
+    if camera.id in dataset.camera_ids:
+        raise DataError(f"{dataset.root}: camera {camera.id} is already in the dataset (has {dataset.camera_ids}); use its rows")
+    model = CameraModel.from_descriptor(camera, airport)
+    noise = DetectorNoise(NoiseConfig.model_validate(manifest["noise_model"]["config"]))
+    seeds = dataset.scenarios.set_index("scenario_id")["seed"]
+    parts = []
+    for scenario_id in dataset.scenario_ids():
+        rows = _camera_rows(dataset.trajectory(scenario_id), [model], noise, manifest["aircraft_type"], int(seeds[scenario_id]), seed)
+        rows["scenario_id"] = np.full(len(rows["frame"]), scenario_id, dtype=object)
+        parts.append(rows)
+    columns = _concat(parts, list(BOX_COLUMNS))
+    table = pd.DataFrame({name: columns[name] for name in BOX_COLUMNS})
+    for name in ("scenario_id", "camera_id"):
+        table[name] = table[name].astype(str)
+    return table

@@ -1,0 +1,244 @@
+"""Change a trained model's cameras without retraining it (paper IV.B): add one camera by training only its
+calibration net + aux head against the frozen estimator and frozen other cameras, or remove one.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+
+from towerkit.descriptors import Airport, Camera, descriptor_sha256
+from towerkit.errors import DataError, ModelMismatchError
+from towerkit.geo import RunwayFrame
+from towerkit.model import CameraShape, PositionModel, with_cameras
+from towerkit.train.checkpoint import RunConfig, camera_record, load_run, save_run
+from towerkit.train.config import AddCameraConfig
+from towerkit.train.data import Dataset, FrameSets, dataset_from_tables, load_dataset
+from towerkit.train.evaluation import error_summary, head_row
+from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed
+from towerkit.train.losses import calibration_loss, estimator_loss
+from towerkit.train.observations import block_roles, load_observations
+from towerkit.train.progress import Reporter, SilentReporter
+from towerkit.train.split import split_scenarios
+from towerkit.train.tensors import TensorSet, fit_normalisation, predict, to_tensors
+
+
+@dataclass
+class AddCameraResult:
+    """Accuracy on held-out frames before and after adding the camera (train.metrics.summarise dicts)."""
+
+    run_dir: Path
+    camera_id: str
+    config: RunConfig
+    without_camera: dict[str, Any]
+    with_camera: dict[str, Any]
+    with_camera_all_frames: dict[str, Any]
+    camera_alone: dict[str, Any]
+    phase: PhaseOutcome
+    seconds: float
+
+
+def _check_new_camera(config: RunConfig, camera: Camera) -> None:
+    if camera.id in config.camera_ids:
+        raise ModelMismatchError(
+            f"model already has camera {camera.id!r}; remove it first (`towerkit camera remove`) or use a new id"
+        )
+    if (camera.airport, camera.runway) != (config.airport.icao, config.airport.runway):
+        raise ModelMismatchError(
+            f"camera {camera.id} watches {camera.airport} {camera.runway}, the model {config.airport.icao} "
+            f"{config.airport.runway}"
+        )
+
+
+def _observation_frames(
+    path: Path, config: RunConfig, camera: Camera, frame: RunwayFrame, settings: AddCameraConfig
+) -> tuple[FrameSets, np.ndarray]:
+    """Frame-sets with the new camera's boxes (and the others' where present) and a train/val/test role per row."""
+    if path.is_dir():
+        dataset = load_dataset(path)
+        manifest_airport = dataset.manifest.get("airport")
+        if isinstance(manifest_airport, str) and manifest_airport != config.airport.icao:
+            raise ModelMismatchError(f"{path}: dataset is for {manifest_airport}, the model for {config.airport.icao}")
+        if camera.id not in dataset.camera_sha256:
+            dataset = with_simulated_camera(dataset, camera, config.airport_descriptor())
+        recorded = dataset.camera_sha256
+        if recorded[camera.id] and recorded[camera.id] != descriptor_sha256(camera):
+            raise ModelMismatchError(f"{path}: dataset camera {camera.id} was simulated from a different descriptor")
+        changed = sorted(c.id for c in config.cameras if recorded.get(c.id) and recorded[c.id] != c.sha256)
+        if changed:
+            raise ModelMismatchError(
+                f"{path}: dataset cameras {changed} were simulated from other descriptors than the model's (sha256)"
+            )
+        split = split_scenarios(dataset.scenarios, settings.val_scenarios, settings.seed)
+        frames = dataset.frames
+        roles = np.full(len(frames), "", dtype=object)
+        for role in ("train", "val", "test"):
+            roles[np.isin(frames.scenario_id, list(getattr(split, role)))] = role
+        return frames, roles
+    frames = load_observations(path, frame)
+    if camera.id not in frames.camera_ids:
+        raise DataError(f"{path}: no rows for camera {camera.id} (has {list(frames.camera_ids)})")
+    unknown = sorted(set(frames.camera_ids) - set(config.camera_ids) - {camera.id})
+    if unknown:
+        raise DataError(f"{path}: rows for cameras {unknown} that are neither the model's nor the new one")
+    return frames, block_roles(frames)
+
+
+def with_simulated_camera(dataset: Dataset, camera: Camera, airport: Airport) -> Dataset:
+    """The dataset plus the boxes the simulator would have written for `camera` (towerkit.sim.observe_new_camera:
+    the same truth, the same noise model, the camera's own noise stream)."""
+    from towerkit.sim.dataset import load_dataset as load_tables
+    from towerkit.sim.dataset import observe_new_camera
+
+    tables = load_tables(dataset.root)
+    boxes = pd.concat([tables.boxes, observe_new_camera(dataset.root, camera, airport)], ignore_index=True)
+    record = {"id": camera.id, "sha256": descriptor_sha256(camera), "width_px": camera.intrinsics.width_px,
+              "height_px": camera.intrinsics.height_px}
+    manifest = {**tables.manifest, "cameras": [*tables.manifest["cameras"], record]}
+    return dataset_from_tables(dataset.root, manifest, tables.scenarios, tables.truth, boxes)
+
+
+def _subset(data: TensorSet, rows: np.ndarray) -> TensorSet:
+    index = torch.from_numpy(np.flatnonzero(rows))
+    return TensorSet(data.frames.take(np.flatnonzero(rows)), data.boxes[index], data.mask[index], data.target[index])
+
+
+def add_camera(
+    run_dir: Path | str,
+    camera: Camera,
+    observations: Path | str,
+    out_run_dir: Path | str,
+    config: AddCameraConfig = AddCameraConfig(),
+    reporter: Reporter | None = None,
+) -> AddCameraResult:
+    """Train only `camera`'s CalibrationNet + AuxHead (everything else frozen) and write the new run directory.
+
+    `observations` is a dataset directory (holding boxes for the new camera, or else they are simulated from its
+    truth with towerkit.sim's observe_new_camera) or an observations CSV (towerkit.train.observations). Loss: Eq. 1 for the new camera with the frozen cameras' aux outputs as the
+    consistency target, plus the frozen estimator's loss with the new camera's vector fed with the others and alone.
+    """
+    started = time.perf_counter()
+    reporter = reporter or SilentReporter()
+    set_threads_and_seed(config.threads, config.seed)
+    old_model, old_config = load_run(run_dir)
+    _check_new_camera(old_config, camera)
+    frame = RunwayFrame.of(old_config.airport_descriptor(), old_config.airport.runway)
+    frames, roles = _observation_frames(Path(observations), old_config, camera, frame, config)
+    shapes = [*old_model.cameras, CameraShape(camera.id, camera.intrinsics.width_px, camera.intrinsics.height_px)]
+    torch.manual_seed(config.seed)
+    model = with_cameras(old_model, shapes)
+    if config.init_from is not None:
+        if config.init_from not in old_model.camera_ids:
+            raise ModelMismatchError(f"init_from {config.init_from!r} is not a camera of the model {old_model.camera_ids}")
+        model.calibration[camera.id].mlp.load_state_dict(old_model.calibration[config.init_from].mlp.state_dict())
+        model.aux[camera.id].load_state_dict(old_model.aux[config.init_from].state_dict())
+    slot = model.camera_ids.index(camera.id)
+    frames = frames.select_cameras(model.camera_ids)
+    new_seen = frames.detected[:, slot]
+    train_rows = (roles == "train") & new_seen
+    if not train_rows.any():
+        raise DataError(f"{observations}: no training frame where camera {camera.id} detected the aircraft")
+    fit_normalisation(model, frames.take(np.flatnonzero(train_rows)), cameras=(camera.id,))
+    for parameter in model.parameters():
+        parameter.requires_grad_(False)
+    trainable = [*model.calibration[camera.id].parameters(), *model.aux[camera.id].parameters()]
+    for parameter in trainable:
+        parameter.requires_grad_(True)
+    data = to_tensors(frames, model)
+    train_set = _subset(data, train_rows)
+    val_rows = (roles == "val") & new_seen
+    val_set = _subset(data, val_rows if val_rows.any() else train_rows)
+    kind, beta = config.loss, config.huber_beta
+    alone_mask = torch.zeros(1, len(model.camera_ids), dtype=torch.bool)
+    alone_mask[0, slot] = True
+
+    def step(index: torch.Tensor) -> torch.Tensor:
+        boxes, mask, target = train_set.boxes[index], train_set.mask[index], train_set.target[index]
+        features = model.features(boxes, mask)
+        aux = model.aux_predictions(features)
+        loss = calibration_loss(aux, target, mask, kind, beta, config.consistency_weight, cameras=[slot])[0]
+        if config.estimator_weight > 0.0:
+            alone = mask & alone_mask
+            with_others = estimator_loss(model.estimator(features, mask), target, mask, kind, beta)
+            by_itself = estimator_loss(model.estimator(features, alone), target, alone, kind, beta)
+            loss = loss + config.estimator_weight * 0.5 * (with_others + by_itself)
+        return loss
+
+    def validate() -> tuple[float, list[dict[str, Any]]]:
+        rows = []
+        for head, mask in (("estimator", val_set.mask), (f"estimator:{camera.id}", val_set.mask & alone_mask)):
+            estimate, _ = predict(model, val_set.boxes, mask, config.eval_batch_size)
+            loss = float(estimator_loss(estimate, val_set.target, mask, kind, beta))
+            pred_m = model.target_scaler.to_metres(estimate).numpy()
+            rows.append(head_row(head, pred_m, val_set, mask.any(dim=1).numpy(), frame, loss))
+        return rows[0].get("val_mean_error_m", float("inf")), rows
+
+    deadline = None if config.max_minutes is None else started + config.max_minutes * 60.0
+    outcome = run_phase(
+        f"add {camera.id}", model, trainable, step, validate, config.phase, len(train_set), config.batch_size,
+        config.samples_per_epoch, np.random.default_rng(config.seed), reporter, deadline=deadline,
+        grad_clip=config.grad_clip,
+    )
+    for parameter in model.parameters():
+        parameter.requires_grad_(True)
+    model.eval()
+    reports = _compare(old_model, model, data, roles, slot, config.eval_batch_size)
+    record = camera_record(camera)
+    new_config = old_config.model_copy(update={
+        "cameras": tuple(sorted([*old_config.cameras, record], key=lambda c: c.id)),
+        "training": {**old_config.training, "add_camera": {camera.id: config.model_dump(mode="json")}},
+        "metrics": {**old_config.metrics, "add_camera": {camera.id: reports}},
+        "lineage": (*old_config.lineage, f"added camera {camera.id} from {observations}"),
+    })
+    saved = save_run(out_run_dir, model, new_config)
+    return AddCameraResult(
+        Path(out_run_dir), camera.id, saved, reports["without_camera"], reports["with_camera"],
+        reports["with_camera_all_frames"], reports["camera_alone"], outcome, time.perf_counter() - started,
+    )
+
+
+def _compare(
+    old_model: PositionModel, model: PositionModel, data: TensorSet, roles: np.ndarray, slot: int, batch_size: int
+) -> dict[str, Any]:
+    """Held-out ('test', else 'val') accuracy without the camera (old model), with it, and of the camera alone."""
+    held = roles == "test" if (roles == "test").any() else roles == "val"
+    old_slots = [i for i in range(len(model.camera_ids)) if i != slot]
+    old_seen = data.mask[:, old_slots].any(dim=1).numpy()
+    common = _subset(data, held & old_seen)
+    everything = _subset(data, held & data.mask.any(dim=1).numpy())
+    reports: dict[str, Any] = {}
+    if len(common):
+        old_frames = common.frames.select_cameras(old_model.camera_ids)
+        old_data = to_tensors(old_frames, old_model)
+        reports["without_camera"] = error_summary(old_model, old_data, batch_size)
+        reports["with_camera"] = error_summary(model, common, batch_size)
+    else:
+        reports["without_camera"] = reports["with_camera"] = {"n": 0}
+    reports["with_camera_all_frames"] = error_summary(model, everything, batch_size) if len(everything) else {"n": 0}
+    alone = torch.zeros_like(everything.mask)
+    alone[:, slot] = everything.mask[:, slot]
+    reports["camera_alone"] = error_summary(model, everything, batch_size, alone) if alone.any() else {"n": 0}
+    return reports
+
+
+def remove_camera(run_dir: Path | str, camera_id: str, out_run_dir: Path | str) -> RunConfig:
+    """Drop one camera's calibration net + aux head; the estimator (which handles any camera count) is kept."""
+    model, config = load_run(run_dir)
+    if camera_id not in config.camera_ids:
+        raise ModelMismatchError(f"model has no camera {camera_id!r} (its cameras: {list(config.camera_ids)})")
+    if len(config.camera_ids) == 1:
+        raise ModelMismatchError(f"cannot remove {camera_id!r}: it is the model's only camera")
+    remaining = [c for c in model.cameras if c.camera_id != camera_id]
+    smaller = with_cameras(model, remaining)
+    new_config = config.model_copy(update={
+        "cameras": tuple(c for c in config.cameras if c.id != camera_id),
+        "metrics": {"note": f"metrics of the parent run (with {camera_id}) no longer apply; re-evaluate"},
+        "lineage": (*config.lineage, f"removed camera {camera_id}"),
+    })
+    return save_run(out_run_dir, smaller, new_config)

@@ -1,0 +1,231 @@
+"""Run directories: `model.safetensors` + `config.json`, written atomically, checked fully on load.
+
+config.json records what the weights were made for (camera ids in slot order with their descriptor sha256 and image
+size, the airport ICAO/runway/sha256 and descriptor), the normalisation constants, the network and training
+configuration, a dataset summary, the towerkit version and the sha256 of the weights file. Loading refuses, with a
+ModelMismatchError naming the difference, weights that do not match their config.json or a model asked to serve
+cameras or an airport other than its own. A model can never be silently paired with the wrong camera or airport.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from pydantic import BaseModel, ConfigDict, ValidationError
+from safetensors import SafetensorError
+from safetensors.torch import load as load_safetensors_bytes
+from safetensors.torch import save as save_safetensors_bytes
+
+from towerkit import __version__
+from towerkit.descriptors import Airport, Camera, descriptor_sha256
+from towerkit.errors import ModelMismatchError
+from towerkit.model import CameraShape, NetworkConfig, PositionModel
+
+SCHEMA_VERSION = 1
+WEIGHTS_FILE = "model.safetensors"
+CONFIG_FILE = "config.json"
+
+
+class CameraRecord(BaseModel):
+    """One camera slot of a model."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    id: str
+    sha256: str
+    width_px: int
+    height_px: int
+
+
+class AirportRecord(BaseModel):
+    """The airport and runway a model predicts positions at (the descriptor is kept so inference needs no registry)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    icao: str
+    runway: str
+    sha256: str
+    descriptor: dict[str, Any]
+
+
+class RunConfig(BaseModel):
+    """Everything config.json holds."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    schema_version: int = SCHEMA_VERSION
+    towerkit_version: str = __version__
+    cameras: tuple[CameraRecord, ...]
+    airport: AirportRecord
+    with_height: bool
+    network: NetworkConfig
+    normalisation: dict[str, Any]
+    training: dict[str, Any] = {}
+    dataset: dict[str, Any] = {}
+    metrics: dict[str, Any] = {}
+    lineage: tuple[str, ...] = ()
+    weights_sha256: str = ""
+
+    @property
+    def camera_ids(self) -> tuple[str, ...]:
+        return tuple(c.id for c in self.cameras)
+
+    def airport_descriptor(self) -> Airport:
+        return Airport.model_validate(self.airport.descriptor)
+
+
+def airport_record(airport: Airport, runway: str) -> AirportRecord:
+    airport.runway(runway)  # raises DescriptorError naming the available runways
+    return AirportRecord(
+        icao=airport.icao, runway=runway, sha256=descriptor_sha256(airport), descriptor=airport.model_dump(mode="json")
+    )
+
+
+def camera_record(camera: Camera) -> CameraRecord:
+    return CameraRecord(
+        id=camera.id, sha256=descriptor_sha256(camera), width_px=camera.intrinsics.width_px,
+        height_px=camera.intrinsics.height_px,
+    )
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _state_tensors(model: PositionModel) -> dict[str, torch.Tensor]:
+    return {name: tensor.detach().contiguous().clone() for name, tensor in model.state_dict().items()}
+
+
+def save_run(run_dir: Path | str, model: PositionModel, config: RunConfig) -> RunConfig:
+    """Write the weights, then config.json (naming the weights' sha256) atomically; returns the config written."""
+    run_dir = Path(run_dir)
+    if config.camera_ids != model.camera_ids:
+        raise ValueError(f"config cameras {config.camera_ids} differ from the model's {model.camera_ids}")
+    blob = save_safetensors_bytes(_state_tensors(model), metadata={"towerkit_version": __version__})
+    final = config.model_copy(
+        update={"weights_sha256": hashlib.sha256(blob).hexdigest(), "normalisation": model.standardisation()}
+    )
+    _atomic_write(run_dir / WEIGHTS_FILE, blob)
+    _atomic_write(run_dir / CONFIG_FILE, (json.dumps(final.model_dump(mode="json"), indent=2) + "\n").encode())
+    return final
+
+
+def read_config(run_dir: Path | str) -> RunConfig:
+    """Parse and validate config.json (ModelMismatchError with the reason when it is not a towerkit run)."""
+    path = Path(run_dir) / CONFIG_FILE
+    if not path.is_file():
+        raise ModelMismatchError(f"{path}: missing; {run_dir} is not a towerkit run directory (train one first)")
+    try:
+        config = RunConfig.model_validate_json(path.read_text(encoding="utf-8"))
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"])
+        raise ModelMismatchError(f"{path}: {where}: {first['msg']} ({exc.error_count()} problem(s))") from None
+    if config.schema_version != SCHEMA_VERSION:
+        raise ModelMismatchError(
+            f"{path}: schema_version {config.schema_version} is not supported (this towerkit reads {SCHEMA_VERSION})"
+        )
+    if descriptor_sha256(config.airport_descriptor()) != config.airport.sha256:
+        raise ModelMismatchError(f"{path}: airport descriptor does not match its recorded sha256 (file edited?)")
+    return config
+
+
+def build_model(config: RunConfig) -> PositionModel:
+    """An untrained PositionModel with the shapes config.json describes."""
+    shapes = [CameraShape(c.id, c.width_px, c.height_px) for c in config.cameras]
+    return PositionModel(config.network, shapes)
+
+
+def load_run(
+    run_dir: Path | str, cameras: Iterable[Camera] | None = None, airport: Airport | None = None
+) -> tuple[PositionModel, RunConfig]:
+    """Load a run directory, verifying the weights against config.json and (when given) the cameras and airport
+    it is about to be used with. Returns the model in eval mode and its config."""
+    run_dir = Path(run_dir)
+    config = read_config(run_dir)
+    path = run_dir / WEIGHTS_FILE
+    try:
+        blob = path.read_bytes()
+    except OSError as exc:
+        raise ModelMismatchError(f"{path}: cannot read weights ({exc.strerror or exc})") from None
+    digest = hashlib.sha256(blob).hexdigest()
+    if digest != config.weights_sha256:
+        raise ModelMismatchError(
+            f"{path}: sha256 {digest[:12]}... differs from config.json's weights_sha256 {config.weights_sha256[:12]}... "
+            "(these weights do not belong to this config.json)"
+        )
+    try:
+        tensors = load_safetensors_bytes(blob)
+    except SafetensorError as exc:
+        raise ModelMismatchError(f"{path}: not a safetensors file ({exc})") from None
+    model = build_model(config)
+    check_state(model, tensors, path)
+    model.load_state_dict(tensors, strict=True)
+    check_normalisation(model, config, run_dir / CONFIG_FILE)
+    if cameras is not None:
+        check_cameras(config, cameras)
+    if airport is not None:
+        check_airport(config, airport)
+    return model.eval(), config
+
+
+def check_state(model: PositionModel, tensors: Mapping[str, torch.Tensor], path: Path) -> None:
+    expected = {name: tuple(t.shape) for name, t in model.state_dict().items()}
+    missing = sorted(set(expected) - set(tensors))
+    extra = sorted(set(tensors) - set(expected))
+    if missing or extra:
+        raise ModelMismatchError(f"{path}: tensors missing {missing[:4]} / unexpected {extra[:4]} for config.json's cameras")
+    for name, shape in expected.items():
+        if tuple(tensors[name].shape) != shape:
+            raise ModelMismatchError(f"{path}: {name} has shape {tuple(tensors[name].shape)}, config.json needs {shape}")
+
+
+def check_normalisation(model: PositionModel, config: RunConfig, path: Path) -> None:
+    if json.dumps(model.standardisation(), sort_keys=True) != json.dumps(config.normalisation, sort_keys=True):
+        raise ModelMismatchError(f"{path}: normalisation constants differ from those inside the weights")
+
+
+def check_cameras(config: RunConfig, cameras: Iterable[Camera] | Mapping[str, str]) -> None:
+    """The cameras (descriptors, or id -> sha256) must be exactly the model's, descriptor for descriptor."""
+    given = dict(cameras) if isinstance(cameras, Mapping) else {c.id: descriptor_sha256(c) for c in cameras}
+    recorded = {c.id: c.sha256 for c in config.cameras}
+    if set(given) != set(recorded):
+        raise ModelMismatchError(
+            f"model is for cameras {sorted(recorded)}, not {sorted(given)} "
+            "(use `towerkit camera add` / `camera remove` to change a model's cameras)"
+        )
+    changed = sorted(camera_id for camera_id in recorded if given[camera_id] != recorded[camera_id])
+    if changed:
+        raise ModelMismatchError(
+            f"camera descriptor(s) {changed} differ from the ones the model was trained with "
+            f"(sha256 {given[changed[0]][:12]}... vs {recorded[changed[0]][:12]}...); retrain or re-add the camera"
+        )
+
+
+def check_airport(config: RunConfig, airport: Airport, runway: str | None = None) -> None:
+    if airport.icao != config.airport.icao or (runway is not None and runway != config.airport.runway):
+        asked = airport.icao if runway is None else f"{airport.icao} runway {runway}"
+        raise ModelMismatchError(f"model is for {config.airport.icao} runway {config.airport.runway}, not {asked}")
+    digest = descriptor_sha256(airport)
+    if digest != config.airport.sha256:
+        raise ModelMismatchError(
+            f"airport {airport.icao} descriptor differs from the one the model was trained with "
+            f"(sha256 {digest[:12]}... vs {config.airport.sha256[:12]}...); retrain for the new geometry"
+        )

@@ -1,0 +1,78 @@
+"""Training configuration (frozen; recorded in the checkpoint's config.json)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from towerkit.train.losses import LossKind
+
+PositiveInt = Annotated[int, Field(gt=0)]
+Rate = Annotated[float, Field(gt=0.0, le=1.0)]
+
+
+class PhaseConfig(BaseModel):
+    """One stage of the schedule: at most `epochs` epochs, cosine-decayed learning rate, early stopping."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    epochs: Annotated[int, Field(ge=0)]
+    lr: Rate
+    min_lr_ratio: Annotated[float, Field(gt=0.0, le=1.0)] = 0.02
+    warmup_epochs: Annotated[float, Field(ge=0.0)] = 0.5
+    patience: Annotated[int, Field(ge=1)] = 8
+
+
+class TrainConfig(BaseModel):
+    """The full schedule: calibration nets + aux heads (Eq. 1), then the estimator with camera dropout, then an
+    optional joint fine-tune of everything at a lower learning rate."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    seed: int = 0
+    threads: Annotated[int, Field(ge=1, le=256)] = 2
+    batch_size: PositiveInt = 512
+    eval_batch_size: PositiveInt = 8192
+    val_scenarios: Annotated[int, Field(ge=0)] = 3
+    #: Frames drawn (without replacement) per epoch; None = every training frame-set. At 30 fps neighbouring
+    #: frames are near-duplicates, so shorter epochs mostly buy more frequent validation and early stopping.
+    samples_per_epoch: PositiveInt | None = None
+    calibration: PhaseConfig = PhaseConfig(epochs=12, lr=2e-3)
+    estimator: PhaseConfig = PhaseConfig(epochs=40, lr=1e-3)
+    finetune: PhaseConfig = PhaseConfig(epochs=10, lr=2e-4, warmup_epochs=0.0)
+    loss: LossKind = "huber"
+    #: Huber threshold in normalised target units (about 0.01 std = tens of metres along track).
+    huber_beta: Annotated[float, Field(gt=0.0)] = 0.01
+    consistency_weight: Annotated[float, Field(ge=0.0)] = 1.0
+    #: Aux-head loss weight during the joint fine-tune (keeps the features camera-independent for add-camera).
+    finetune_aux_weight: Annotated[float, Field(ge=0.0)] = 0.1
+    camera_dropout: Annotated[float, Field(ge=0.0, le=1.0)] = 0.5
+    camera_dropout_mode: Literal["sample", "batch"] = "sample"
+    weight_decay: Annotated[float, Field(ge=0.0)] = 0.0
+    grad_clip: Annotated[float, Field(gt=0.0)] = 5.0
+    #: Wall-clock budget for the whole schedule (None = no limit). Runs that hit it are no longer bit-reproducible.
+    max_minutes: Annotated[float, Field(gt=0.0)] | None = None
+
+
+class AddCameraConfig(BaseModel):
+    """Training of one new camera's calibration net + aux head against the frozen rest."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    seed: int = 0
+    threads: Annotated[int, Field(ge=1, le=256)] = 2
+    batch_size: PositiveInt = 512
+    eval_batch_size: PositiveInt = 8192
+    val_scenarios: Annotated[int, Field(ge=0)] = 3
+    samples_per_epoch: PositiveInt | None = 40_000
+    phase: PhaseConfig = PhaseConfig(epochs=6, lr=2e-3, patience=3)
+    loss: LossKind = "huber"
+    huber_beta: Annotated[float, Field(gt=0.0)] = 0.01
+    consistency_weight: Annotated[float, Field(ge=0.0)] = 1.0
+    #: Weight of the frozen estimator's loss (fed the new camera with and without the others).
+    estimator_weight: Annotated[float, Field(ge=0.0)] = 1.0
+    grad_clip: Annotated[float, Field(gt=0.0)] = 5.0
+    max_minutes: Annotated[float, Field(gt=0.0)] | None = None
+    #: Start the new calibration net + aux head from this existing camera's weights instead of a fresh init.
+    init_from: str | None = None

@@ -1,0 +1,75 @@
+"""Validation figures per head (estimator or one camera's aux head) and the history rows they become."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from towerkit.geo import RunwayFrame
+from towerkit.model import PositionModel
+from towerkit.train.losses import LossKind, elementwise_loss, masked_mean
+from towerkit.train.metrics import mape_pct, position_errors, summarise
+from towerkit.train.tensors import TensorSet, predict
+
+
+def head_row(
+    head: str, pred_m: np.ndarray, data: TensorSet, rows: np.ndarray, frame: RunwayFrame, loss: float
+) -> dict[str, Any]:
+    """History row for one head's predictions (metres) on the selected sample rows."""
+    truth = data.frames
+    if not rows.any():
+        return {"head": head, "val_loss": loss, "n": 0}
+    pred = pred_m[rows]
+    errors = position_errors(pred, truth.runway_m[rows])["euclidean_m"]
+    lat, lon, _ = frame.runway_to_geodetic(pred[:, 0], pred[:, 1], np.zeros(len(pred)))
+    return {
+        "head": head,
+        "val_loss": loss,
+        "val_mean_error_m": float(errors.mean()),
+        "val_median_error_m": float(np.median(errors)),
+        "val_mape_lat_pct": mape_pct(lat, truth.geodetic[rows, 0]),
+        "val_mape_lon_pct": mape_pct(lon, truth.geodetic[rows, 1]),
+        "n": int(rows.sum()),
+    }
+
+
+def validate_estimator(
+    model: PositionModel, data: TensorSet, frame: RunwayFrame, kind: LossKind, beta: float, batch_size: int,
+    mask: torch.Tensor | None = None,
+) -> tuple[float, list[dict[str, Any]]]:
+    """Score = mean Euclidean error (m) of the estimator on samples with >= 1 camera; one history row."""
+    use = data.mask if mask is None else mask
+    estimate, _ = predict(model, data.boxes, use, batch_size)
+    present = use.any(dim=1)
+    loss = float(masked_mean(elementwise_loss(estimate, data.target, kind, beta), present))
+    pred_m = model.target_scaler.to_metres(estimate).numpy()
+    row = head_row("estimator", pred_m, data, present.numpy(), frame, loss)
+    return row.get("val_mean_error_m", float("inf")), [row]
+
+
+def validate_aux(
+    model: PositionModel, data: TensorSet, frame: RunwayFrame, kind: LossKind, beta: float, batch_size: int,
+    cameras: list[int] | None = None,
+) -> tuple[float, list[dict[str, Any]]]:
+    """Score = mean over cameras of the aux heads' truth loss (Eq. 1, first term); one history row per camera."""
+    _, aux = predict(model, data.boxes, data.mask, batch_size)
+    slots = list(range(len(model.camera_ids))) if cameras is None else cameras
+    rows, losses = [], []
+    for i in slots:
+        present = data.mask[:, i]
+        loss = float(masked_mean(elementwise_loss(aux[:, i], data.target, kind, beta), present))
+        losses.append(loss)
+        pred_m = model.target_scaler.to_metres(aux[:, i]).numpy()
+        rows.append(head_row(f"aux:{model.camera_ids[i]}", pred_m, data, present.numpy(), frame, loss))
+    return float(np.mean(losses)), rows
+
+
+def error_summary(model: PositionModel, data: TensorSet, batch_size: int, mask: torch.Tensor | None = None) -> dict:
+    """Per-bin error summary (train.metrics.summarise) of the estimator on samples with >= 1 camera in `mask`."""
+    use = data.mask if mask is None else mask
+    present = use.any(dim=1).numpy()
+    estimate, _ = predict(model, data.boxes, use, batch_size)
+    pred_m = model.target_scaler.to_metres(estimate).numpy()
+    return summarise(pred_m[present], data.frames.runway_m[present], data.frames.dtt_nm[present])

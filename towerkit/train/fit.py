@@ -1,0 +1,179 @@
+"""Full training (paper IV.B-C): calibration nets + aux heads on Eq. 1, then the estimator with camera dropout on
+frozen features, then an optional joint fine-tune; validation on held-out train scenarios after every epoch.
+
+Writes RUN_DIR/model.safetensors, RUN_DIR/config.json and RUN_DIR/history.csv (one row per epoch and head, with the
+latitude/longitude MAPE curves of the paper's Fig. 7).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from towerkit.descriptors import Airport
+from towerkit.errors import DataError
+from towerkit.geo import RunwayFrame
+from towerkit.model import CameraShape, NetworkConfig, PositionModel
+from towerkit.train.checkpoint import CameraRecord, RunConfig, airport_record, save_run
+from towerkit.train.config import TrainConfig
+from towerkit.train.data import Dataset
+from towerkit.train.evaluation import error_summary, validate_aux, validate_estimator
+from towerkit.train.history import write_history
+from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed
+from towerkit.train.losses import calibration_loss, drop_one_camera, estimator_loss
+from towerkit.train.progress import Reporter, SilentReporter
+from towerkit.train.split import split_scenarios
+from towerkit.train.tensors import TensorSet, fit_normalisation, to_tensors
+
+#: Share of --max-minutes each phase may use (unused time passes on to the next phase).
+BUDGET_SHARES = {"calibration": 0.2, "estimator": 0.65, "finetune": 0.15}
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    config: RunConfig
+    model: PositionModel
+    phases: list[PhaseOutcome]
+    metrics: dict[str, Any]
+    seconds: float
+
+
+def _single_camera_masks(data: TensorSet) -> dict[str, torch.Tensor]:
+    masks = {}
+    for i, camera_id in enumerate(data.frames.camera_ids):
+        only = torch.zeros_like(data.mask)
+        only[:, i] = data.mask[:, i]
+        masks[camera_id] = only
+    return masks
+
+
+def train(
+    dataset: Dataset,
+    airport: Airport,
+    runway: str,
+    out_dir: Path | str,
+    config: TrainConfig = TrainConfig(),
+    network: NetworkConfig = NetworkConfig(),
+    reporter: Reporter | None = None,
+) -> TrainResult:
+    """Train a PositionModel on `dataset` (split by scenario) and write the run directory `out_dir`."""
+    started = time.perf_counter()
+    reporter = reporter or SilentReporter()
+    out_dir = Path(out_dir)
+    set_threads_and_seed(config.threads, config.seed)
+    rng = np.random.default_rng(config.seed)
+    dropout_generator = torch.Generator().manual_seed(config.seed + 1)
+    frame = RunwayFrame.of(airport, runway)
+    split = split_scenarios(dataset.scenarios, config.val_scenarios, config.seed)
+    frames = dataset.frames.with_any_detection()
+    parts = {role: frames.of_scenarios(getattr(split, role)) for role in ("train", "val", "test")}
+    if len(parts["train"]) == 0:
+        raise DataError(f"{dataset.root}: no frame-set of the training scenarios {list(split.train)} has a detection")
+    cameras = [CameraShape(cid, *dataset.camera_sizes[cid]) for cid in frames.camera_ids]
+    model = PositionModel(network, cameras)
+    fit_normalisation(model, parts["train"])
+    data = {role: to_tensors(part, model) for role, part in parts.items()}
+    val = data["val"] if len(data["val"]) else data["train"]
+    train_set = data["train"]
+    kind, beta = config.loss, config.huber_beta
+    budget_s = None if config.max_minutes is None else config.max_minutes * 60.0
+    used_share = 0.0
+
+    def deadline(name: str) -> float | None:
+        nonlocal used_share
+        used_share += BUDGET_SHARES[name]
+        return None if budget_s is None else started + budget_s * used_share
+
+    def batch(index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        return train_set.boxes[index], train_set.mask[index], train_set.target[index]
+
+    def calibration_step(index: torch.Tensor) -> torch.Tensor:
+        boxes, mask, target = batch(index)
+        aux = model.aux_predictions(model.features(boxes, mask))
+        return calibration_loss(aux, target, mask, kind, beta, config.consistency_weight)[0]
+
+    def dropped(mask: torch.Tensor) -> torch.Tensor:
+        return drop_one_camera(mask, config.camera_dropout, dropout_generator, config.camera_dropout_mode == "batch")
+
+    def estimator_step(index: torch.Tensor) -> torch.Tensor:
+        boxes, mask, target = batch(index)
+        with torch.no_grad():
+            features = model.features(boxes, mask)
+        use = dropped(mask)
+        return estimator_loss(model.estimator(features, use), target, use, kind, beta)
+
+    def finetune_step(index: torch.Tensor) -> torch.Tensor:
+        boxes, mask, target = batch(index)
+        features = model.features(boxes, mask)
+        use = dropped(mask)
+        loss = estimator_loss(model.estimator(features, use), target, use, kind, beta)
+        if config.finetune_aux_weight > 0.0:
+            aux = model.aux_predictions(features)
+            aux_loss = calibration_loss(aux, target, mask, kind, beta, config.consistency_weight)[0]
+            loss = loss + config.finetune_aux_weight * aux_loss
+        return loss
+
+    def check_estimator() -> tuple[float, list[dict[str, Any]]]:
+        return validate_estimator(model, val, frame, kind, beta, config.eval_batch_size)
+
+    def check_aux() -> tuple[float, list[dict[str, Any]]]:
+        return validate_aux(model, val, frame, kind, beta, config.eval_batch_size)
+
+    calibration_params = [p for name in ("calibration", "aux") for p in getattr(model, name).parameters()]
+    common = dict(
+        n_train=len(train_set), batch_size=config.batch_size, samples_per_epoch=config.samples_per_epoch, rng=rng,
+        reporter=reporter, grad_clip=config.grad_clip, weight_decay=config.weight_decay,
+    )
+    phases = [
+        run_phase("calibration", model, calibration_params, calibration_step, check_aux, config.calibration,
+                  deadline=deadline("calibration"), **common),  # type: ignore[arg-type]
+        run_phase("estimator", model, list(model.estimator.parameters()), estimator_step, check_estimator,
+                  config.estimator, deadline=deadline("estimator"), **common),  # type: ignore[arg-type]
+        run_phase("finetune", model, list(model.parameters()), finetune_step, check_estimator, config.finetune,
+                  deadline=deadline("finetune"), validate_first=True, **common),  # type: ignore[arg-type]
+    ]
+    write_history(out_dir / "history.csv", [row for phase in phases for row in phase.history])
+    metrics = _final_metrics(model, data, config.eval_batch_size, phases)
+    run_config = RunConfig(
+        cameras=tuple(
+            CameraRecord(id=c.camera_id, sha256=dataset.camera_sha256.get(c.camera_id, ""), width_px=c.width_px,
+                         height_px=c.height_px) for c in model.cameras
+        ),
+        airport=airport_record(airport, runway),
+        with_height=network.with_height,
+        network=network,
+        normalisation=model.standardisation(),
+        training=config.model_dump(mode="json"),
+        dataset={**dataset.summary(), "split": {"train": list(split.train), "val": list(split.val), "test": list(split.test)}},
+        metrics=metrics,
+        lineage=(f"trained on {dataset.root} ({len(split.train)} train / {len(split.val)} val scenarios)",),
+    )
+    saved = save_run(out_dir, model, run_config)
+    model.eval()
+    return TrainResult(out_dir, saved, model, phases, metrics, time.perf_counter() - started)
+
+
+def _final_metrics(model: PositionModel, data: dict[str, TensorSet], batch_size: int, phases: list[PhaseOutcome]) -> dict:
+    test = data["test"]
+    metrics: dict[str, Any] = {
+        "phases": [
+            {"name": p.name, "epochs_run": p.epochs_run, "best_epoch": p.best_epoch, "best_score": p.best_score,
+             "initial_score": p.initial_score, "stopped": p.stopped, "seconds": round(p.seconds, 2)}
+            for p in phases
+        ],
+    }
+    if len(data["val"]):
+        metrics["val"] = error_summary(model, data["val"], batch_size)
+    if len(test):
+        metrics["test"] = error_summary(model, test, batch_size)
+        metrics["test_single_camera"] = {
+            camera_id: error_summary(model, test, batch_size, mask)
+            for camera_id, mask in _single_camera_masks(test).items()
+        }
+    return metrics

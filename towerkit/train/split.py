@@ -1,0 +1,52 @@
+"""Split by scenario, never by frame (DESIGN.md section 6): consecutive frames at 30 fps are near-duplicates, so a
+frame-level split would leak the validation set into training."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from towerkit.errors import DataError
+
+
+@dataclass(frozen=True)
+class ScenarioSplit:
+    """Scenario ids of each role (sorted)."""
+
+    train: tuple[str, ...]
+    val: tuple[str, ...]
+    test: tuple[str, ...]
+
+
+def split_scenarios(scenarios: pd.DataFrame, n_val: int, seed: int) -> ScenarioSplit:
+    """Hold `n_val` of the `split == train` scenarios out for validation, one per time of day in turn (when the
+    table has `time_of_day`) so validation sees every lighting/geometry group; `split == test` stays test.
+    Deterministic for a given seed."""
+    ids = scenarios["scenario_id"].astype(str).to_numpy()
+    roles = scenarios["split"].astype(str).to_numpy()
+    train_ids = sorted(ids[roles == "train"])
+    test_ids = sorted(ids[roles == "test"])
+    if n_val < 0 or n_val >= len(train_ids):
+        raise DataError(
+            f"scenarios.csv: cannot hold out {n_val} validation scenarios from {len(train_ids)} train scenarios "
+            "(need at least one left to train on; lower --val-scenarios)"
+        )
+    rng = np.random.default_rng(seed)
+    if "time_of_day" in scenarios.columns:
+        groups = scenarios.loc[roles == "train"].assign(scenario_id=lambda t: t["scenario_id"].astype(str))
+        by_group = [sorted(g["scenario_id"]) for _, g in groups.groupby("time_of_day", sort=True)]
+    else:
+        by_group = [train_ids]
+    pools = [list(rng.permutation(group)) for group in by_group]
+    order = [int(i) for i in rng.permutation(len(pools))]
+    val: list[str] = []
+    while len(val) < n_val:
+        for i in order:
+            if pools[i] and len(val) < n_val:
+                val.append(str(pools[i].pop()))
+    val_set = set(val)
+    return ScenarioSplit(
+        train=tuple(s for s in train_ids if s not in val_set), val=tuple(sorted(val)), test=tuple(test_ids)
+    )

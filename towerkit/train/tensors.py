@@ -1,0 +1,77 @@
+"""Preloaded training tensors and batched no-grad prediction (no DataLoader: the whole set fits in memory)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from towerkit.errors import DataError
+from towerkit.model import PositionModel, fit_standardisation
+from towerkit.model.normalize import box_features_np
+from towerkit.train.data import FrameSets
+
+
+@dataclass(frozen=True)
+class TensorSet:
+    """boxes (S, N, 4) float32 px (0 where missing), mask (S, N) bool, target (S, O) float32 normalised."""
+
+    frames: FrameSets
+    boxes: torch.Tensor
+    mask: torch.Tensor
+    target: torch.Tensor
+
+    def __len__(self) -> int:
+        return int(self.mask.shape[0])
+
+
+def to_tensors(frames: FrameSets, model: PositionModel) -> TensorSet:
+    """Frame-sets (already in the model's camera slots) -> tensors, targets normalised by the model's scaler."""
+    if frames.camera_ids != model.camera_ids:
+        raise ValueError(f"frame-sets have cameras {frames.camera_ids}, the model {model.camera_ids}")
+    boxes = torch.from_numpy(np.nan_to_num(frames.boxes_px, nan=0.0).astype(np.float32))
+    mask = torch.from_numpy(frames.detected.copy())
+    n_outputs = model.config.n_outputs
+    target = model.target_scaler.normalise(torch.from_numpy(frames.runway_m[:, :n_outputs].copy()))
+    return TensorSet(frames, boxes, mask, target)
+
+
+def fit_normalisation(model: PositionModel, frames: FrameSets, cameras: tuple[str, ...] | None = None) -> None:
+    """Fit each (or the listed) camera's box standardisation and, for a full training, the target scaler."""
+    for i, camera_id in enumerate(frames.camera_ids):
+        if cameras is not None and camera_id not in cameras:
+            continue
+        net = model.calibration[camera_id]
+        width, height = (float(v) for v in net.image_size_px.tolist())
+        rows = frames.boxes_px[frames.detected[:, i], i]
+        if len(rows) == 0:
+            raise DataError(f"camera {camera_id} has no detected box in the training data (cannot fit its normalisation)")
+        mean, std = fit_standardisation(box_features_np(rows, width, height))
+        net.set_standardisation(torch.from_numpy(mean).float(), torch.from_numpy(std).float())
+    if cameras is None:
+        n_outputs = model.config.n_outputs
+        mean, std = fit_standardisation(frames.runway_m[:, :n_outputs])
+        # One scale for every component (the largest std, along-track): the loss then weighs a metre of cross-track
+        # or height error like a metre of along-track error, as the Euclidean error does. Per-component scaling
+        # would blow the few-metre cross-track errors up by std_along / std_cross (~100x) and let them dominate.
+        model.target_scaler.set(mean.tolist(), [float(std.max())] * n_outputs)
+
+
+@torch.no_grad()
+def predict(
+    model: PositionModel, boxes: torch.Tensor, mask: torch.Tensor, batch_size: int = 8192
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Normalised estimator (S, O) and aux (S, N, O) predictions in batches, eval mode, without gradients."""
+    was_training = model.training
+    model.eval()
+    estimates, auxes = [], []
+    for start in range(0, boxes.shape[0], batch_size):
+        out = model(boxes[start : start + batch_size], mask[start : start + batch_size])
+        estimates.append(out.estimate)
+        auxes.append(out.aux)
+    model.train(was_training)
+    n_outputs, n_slots = model.config.n_outputs, len(model.camera_ids)
+    if not estimates:
+        return torch.zeros(0, n_outputs), torch.zeros(0, n_slots, n_outputs)
+    return torch.cat(estimates), torch.cat(auxes)
