@@ -20,6 +20,9 @@ def simulate(
     max_seconds: float = typer.Option(None, min=0.0, help="Keep only the first S seconds of each approach"),
     render: bool = typer.Option(False, "--render", help="Also render each scenario's video per camera (slow)"),
     root: Path = typer.Option(None, help="Descriptor tree holding airports/ and cameras/ (default: the embedded one)"),
+    camera_ids: str = typer.Option(
+        None, "--cameras", help="Comma-separated camera ids to observe with (default: every camera watching the runway)"
+    ),
 ) -> None:
     """Generate the dataset (docs/DATASET.md); prints rows written and frames with a detection per camera."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -34,6 +37,15 @@ def simulate(
     airport_descriptor = registry.airport(airport)
     airport_descriptor.runway(runway)
     cameras = registry.cameras_at(airport, runway)
+    if camera_ids:
+        wanted = [c.strip() for c in camera_ids.split(",") if c.strip()]
+        watching = {c.id: c for c in cameras}
+        unknown = [c for c in wanted if c not in watching]
+        if unknown:
+            raise DataError(
+                f"--cameras: {', '.join(unknown)} do not watch {airport} {runway} (available: {', '.join(watching) or 'none'})"
+            )
+        cameras = [watching[c] for c in sorted(wanted)]
     if not cameras:
         raise DataError(f"no camera watches {airport} {runway} (add cameras/{airport}/<id>.yaml with runway: {runway})")
     rates = sorted({c.fps for c in cameras})
