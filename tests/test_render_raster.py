@@ -7,7 +7,15 @@ import pytest
 
 from towerkit.sim.frame import composite_sprite
 from towerkit.sim.look import LANDING_BEAM_DEG, aircraft_look, light_flux_rgb
-from towerkit.sim.raster import Sprite, add_point_lights, face_normals, rasterise_mesh, shade_faces, sprite_supersample
+from towerkit.sim.raster import (
+    Sprite,
+    add_point_lights,
+    face_normals,
+    light_reach_px,
+    rasterise_mesh,
+    shade_faces,
+    sprite_supersample,
+)
 from towerkit.sim.sky import lighting_for
 
 SQUARE_FACES = np.array([[0, 1, 2], [0, 2, 3]])
@@ -135,3 +143,17 @@ def test_composite_blends_in_linear_light_and_keeps_untouched_pixels():
     hazy = np.full((10, 10, 3), 200, np.uint8)
     composite_sprite(hazy, Sprite(3, 3, premult, alpha), exposure=1.0, transmittance_=0.25)
     assert 0 < hazy[4, 4, 0] < 200 and hazy[4, 4, 0] > frame[5, 5, 0]  # extinction fades it towards the sky
+
+
+def test_light_reach_covers_the_glow_and_drops_faint_lights():
+    assert light_reach_px(1e-6, 1.0) == 0.0
+    assert light_reach_px(0.05, 25.0) > light_reach_px(0.05, 1.0) > 0.0  # twilight gain shows more of the glow
+    flux, exposure = 40.0, 25.0
+    reach = light_reach_px(flux, exposure)
+    sprite = Sprite(0, 0, np.zeros((101, 101, 3), np.float32), np.zeros((101, 101), np.float32))
+    lit = add_point_lights(sprite, np.array([50.0]), np.array([50.0]), np.array([[flux, flux, flux]]))
+    ys, xs = np.mgrid[0:101, 0:101]
+    outside = np.hypot(xs - 50.0, ys - 50.0) > reach
+    inside = np.hypot(xs - 50.0, ys - 50.0) < reach - 2.0
+    assert lit.emission[outside, 0].max() * exposure < 1.6e-4  # nothing visible is cut off at the region's edge
+    assert lit.emission[inside, 0].min() * exposure > 1.5e-4

@@ -27,7 +27,8 @@ FILES = ("manifest.json", "scenarios.csv", "truth.csv", "boxes.csv")
 
 @pytest.fixture(scope="module")
 def cameras(registry):
-    return registry.cameras_at("WSSS", "02L")
+    # the paper's two cameras (docs/ARCHITECTURE.md); wsss-cam3 is the camera added later
+    return [registry.camera("wsss-cam1"), registry.camera("wsss-cam2")]
 
 
 @pytest.fixture(scope="module")

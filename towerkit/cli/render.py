@@ -32,6 +32,18 @@ def _setup(registry, airport: str, runway: str, camera_ids: list[str] | None):  
     return airport_descriptor, [CameraModel.from_descriptor(c, airport_descriptor) for c in cameras]
 
 
+def _config(video_format: str, *times: str):  # type: ignore[no-untyped-def]
+    """Check the cheap arguments before any work: the video format and the times of day."""
+    from towerkit.sim.render import RenderConfig
+    from towerkit.sim.sun import parse_time_of_day
+    from towerkit.sim.video import video_format as check_format
+
+    check_format(video_format)
+    for value in times:
+        parse_time_of_day(value)
+    return RenderConfig.model_validate({"video_format": video_format})
+
+
 def _bar(description: str):  # type: ignore[no-untyped-def]
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -58,14 +70,14 @@ def clip(
     import numpy as np
 
     from towerkit.sim.aircraft import aircraft_type
-    from towerkit.sim.render import RenderConfig, render_scenario
+    from towerkit.sim.render import render_scenario
     from towerkit.sim.trajectory import ApproachConfig, simulate_approach
 
+    config = _config(video_format, time)
     airport_descriptor, models = _setup(_registry(root), airport, runway, camera)
     kind = aircraft_type(aircraft)
     flight = ApproachConfig(aircraft=kind.code, fps=models[0].camera.fps, start_dtt_nm=start_nm)
     trajectory = simulate_approach(airport_descriptor, runway, flight, np.random.default_rng(seed))
-    config = RenderConfig.model_validate({"video_format": video_format})
     with _bar(f"rendering {airport} {runway} at {time}") as bar:
         task = bar.add_task("render", total=None)
         result = render_scenario(
@@ -99,18 +111,20 @@ def benchmark(
     """Short clips from 10 NM to 2 NM for each time of day, for tuning and scoring detectors."""
     from towerkit.errors import DataError
     from towerkit.sim.clips import render_benchmark_clips
-    from towerkit.sim.render import RenderConfig
 
-    airport_descriptor, models = _setup(_registry(root), airport, runway, camera)
+    time_list = [t.strip() for t in times.split(",") if t.strip()]
+    config = _config(video_format, *time_list)
     try:
         distances = [float(s) for s in segments.split(",") if s.strip()]
     except ValueError:
         raise DataError(f"--segments must be comma-separated numbers of NM, e.g. 10,8,6,4,2 (got {segments!r})") from None
-    config = RenderConfig.model_validate({"video_format": video_format})
+    if not distances or not time_list:
+        raise DataError("give at least one --times value and one --segments distance")
+    airport_descriptor, models = _setup(_registry(root), airport, runway, camera)
     with _bar("rendering benchmark clips") as bar:
         task = bar.add_task("clips", total=None)
         clips = render_benchmark_clips(
-            airport_descriptor, runway, models, [t.strip() for t in times.split(",") if t.strip()], seconds, out, seed,
+            airport_descriptor, runway, models, time_list, seconds, out, seed,
             aircraft=aircraft, segments_nm=distances, config=config,
             progress=lambda done, total: bar.update(task, completed=done, total=total),
         )
@@ -140,6 +154,7 @@ def preview(
     from towerkit.sim.preview import preview_image, write_png_atomic
     from towerkit.sim.trajectory import ApproachConfig, simulate_approach
 
+    _config("mp4v", time)
     registry = _registry(root)
     descriptor = registry.camera(camera)
     airport_descriptor, (model,) = _setup(registry, descriptor.airport, descriptor.runway, [camera])

@@ -1,8 +1,8 @@
 """One camera's frames at one time of day: a precomputed background, then per frame the aircraft and sensor noise.
 
 Everything static is done once per clip (`CameraBackground`: rays through the camera model, sky, horizon, ground,
-exposure; `NoiseBank`: sensor noise fields). A frame is then a copy of the background, the aircraft composited into a
-small region, and noise added with two saturating OpenCV ops, which keeps 1920x1080 rendering well above 40 frames/s.
+exposure; `NoiseBank`: sensor noise fields). A frame is then the background plus noise (two saturating OpenCV ops), and
+the aircraft composited into a small region, which keeps 1920x1080 rendering well above 40 frames/s.
 
 The aircraft follows the same geometric chain as `towerkit.sim.observe`: mesh vertices rotated from body axes to ENU
 at the aircraft, then to ENU at the camera (exact, through ECEF), placed at the aircraft's position converted by
@@ -14,13 +14,13 @@ Frames are BGR uint8 (OpenCV's channel order).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from towerkit.camera import CameraModel
 from towerkit.sim.look import AircraftLook, light_flux_rgb
-from towerkit.sim.raster import Sprite, add_point_lights, rasterise_mesh, shade_faces
+from towerkit.sim.raster import Sprite, add_point_lights, light_reach_px, rasterise_mesh, shade_faces
 from towerkit.sim.sky import GroundStyle, Lighting, background_rgb, transmittance
 from towerkit.sim.tone import (
     SRGB8_TO_LINEAR,
@@ -95,7 +95,8 @@ def prepare_background(
 class NoiseBank:
     """Precomputed Gaussian sensor noise; each frame takes a random contiguous window of one of a few fields.
 
-    Stored as positive and negative parts in uint8 so that a frame's noise is two saturating cv2 ops.
+    Stored as positive and negative uint8 parts: noisy = saturate(saturate(clean + positive) - negative) is two
+    OpenCV passes, the first of which allocates the new frame (3x faster than one mixed int16 add).
     """
 
     def __init__(self, shape: tuple[int, int, int], sigma_levels: float, rng: np.random.Generator, fields: int = 3) -> None:
@@ -103,29 +104,33 @@ class NoiseBank:
         self.size = int(np.prod(shape))
         self.extra = 4099 * shape[2]  # a window can start anywhere in the first `extra` values
         self.sigma_levels = float(sigma_levels)
-        self._positive: list[np.ndarray] = []
-        self._negative: list[np.ndarray] = []
+        self._fields: list[tuple[np.ndarray, np.ndarray]] = []
         if self.sigma_levels <= 0.0:
             return
         for _ in range(fields):
             values = rng.standard_normal(self.size + self.extra, dtype=np.float32) * np.float32(self.sigma_levels)
             values = np.clip(np.rint(values), -255, 255).astype(np.int16)
-            self._positive.append(np.maximum(values, 0).astype(np.uint8))
-            self._negative.append(np.maximum(-values, 0).astype(np.uint8))
+            self._fields.append((np.maximum(values, 0).astype(np.uint8), np.maximum(-values, 0).astype(np.uint8)))
 
-    def apply(self, frame: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Noise added to `frame` (uint8, `shape`) in place; returns it."""
-        if not self._positive:
-            return frame
+    def draw(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray] | None:
+        """One frame's noise as (positive, negative) uint8 views of `shape`, or None when the level is zero."""
+        if not self._fields:
+            return None
+        positive, negative = self._fields[int(rng.integers(len(self._fields)))]
+        start = int(rng.integers(self.extra))
+        window = slice(start, start + self.size)
+        return positive[window].reshape(self.shape), negative[window].reshape(self.shape)
+
+    @staticmethod
+    def add(clean: np.ndarray, noise: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+        """A new uint8 array: clean + noise, saturated (the inputs are not modified)."""
+        if noise is None:
+            return clean.copy()
         import cv2
 
-        index = int(rng.integers(len(self._positive)))
-        start = int(rng.integers(self.extra))
-        positive = self._positive[index][start : start + self.size].reshape(self.shape)
-        negative = self._negative[index][start : start + self.size].reshape(self.shape)
-        cv2.add(frame, positive, dst=frame)
-        cv2.subtract(frame, negative, dst=frame)
-        return frame
+        noisy = cv2.add(clean, noise[0])
+        cv2.subtract(noisy, noise[1], dst=noisy)
+        return noisy
 
 
 def composite_sprite(frame_bgr: np.ndarray, sprite: Sprite, exposure: float, transmittance_: float) -> None:
@@ -190,8 +195,9 @@ class FrameRenderer:
         faces = self.look.faces
         albedo = self.look.albedo_rgb
         if self.look.outward:
-            normals = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
-            facing = np.einsum("ij,ij->i", normals, vertices[faces[:, 0]]) < 0.0
+            first = vertices[faces[:, 0]]
+            normals = np.cross(vertices[faces[:, 1]] - first, vertices[faces[:, 2]] - first)
+            facing = np.einsum("ij,ij->i", normals, first) < 0.0
             faces, albedo = faces[facing], albedo[facing]
         u, v, depth = self.camera.enu_to_pixel(vertices[:, 0], vertices[:, 1], vertices[:, 2])
         radiance = shade_faces(vertices, faces, albedo, self.background.lighting)
@@ -202,9 +208,9 @@ class FrameRenderer:
         if self.lights:
             light_enu = pose.centre_enu[None, :] + self.look.light_positions @ pose.rotation.T
             flux = light_flux_rgb(self.look, pose.rotation[:, 0], light_enu, t, self.focal_px)
-            peak = float(flux.max()) * self.background.exposure
-            margin = 2 + int(math.ceil(3.0 * 0.6 * math.sqrt(max(1.0, float(flux.max())))))
-            if peak < 1e-3:
+            reach = light_reach_px(float(flux.max()), self.background.exposure)
+            margin = 2 + int(math.ceil(reach))
+            if reach == 0.0:
                 flux = None
         sprite = rasterise_mesh(u, v, depth, faces, radiance, self.camera.image_size_px, self.supersample, margin)
         if sprite is not None and flux is not None:
@@ -214,13 +220,23 @@ class FrameRenderer:
         return sprite, t
 
     def render(self, pose: Pose | None, rng: np.random.Generator, truth_xywh: np.ndarray | None = None) -> np.ndarray:
-        """One BGR uint8 frame: background, the aircraft at `pose` (None: no aircraft), noise, optional truth box."""
-        frame = self.background.image_bgr.copy()
+        """One BGR uint8 frame: background, the aircraft at `pose` (None: no aircraft), noise, optional truth box.
+
+        The noisy background is made in one pass; the aircraft is composited over the clean background in its small
+        region, which then gets the same frame's noise.
+        """
+        background = self.background.image_bgr
+        noise = self.noise.draw(rng)
+        frame = NoiseBank.add(background, noise)
         if pose is not None:
             sprite, t = self.sprite(pose)
             if sprite is not None:
-                composite_sprite(frame, sprite, self.background.exposure, t)
-        self.noise.apply(frame, rng)
+                h, w = sprite.shape
+                rows, cols = slice(sprite.y0, sprite.y0 + h), slice(sprite.x0, sprite.x0 + w)
+                region = background[rows, cols].copy()
+                composite_sprite(region, replace(sprite, x0=0, y0=0), self.background.exposure, t)
+                local = None if noise is None else (noise[0][rows, cols], noise[1][rows, cols])
+                frame[rows, cols] = NoiseBank.add(region, local)
         if truth_xywh is not None and np.all(np.isfinite(truth_xywh)):
             draw_box(frame, truth_xywh)
         return frame

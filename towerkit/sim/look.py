@@ -21,10 +21,11 @@ PART_ALBEDO_RGB: dict[str, tuple[float, float, float]] = {
 }
 DEFAULT_ALBEDO_RGB = (0.65, 0.65, 0.66)
 
-# Luminous strength of a light (scene radiance x pixels at 1 m and fx = 5000 px): a pair of ~600 W landing lights
-# makes a clear dot at 10 NM in twilight and a visible spot by day at 2 NM.
+# Strength of a light (scene radiance x pixels at 1 m range and fx = 5000 px), set so that the landing lights make a
+# clear dot at 10 NM in twilight and a visible spot by day at 2 NM. Navigation lights are ~1/1000 of a landing
+# light (~100 cd against ~100,000 cd on the beam axis), so they show only within a few NM in twilight.
 LANDING_LIGHT_STRENGTH = 4.4e7
-NAV_LIGHT_STRENGTH = 2.5e6
+NAV_LIGHT_STRENGTH = 4.4e4
 LANDING_BEAM_DEG = 12.0
 
 

@@ -64,8 +64,8 @@ def preview_image(
     config: RenderConfig = RenderConfig(),
 ) -> np.ndarray:
     """A BGR preview: the frame at `main_dtt_nm` scaled to `preview_width_px` (sensor noise makes PNGs large, so
-    under half resolution keeps them small), an 8x inset around the aircraft, and crops at `strip_dtt_nm` (5x, or fitted to the tile when large), each
-    labelled with the distance and the truth box size."""
+    under half resolution keeps them small), an 8x inset around the aircraft, and crops at `strip_dtt_nm` (5x, or
+    fitted to the tile when large), each labelled with the distance and the truth box size."""
     import cv2
 
     background = camera_background(camera, time_of_day, config)

@@ -130,7 +130,9 @@ def rasterise_mesh(
     # OpenCV fills every pixel from round(left) to round(right) and round(top) to round(bottom) inclusive: one pixel
     # too many per run on average. Dropping the last pixel of each run (erosion by a 2x2 kernel anchored top-left)
     # makes the expected coverage equal the true area, slivers thinner than a canvas pixel included.
-    covered = cv2.erode(canvas[..., 3], np.ones((2, 2), np.uint8), anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    covered = cv2.erode(
+        canvas[..., 3], np.ones((2, 2), np.uint8), anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0
+    )
     canvas *= covered[..., None]
     if scale > 1:
         canvas = cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA)
@@ -138,6 +140,19 @@ def rasterise_mesh(
     mask = canvas[..., 3]
     canvas = np.ascontiguousarray(canvas[..., :3])
     return Sprite(x0=x0, y0=y0, premult=canvas, alpha=np.clip(mask, 0.0, 1.0))
+
+
+def light_sigma_px(total_flux: float, core_sigma_px: float = 0.6) -> float:
+    """Spread of a light's spot: the core PSF, blooming with the square root of the flux above 1."""
+    return core_sigma_px * math.sqrt(max(1.0, total_flux))
+
+
+def light_reach_px(total_flux: float, exposure: float, core_sigma_px: float = 0.6, floor: float = 1.5e-4) -> float:
+    """Radius (px) beyond which a light's spot adds under `floor` display-linear light (half an 8-bit code even on
+    black), so a region this much larger than the aircraft shows the whole glow; 0 for lights too faint to see."""
+    sigma = light_sigma_px(total_flux, core_sigma_px)
+    peak = total_flux * exposure / (2.0 * math.pi * sigma * sigma)
+    return sigma * math.sqrt(2.0 * math.log(peak / floor)) if peak > floor else 0.0
 
 
 def add_point_lights(
@@ -159,7 +174,7 @@ def add_point_lights(
         total = float(flux.max())
         if not np.isfinite(u) or total <= 0.0:
             continue
-        sigma = core_sigma_px * math.sqrt(max(1.0, total))
+        sigma = light_sigma_px(total, core_sigma_px)
         spot = np.exp(-((xs - u) ** 2 + (ys - v) ** 2) / (2.0 * sigma * sigma)) / (2.0 * math.pi * sigma * sigma)
         emission += (spot[..., None] * flux[None, None, :]).astype(np.float32)
     return Sprite(sprite.x0, sprite.y0, sprite.premult, sprite.alpha, emission)
