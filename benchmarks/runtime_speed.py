@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/runtime_speed.py [--bundle B] [--frames 300] [--work /tmp/towerkit-bench]
 
 1. End to end (`towerkit.runtime.run_video`): two synthetic 1920x1080 mp4 clips of an aircraft on the WSSS 02L
-   approach, decoded on reader threads, `contrast` detector in ROI mode (full tiled passes to acquire, then
+   approach (or the clips given with --video, e.g. the demo's rendered out/demo/clip/*.mp4), decoded on reader threads, `contrast` detector in ROI mode (full tiled passes to acquire, then
    256-px ROI tiles), calibration graphs + estimator, runway frame -> WGS84, CSV sink. Target >= 30 frame-sets/s.
 2. Estimator alone: `OnnxPositioner.estimate_normalised` on batches of 256 two-camera frame-sets (both
    calibration graphs + the estimator graph), 1 and 2 onnxruntime threads. Target >= 5,000 frame-sets/s.
@@ -108,16 +108,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bundle", type=Path, help="bundle to time (default: an untrained paper-sized one)")
     parser.add_argument("--frames", type=int, default=300, help="frames per synthetic clip")
+    parser.add_argument("--video", action="append", default=[], metavar="CAM=PATH",
+                        help="time these clips instead of synthetic ones (e.g. the demo's rendered clip)")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--work", type=Path, default=Path("/tmp/towerkit-bench"))
     parser.add_argument("--json", type=Path, help="also write the results here")
     args = parser.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
     bundle = args.bundle or build_random_bundle(args.work)
-    videos = clips(args.work, args.frames)
+    videos = dict(item.split("=", 1) for item in args.video) if args.video else clips(args.work, args.frames)
     results = {
         "machine": {"cpus": os.cpu_count(), "load_average_1min_at_start": os.getloadavg()[0]},
-        "bundle": str(bundle),
+        "bundle": str(bundle), "videos": {k: str(v) for k, v in videos.items()},
         "end_to_end_two_1080p_feeds_contrast_roi": end_to_end(bundle, videos, args.rounds, args.work),
         "estimator_alone_onnxruntime": estimator_alone(bundle, args.rounds),
     }

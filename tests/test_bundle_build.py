@@ -128,6 +128,29 @@ def test_wrong_smoke_expectation_fails_the_smoke_check(bundle_copy):
     assert "1.00e-03" in report.first_failure.detail
 
 
+def test_model_with_external_data_is_refused_even_with_fixed_checksums(bundle_copy):
+    import hashlib
+
+    import onnx
+
+    path = bundle_copy / "models" / "estimator.onnx"
+    proto = onnx.load_model_from_string(path.read_bytes())
+    tensor = proto.graph.initializer[0]
+    tensor.ClearField("raw_data")
+    tensor.data_location = onnx.TensorProto.EXTERNAL
+    entry = tensor.external_data.add()
+    entry.key, entry.value = "location", "/etc/shadow"
+    data = proto.SerializeToString()
+    path.write_bytes(data)
+    manifest = json.loads((bundle_copy / "manifest.json").read_text())
+    for item in manifest["files"]:
+        if item["path"] == "models/estimator.onnx":
+            item["sha256"], item["size_bytes"] = hashlib.sha256(data).hexdigest(), len(data)
+    (bundle_copy / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(BundleError, match=r"models/estimator.onnx: tensor .* uses external data \('/etc/shadow'\)"):
+        open_bundle(bundle_copy)
+
+
 def _zip_with(tmp_path: Path, built_path: Path, extra: zipfile.ZipInfo, data: bytes = b"x") -> Path:
     out = tmp_path / "evil.zip"
     with zipfile.ZipFile(out, "w") as archive:
@@ -170,13 +193,23 @@ def test_build_refuses_changed_camera_descriptor(run_dir, descriptor_tree, tmp_p
 
 
 def test_cli_build_inspect(run_dir, tmp_path):
+    from typer.testing import CliRunner
+
+    from towerkit.cli.main import app
+    from towerkit.errors import DetectorError
+
     out = tmp_path / "cli.zip"
-    result = cli("bundle", "build", "--model", str(run_dir), "--out", str(out), "--setting", "k_sigma=6",
-                 "--tiling", "roi_tile_px=192")
-    assert result.returncode == 0, result.stderr
-    assert "ONNX vs torch" in result.stdout and zipfile.is_zipfile(out)
-    assert open_bundle(out).detector.tiling.roi_tile_px == 192
+    runner = CliRunner()
+    result = runner.invoke(app, ["bundle", "build", "--model", str(run_dir), "--out", str(out), "--setting", "k_sigma=6",
+                                 "--tiling", "roi_tile_px=192", "--mode", "tiled"])
+    assert result.exit_code == 0, result.output
+    assert "ONNX vs torch" in result.output and zipfile.is_zipfile(out)
+    bundle = open_bundle(out)
+    assert bundle.detector.tiling.roi_tile_px == 192 and bundle.detector.mode == "tiled"
+    assert bundle.detector.settings == {"k_sigma": 6}
     shown = cli("bundle", "inspect", str(out))
     assert shown.returncode == 0 and "wsss-cam2" in shown.stdout and "features float32[batch, cameras, 32]" in shown.stdout
-    bad = cli("bundle", "build", "--model", str(run_dir), "--out", str(tmp_path / "x.tkb"), "--detector", "nope")
-    assert bad.returncode == 2 and "unknown detector 'nope'" in bad.stderr
+    bad = runner.invoke(app, ["bundle", "build", "--model", str(run_dir), "--out", str(tmp_path / "x.tkb"),
+                              "--detector", "nope"])
+    assert isinstance(bad.exception, DetectorError) and "unknown detector 'nope'" in str(bad.exception)
+    assert not (tmp_path / "x.tkb").exists()

@@ -35,8 +35,10 @@ def _cameras(registry, n: int):
 
 
 def _model(cameras, network: dict, seed: int) -> PositionModel:
+    """A random model over `cameras` (descriptors or plain ids), 1920 x 1080 each."""
     torch.manual_seed(seed)
-    model = PositionModel(NetworkConfig(**network), [CameraShape(c.id, 1920, 1080) for c in cameras])
+    ids = [getattr(c, "id", c) for c in cameras]
+    model = PositionModel(NetworkConfig(**network), [CameraShape(i, 1920, 1080) for i in ids])
     for net in model.calibration.values():  # non-trivial standardisation, so the buffers matter
         net.set_standardisation(torch.tensor([0.1, -0.2, -5.0, -5.5]), torch.tensor([0.3, 0.2, 0.4, 0.5]))
     return model.eval()
@@ -91,7 +93,7 @@ def test_parity_paper_sized_network(registry, wsss):
 def test_graphs_are_self_contained_with_dynamic_axes():
     import onnx
 
-    model = _model([type("C", (), {"id": "cam-a"})(), type("C", (), {"id": "cam-b"})()], SMALL_NETWORK, seed=0)
+    model = _model(["cam-a", "cam-b"], SMALL_NETWORK, seed=0)
     exported = export_model(model)
     estimator = onnx.load_model_from_string(exported.estimator)
     assert max(o.version for o in estimator.opset_import if o.domain in ("", "ai.onnx")) >= 17
@@ -118,7 +120,7 @@ def test_external_data_is_refused():
 
     from towerkit.bundle.sessions import make_session
 
-    model = _model([type("C", (), {"id": "cam-a"})()], SMALL_NETWORK, seed=0)
+    model = _model(["cam-a"], SMALL_NETWORK, seed=0)
     proto = onnx.load_model_from_string(export_model(model).calibration["cam-a"])
     tensor = proto.graph.initializer[0]
     tensor.ClearField("raw_data")

@@ -88,7 +88,8 @@ def test_duplicate_names_are_an_error_naming_both_distributions(tmp_path, monkey
     registry = DetectorRegistry()
     entry = {e.name: e for e in registry.entries()}["contrast"]
     assert entry.status == "error" and "towerkit" in entry.error and "copycat-detectors" in entry.error
-    with pytest.raises(DetectorError, match="duplicate detector name 'contrast': registered by copycat-detectors 0.1 .* and towerkit "):
+    owners = "duplicate detector name 'contrast': registered by copycat-detectors 0.1 .* and towerkit "
+    with pytest.raises(DetectorError, match=owners):
         registry.create("contrast")
     assert registry.create("oracle", truth=[np.zeros((0, 4))]) is not None
 
@@ -123,9 +124,9 @@ def test_motion_plugin_finds_a_moving_aircraft():
 
 def test_parse_settings_reads_yaml_values():
     assert parse_settings(["k_sigma=6.5", "classes=[4, 5]", "rgb=false", "model=/m/y.onnx", "camera_id=wsss-cam1",
-                           "num_classes=none", "horizon=auto"]) == {
+                           "num_classes=null", "noise=none", "horizon=auto"]) == {
         "k_sigma": 6.5, "classes": [4, 5], "rgb": False, "model": "/m/y.onnx", "camera_id": "wsss-cam1",
-        "num_classes": None, "horizon": "auto"}
+        "num_classes": None, "noise": "none", "horizon": "auto"}
     with pytest.raises(DetectorError, match="key=value"):
         parse_settings(["k_sigma"])
     with pytest.raises(DetectorError, match="given twice"):

@@ -105,3 +105,27 @@ def test_least_squares_is_efficient_at_the_cramer_rao_bound():
     measured = error.std(axis=0, ddof=1)
     assert measured == pytest.approx(predicted, rel=0.15)  # 400 draws: ~3.5 % sampling error per sigma
     assert (np.abs(error.mean(axis=0)) < 4 * predicted / np.sqrt(n)).all()  # no bias beyond sampling error
+
+
+def test_profile_prior_sharpens_range_in_the_level_segment():
+    """Far out the aircraft flies level at the fix altitude: knowing the height turns elevation into range."""
+    from towerkit.evaluate.baselines import ProfilePrior
+
+    g = wsss_geometry()
+    p = g.projector()
+    n = 300
+    along = float(g.frame.along_for_touchdown_distance_m(9.0))
+    pos = np.repeat([[along, 0.0, float(g.profile_up_m(np.array([along]))[0])]], n, axis=0)
+    att = Attitude.constant(n, g.frame.runway.course_deg, g.assumed_pitch_deg)
+    true = p.boxes(pos, att)
+    noise = NoiseConfig(miss_prob_large=0.0, miss_prob_small=0.0)
+    rng = np.random.default_rng(7)
+    noisy = np.stack([DetectorNoise(noise).observe(true[:, j], np.ones(n, bool), (1920, 1080), rng)[1] for j in range(2)], 1)
+    seen = np.ones((n, 2), bool)
+    plain = least_squares_position(p, noisy, seen, noise, att).runway_m - pos
+    prior = ProfilePrior(g.profile_up_m, 1.0)
+    with_prior = least_squares_position(p, noisy, seen, noise, att, prior=prior).runway_m - pos
+    exact = least_squares_position(p, true, seen, noise, att, prior=prior).runway_m - pos
+    assert np.abs(exact).max() < 0.01  # on the profile, noiseless: the prior costs nothing
+    assert np.sqrt(np.mean(with_prior[:, 0] ** 2)) < 0.5 * np.sqrt(np.mean(plain[:, 0] ** 2))
+    assert np.abs(with_prior[:, 2]).max() < 5.0  # and the height stays on the profile

@@ -84,9 +84,11 @@ def test_box_selector_keeps_the_tracked_aircraft():
     # a stronger distractor far away does not steal the track; the nearby box continues it
     nxt = selector.choose(np.array([[800, 50, 20, 8], [104, 101, 10, 4]]), np.array([0.99, 0.4]))
     assert list(nxt[:2]) == [104, 101]
+    assert list(selector.predict()[:2]) == [108, 102]  # constant velocity: where ROI mode looks next
     # lost for good (nothing within the gate): the strongest box wins
     far = selector.choose(np.array([[900, 900, 9, 3], [700, 700, 9, 3]]), np.array([0.2, 0.6]))
     assert list(far[:2]) == [700, 700]
+    assert list(selector.predict()[:2]) == [700, 700]  # a new track starts without velocity
 
 
 def test_read_detections_groups_by_frame_and_reports_bad_rows(tmp_path):

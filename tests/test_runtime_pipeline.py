@@ -40,6 +40,8 @@ def _run(setup, out: Path, **kwargs):
     from towerkit.runtime import RuntimeConfig, open_sink, run_video
 
     bundle = open_bundle(setup["bundle"])
+    if kwargs.pop("mode", None) is not None:
+        kwargs.setdefault("config", {})["detector"] = bundle.detector.model_copy(update={"mode": "tiled"})
     rows, warnings = [], []
     sink = open_sink(out, bundle.manifest.output.with_height)
     summary = run_video(bundle, setup["clips"], [sink], RuntimeConfig(**kwargs.pop("config", {})), warnings.append,
@@ -73,16 +75,17 @@ def setup_airport_n() -> float:
 
 def test_detections_csv_gives_the_same_output_and_matches_torch(setup, tmp_path):
     """`towerkit detect` CSVs of the same clips replayed through the runtime give the video run's positions,
-    and those equal the torch Positioner's for the same boxes."""
+    and those equal the torch Positioner's for the same boxes (both detect with full tiled passes, so both see
+    exactly the same boxes)."""
     from towerkit.bundle import open_bundle
     from towerkit.detect.run import detect_video
     from towerkit.runtime import RuntimeConfig, open_sink, run_detections
     from towerkit.train import Positioner
 
-    _, video_rows, _ = _run(setup, tmp_path / "video.csv")
+    _, video_rows, _ = _run(setup, tmp_path / "video.csv", mode="tiled")
     parts = []
     for camera_id, clip in setup["clips"].items():
-        detect_video(clip, camera_id, "contrast", {}, tmp_path / f"{camera_id}.csv", mode="roi")
+        detect_video(clip, camera_id, "contrast", {}, tmp_path / f"{camera_id}.csv", mode="tiled")
         parts.append(pd.read_csv(tmp_path / f"{camera_id}.csv"))
     boxes = pd.concat(parts).sort_values(["frame", "camera_id"])
     boxes.to_csv(tmp_path / "boxes.csv", index=False)
@@ -228,3 +231,54 @@ def test_runtime_and_verify_run_with_torch_blocked(setup):
     rows = [json.loads(line) for line in result.stdout.splitlines() if line.startswith("{")]
     assert [r["frame"] for r in rows] == list(range(8)) and all(r["lat_deg"] is not None for r in rows)
     assert set(rows[0]) >= {"frame", "t_s", "lat_deg", "lon_deg", "h_ell_m", "dtt_nm", "cameras", "latency_ms"}
+
+
+def test_detector_override_oracle_gives_exactly_the_torch_positions(setup, tmp_path, registry):
+    """With the oracle (noise off) on the clips' true boxes, every runtime row equals the torch Positioner's
+    prediction for those boxes: the ONNX bundle, the box choice and the geodesy add nothing."""
+    from towerkit.bundle import open_bundle
+    from towerkit.bundle.detector import DetectorSpec
+    from towerkit.runtime import RuntimeConfig, open_sink, run_video
+    from towerkit.train import Positioner
+
+    truth_rows, boxes = [], {}
+    for camera_id, n in (("wsss-cam1", LONG), ("wsss-cam2", SHORT)):
+        boxes[camera_id] = approach_boxes(registry, camera_id, n)
+        for frame, (x, y, w, h) in enumerate(boxes[camera_id]):
+            truth_rows.append({"frame": frame, "camera_id": camera_id, "dtt_nm": 6.0, "visible": 1,
+                               "true_x_px": x, "true_y_px": y, "true_w_px": w, "true_h_px": h})
+    pd.DataFrame(truth_rows).to_csv(tmp_path / "truth.csv", index=False)
+    oracle = DetectorSpec(backend="oracle", mode="direct", settings={"noise": "none"},
+                          camera_settings={c: {"truth_csv": str(tmp_path / "truth.csv"), "camera_id": c} for c in boxes})
+    bundle = open_bundle(setup["bundle"])
+    rows = []
+    run_video(bundle, setup["clips"], [open_sink(tmp_path / "t.csv", True)], RuntimeConfig(detector=oracle),
+              lambda m: None, on_row=rows.append)
+    positioner = Positioner.load(setup["run"])
+    assert len(rows) == LONG
+    for row in rows:
+        given = {c: tuple(b[row.frame]) for c, b in boxes.items() if row.frame < len(b)}
+        want = positioner.predict(given)
+        assert row.cameras == tuple(sorted(given))
+        assert abs(row.lat_deg - want.lat_deg) < 1e-7 and abs(row.lon_deg - want.lon_deg) < 1e-7
+        assert abs(row.h_ell_m - want.h_ell_m) < 1e-2
+
+
+def test_run_failing_before_the_first_frame_leaves_no_output(setup, tmp_path):
+    from towerkit.bundle import open_bundle
+    from towerkit.errors import DataError
+    from towerkit.runtime import open_sink, run_detections, run_sources, run_video
+
+    bundle = open_bundle(setup["bundle"])
+    out = tmp_path / "tracks.csv"
+    with pytest.raises(DataError, match=r"camera\(s\) \['wsss-cam9'\] are not in the bundle"):
+        run_video(bundle, {"wsss-cam9": setup["clips"]["wsss-cam1"]}, [open_sink(out, True)])
+    with pytest.raises(DataError, match="no such file"):
+        run_video(bundle, {"wsss-cam1": tmp_path / "missing.mp4"}, [open_sink(out, True)])
+    small = [np.zeros((108, 192, 3), np.uint8)] * 3
+    with pytest.raises(DataError, match="frames are 192x108 px but the camera descriptor says 1920x1080"):
+        run_sources(bundle, {"wsss-cam1": _Frames(small, 3, "end")}, [open_sink(out, True)])
+    (tmp_path / "boxes.csv").write_text("frame,t_s,camera_id,x_px,y_px,w_px,h_px,score\n0,0,cam-x,1,1,5,2,0.9\n")
+    with pytest.raises(DataError, match="not in the bundle"):
+        run_detections(bundle, tmp_path / "boxes.csv", [open_sink(out, True)])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["boxes.csv"]

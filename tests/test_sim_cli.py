@@ -21,7 +21,7 @@ def run(*args: str) -> subprocess.CompletedProcess:
 
 def test_simulate_writes_a_dataset_and_one_summary_line(tmp_path):
     out = tmp_path / "wsss"
-    result = run("--airport", "WSSS", "--runway", "02L", "--scenarios", "5", "--seed", "1", "--max-seconds", "0.5", "--out", str(out))
+    result = run("--airport", "WSSS", "--runway", "02L", "--scenarios", "5", "--seed", "1", "--max-seconds", "0.5", "--out", str(out), "--cameras", "wsss-cam1,wsss-cam2")
     assert result.returncode == 0, result.stderr
     summary = [line for line in result.stdout.splitlines() if line.startswith("wrote")]
     assert len(summary) == 1

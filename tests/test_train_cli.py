@@ -70,7 +70,7 @@ def test_camera_add_and_remove_commands(run_dir: Path, data_dir: Path, tmp_path:
     camera_yaml.write_text(yaml.safe_dump(camera.model_dump(mode="json")))
     added = tmp_path / "added"
     result = runner.invoke(group, ["add", str(camera_yaml), "--model", str(run_dir), "--data", str(data_dir),
-                                   "--out", str(added), "--epochs", "1"])
+                                   "--out", str(added), "--epochs", "1", "--threads", "1"])
     assert result.exit_code == 0, result.output
     assert f"{NEW_ID} alone" in result.output
     assert [c["id"] for c in json.loads((added / "config.json").read_text())["cameras"]][0] == NEW_ID

@@ -50,6 +50,15 @@ class DetectorSpec(BaseModel):
         """A copy whose common settings are updated by `overrides` (the runtime's --setting k=v)."""
         return self.model_copy(update={"settings": {**self.settings, **overrides}})
 
+    def overridden(self, backend: str | None = None, mode: str | None = None) -> "DetectorSpec":
+        """A copy running `backend` (its own default settings: these were for another backend) and/or `mode`."""
+        update: dict[str, Any] = {}
+        if backend is not None:
+            update.update(backend=backend, settings={}, camera_settings={})
+        if mode is not None:
+            update["mode"] = mode
+        return DetectorSpec.model_validate({**self.model_dump(), **update})
+
     def to_json(self) -> bytes:
         return (json.dumps(self.model_dump(mode="json"), indent=2) + "\n").encode("utf-8")
 

@@ -1,9 +1,9 @@
 """Open a bundle safely: container checks, schema, every checksum, descriptors, detector spec. No torch.
 
 `open_bundle` refuses (BundleError, one line naming the file) a container with unsafe entries, an unknown schema
-version, a file whose bytes differ from the manifest, a file the manifest does not list, or a descriptor whose
-content hash is not the one recorded. Models are parsed only when sessions are made (`Bundle.positioner`), where
-external-data tensors are refused too.
+version, a file whose bytes differ from the manifest, a file the manifest does not list, a descriptor whose
+content hash is not the one recorded, or an ONNX model with tensors stored as external data (checked again when
+sessions are made by `Bundle.positioner`).
 
 Example::
 
@@ -124,4 +124,8 @@ def open_bundle(location: Path | str) -> Bundle:
             raise BundleError(f"{entry.descriptor}: descriptor content does not match the manifest's camera {entry.id!r}")
         cameras.append(camera)
     detector = parse_detector_spec(files.read(manifest.detector), manifest.detector)
+    from towerkit.bundle.sessions import check_no_external_data
+
+    for entry in (*(c.calibration for c in manifest.cameras), manifest.estimator):
+        check_no_external_data(files.read(entry.path), entry.path)
     return Bundle(files.location, manifest, airport, tuple(cameras), detector, files)

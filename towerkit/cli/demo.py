@@ -22,25 +22,52 @@ def demo(
     scenarios: int = typer.Option(25, "--scenarios", help="Scenarios to simulate (5 times of day x starts)"),
     clip_seconds: float = typer.Option(8.0, "--clip-seconds", help="Length of the rendered two-camera clip"),
     seed: int = typer.Option(0, "--seed", help="Seed of the simulation and the training"),
+    cameras: str = typer.Option(None, "--cameras", help="Comma-separated camera ids (default: WSSS's two paper cameras, "
+                                                         "or every camera watching the runway elsewhere)"),
 ) -> None:
     """Simulate Changi approaches, train, evaluate, build the bundle and run it on a rendered clip (minutes)."""
     from rich.markup import escape
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from towerkit.pipeline.demo import STEPS, DemoConfig, run_demo, table_ii_rows
+    from towerkit.pipeline.demo import PAPER_CAMERAS, STEPS, DemoConfig, run_demo, table_ii_rows
     from towerkit.pipeline.evaluation import REFERENCE
     from towerkit.train import RichReporter
 
-    config = DemoConfig(airport=airport, runway=runway, train_minutes=train_minutes, scenarios=scenarios,
-                        clip_seconds=clip_seconds, seed=seed)
+    chosen = tuple(c.strip() for c in cameras.split(",") if c.strip()) if cameras else (
+        PAPER_CAMERAS if airport == "WSSS" else None)
+    config = DemoConfig(airport=airport, runway=runway, cameras=chosen, train_minutes=train_minutes,
+                        scenarios=scenarios, clip_seconds=clip_seconds, seed=seed)
     started = time.perf_counter()
-
-    def step(name: str, index: int, total: int) -> None:
-        console.print(f"[bold]\\[{index + 1}/{total}] {name}[/bold]  ({time.perf_counter() - started:.0f} s)")
 
     def warn(message: str) -> None:
         console.print(f"[yellow]warning:[/yellow] {escape(message)}")
 
-    result = run_demo(out, config, step=step, train_reporter=lambda: RichReporter(console), notify=warn)
+    # one live bar at a time: the evaluation / render bar runs between steps, training has its own reporter
+    bar = Progress(TextColumn("{task.description:<28}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                   console=console, transient=True)
+    state = {"live": False, "task": None}
+
+    def stop_bar() -> None:
+        if state["live"]:
+            bar.stop()
+            bar.remove_task(state["task"])
+            state.update(live=False, task=None)
+
+    def step(name: str, index: int, total: int) -> None:
+        stop_bar()
+        console.print(f"[bold]\\[{index + 1}/{total}] {name}[/bold]  ({time.perf_counter() - started:.0f} s)")
+
+    def progress(what: str, done: int, total: int) -> None:
+        if not state["live"]:
+            bar.start()
+            state.update(live=True, task=bar.add_task(what, total=total))
+        bar.update(state["task"], completed=done, total=total, description=what[:28])
+
+    try:
+        result = run_demo(out, config, step=step, train_reporter=lambda: RichReporter(console), notify=warn,
+                          progress=progress)
+    finally:
+        stop_bar()
     report = result.report
     ours = report.method(REFERENCE)
     table = Table("NM", "n", "lat 1e-5 deg", "lon 1e-5 deg", "along m", "cross m", "euclidean m", "paper euclid. m",
@@ -53,14 +80,13 @@ def demo(
                          f"p95 {ours.overall.euclidean_m.p95:.1f} m; MAPE lat/lon {mape[0]:.3f}/{mape[1]:.3f} % "
                          f"(paper 0.2 %)")
     console.print(table)
-    clip = result.clip
     console.print(f"bundle (onnxruntime) vs evaluated torch model on every test frame-set: at most "
                   f"{result.bundle_gap_m * 1000:.2f} mm apart")
-    median = "-" if clip.median_error_m is None else f"{clip.median_error_m:.0f} m"
-    p95 = "-" if clip.p95_error_m is None else f"{clip.p95_error_m:.0f} m"
-    console.print(f"rendered clip ({clip.frames} frame-sets, contrast detector, no torch): located {clip.located}, "
-                  f"{clip.two_cameras} with both cameras, error median {median}, p95 {p95}, "
-                  f"{clip.frame_sets_per_s:.0f} frame-sets/s with annotation")
+    for label, clip in (("contrast detector", result.clip), ("oracle detector (truth + noise model)", result.clip_oracle)):
+        median = "-" if clip.median_error_m is None else f"{clip.median_error_m:.0f} m"
+        p95 = "-" if clip.p95_error_m is None else f"{clip.p95_error_m:.0f} m"
+        console.print(f"rendered clip, {label}: {clip.located}/{clip.frames} frame-sets located "
+                      f"({clip.two_cameras} by both cameras), error median {median}, p95 {p95}")
     where = Table(show_header=False, box=None, title="outputs", title_justify="left")
     for label, path in (("report", result.report_dir / "report.md"), ("metrics", result.report_dir / "metrics.json"),
                         ("bundle", result.bundle), ("annotated video", result.annotated), ("tracks", result.tracks),

@@ -32,6 +32,8 @@ def detect(
     out: Path = typer.Option(..., "--out", help="Detections CSV to write"),
     mode: str = typer.Option("auto", "--mode", help="auto | direct | tiled | roi"),
     max_frames: int = typer.Option(None, "--max-frames", min=1, help="Stop after this many frames"),
+    temporal: int = typer.Option(1, "--temporal", min=1, max=64,
+                                 help="Detect on the mean of the last N frames (fixed camera; 1 = off)"),
 ) -> None:
     """Detect aircraft in every frame of VIDEO and write one CSV row per box."""
     from towerkit.detect.run import detect_video
@@ -40,17 +42,23 @@ def detect(
     if mode not in MODES:
         raise DetectorError(f"--mode must be one of {', '.join(MODES)}; received {mode!r}")
     settings = parse_settings(setting)
-    columns = (TextColumn("detect"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
-    with Progress(*columns, console=console, transient=True) as bar:
-        task = bar.add_task("frames", total=None)
+    bar = Progress(TextColumn("detect"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), console=console,
+                   transient=True)
+    task = bar.add_task("frames", total=None, start=False)
 
-        def progress(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total or None)
+    def progress(done: int, total: int) -> None:
+        if not bar.live.is_started:  # started on the first frame, so a bad argument prints only its error
+            bar.start()
+        bar.update(task, completed=done, total=total or None)
 
-        run = detect_video(video, camera, detector, settings, out, mode=mode, max_frames=max_frames,  # type: ignore[arg-type]
-                           progress=progress)
+    try:
+        run = detect_video(video, camera, detector, settings, out, mode=mode,  # type: ignore[arg-type]
+                           max_frames=max_frames, progress=progress, temporal_frames=temporal)
+    finally:
+        if bar.live.is_started:
+            bar.stop()
     console.print(f"{run.out}: {run.boxes} boxes in {run.frames_with_boxes}/{run.frames} frames "
-                  f"({run.detector}, {run.mode}, {run.ms_per_frame:.1f} ms/frame)")
+                  f"({run.detector}, {run.mode}, {run.ms_per_frame:.1f} ms/frame)", soft_wrap=True)
 
 
 def detect_eval(
@@ -74,7 +82,8 @@ def detect_eval(
                       _num(row.w_err_median_px), _num(row.h_err_median_px), _num(row.false_per_100_frames))
     console.print(table)
     if scores.ignored_detections:
-        console.print(f"{scores.ignored_detections} detections lie in frames the truth does not list (ignored)")
+        console.print(f"{scores.ignored_detections} detections lie in frames the truth does not list (ignored)",
+                      soft_wrap=True)
     if csv_out is not None:
         write_csv_atomic(scores.table, csv_out)
 

@@ -35,19 +35,28 @@ def _run_with_progress(work: Any) -> Any:
 
 
 def _summary(output: Any) -> Table:
+    """Methods (rows) x distance bins (columns): mean Euclidean error, with the paper and the bound as rows."""
     report = output.report
-    names = [m.method for m in report.nominal]
-    table = Table("NM", *names, "paper", "bound RMS", title="Euclidean error (m, mean) per bin of distance to touchdown")
-    checks = {c.bin_label: c for c in report.paper_checks}
-    for i, label in enumerate(g.label for g in report.nominal[0].by_distance):
-        means = [m.by_distance[i].euclidean_m.mean for m in report.nominal]
-        check = checks.get(label)
-        table.add_row(
-            label, *("-" if v is None else f"{v:.1f}" for v in means),
-            "-" if check is None else f"{check.paper_euclidean_mean_m:g}",
-            "-" if check is None or check.bound_horizontal_rms_m is None else f"{check.bound_horizontal_rms_m:.1f}",
-        )
+    labels = [g.label for g in report.nominal[0].by_distance] if report.nominal else []
+    table = Table("mean Euclidean error (m)", *(f"{label} NM" for label in labels), "n",
+                  title=f"test frames of {report.dataset.get('path', 'the dataset')}")
+    for m in report.nominal:
+        name = f"[bold]{m.method}[/bold]" if m.method == report.reference_method else m.method
+        table.add_row(name, *("-" if g.euclidean_m.mean is None else f"{g.euclidean_m.mean:.1f}" for g in m.by_distance),
+                      str(m.n_predicted))
+    if report.paper_checks:
+        table.add_row("paper, Table II", *(f"{c.paper_euclidean_mean_m:g}" for c in report.paper_checks), "")
+        table.add_row("bound RMS (all cameras detect)",
+                      *("-" if c.bound_horizontal_rms_m is None else f"{c.bound_horizontal_rms_m:.1f}" for c in report.paper_checks), "")
+        table.add_row("bound RMS on the profile",
+                      *("-" if c.bound_profile_rms_m is None else f"{c.bound_profile_rms_m:.1f}" for c in report.paper_checks), "")
     return table
+
+
+def _print_checks(output: Any) -> None:
+    mark = {True: "[green]pass[/green]", False: "[red]fail[/red]", None: "not measured"}
+    for check in output.report.checks:
+        console.print(f"{mark[check.passed]}: {check.name}", soft_wrap=True)
 
 
 def evaluate(
@@ -80,6 +89,7 @@ def evaluate(
     registry = Registry.from_root(root) if root else Registry.default()
     output = _run_with_progress(lambda progress: evaluate_runs(models, data, out, options, registry, progress))
     console.print(_summary(output))
+    _print_checks(output)
     console.print(f"wrote {out / 'report.md'}, {out / 'metrics.json'} and figures", soft_wrap=True)
 
 
@@ -112,6 +122,7 @@ def paper(
 
     outcome = _run_staged(work)
     console.print(_summary(outcome.output))
+    _print_checks(outcome.output)
     timing = ", ".join(f"{k} {v / 60:.1f} min" for k, v in outcome.seconds.items())
     console.print(f"wrote {out / 'report.md'} ({timing})", soft_wrap=True)
 

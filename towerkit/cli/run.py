@@ -5,6 +5,8 @@ Progress, warnings and the summary go to stderr, so `--out -` leaves stdout to t
 
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 
 import typer
@@ -56,6 +58,8 @@ def run(
     max_frames: int = typer.Option(None, "--max-frames", help="Stop after this many frame-sets"),
     stall_timeout: float = typer.Option(5.0, "--stall-timeout", help="Seconds without a frame before a camera is dropped"),
     setting: list[str] = typer.Option([], "--setting", help="Override a detector setting key=value (repeatable)"),
+    detector: str = typer.Option(None, "--detector", help="Run another installed backend than the bundle's"),
+    mode: str = typer.Option(None, "--mode", help="Override the detection mode: roi, tiled, direct or auto"),
 ) -> None:
     """Locate the aircraft frame by frame from camera feeds with a bundle, writing WGS84 positions."""
     from rich.markup import escape
@@ -65,30 +69,34 @@ def run(
     from towerkit.detect.settings import parse_settings
     from towerkit.runtime import RuntimeConfig, open_sink, run_detections, run_video
     from towerkit.runtime.feeds import open_video, video_properties
+    from towerkit.runtime.pipeline import check_cameras
 
     if bool(video) == (detections is not None):
         raise DataError("give either --video CAMERA_ID=PATH (one per camera) or --detections boxes.csv")
     if annotate is not None and detections is not None:
         raise DataError("--annotate needs the videos (--video); a detections CSV has no pixels to draw on")
     opened = open_bundle(bundle)
+    spec = opened.detector.overridden(detector, mode) if detector is not None or mode is not None else None
     config = RuntimeConfig(onnx_threads=threads, max_frames=max_frames, stall_timeout_s=stall_timeout,
-                           detector_settings=parse_settings(setting))
+                           detector_settings=parse_settings(setting), detector=spec)
+    total = None
+    videos = _videos(video)
+    if videos:  # check what can be checked before any output file or progress bar exists
+        check_cameras(opened, list(videos))
+        counts = []
+        for path in videos.values():
+            if "://" not in path:
+                capture = open_video(path)  # DataError naming a missing or unreadable file
+                counts.append(video_properties(capture)[1])
+                capture.release()
+        total = max(counts) if counts and max(counts) > 0 else None
+    truth_positions = _truth(truth)
     properties = {"airport": opened.manifest.airport.icao, "runway": opened.runway, "bundle": str(bundle)}
     sink = open_sink(out, opened.manifest.output.with_height, properties)
 
     def warn(message: str) -> None:
-        err_console.print(f"[yellow]warning:[/yellow] {message}")
+        err_console.print(f"[yellow]warning:[/yellow] {escape(message)}")
 
-    total = None
-    videos = _videos(video)
-    if videos:
-        counts = []
-        for path in videos.values():
-            if "://" not in path and Path(path).is_file():
-                capture = open_video(path)
-                counts.append(video_properties(capture)[1])
-                capture.release()
-        total = max(counts) if counts and max(counts) > 0 else None
     if max_frames is not None:
         total = min(total or max_frames, max_frames)
     columns = [TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
@@ -102,10 +110,14 @@ def run(
             located += row.located
             progress.update(task, advance=1, located=located)
 
-        if videos:
-            summary = run_video(opened, videos, [sink], config, warn, annotate, on_row, _truth(truth))
-        else:
-            summary = run_detections(opened, detections, [sink], config, warn, on_row)
+        try:
+            if videos:
+                summary = run_video(opened, videos, [sink], config, warn, annotate, on_row, truth_positions)
+            else:
+                summary = run_detections(opened, detections, [sink], config, warn, on_row)
+        except BrokenPipeError:  # `--out - | head`: the reader left; stop quietly like any Unix filter
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return
     table = Table("stage", "median ms", "p95 ms", "n", title="per-stage times")
     for stage, values in sorted(summary.stages.items()):
         table.add_row(escape(stage), f"{values['median_ms']:.2f}", f"{values['p95_ms']:.2f}", str(values["n"]))

@@ -94,6 +94,7 @@ def camera_add(
     epochs: int = typer.Option(None, "--epochs", help="Max epochs (default 6)"),
     seed: int = typer.Option(0, "--seed"),
     max_minutes: float = typer.Option(None, "--max-minutes", help="Wall-clock budget"),
+    threads: int = typer.Option(2, "--threads", help="torch CPU threads"),
 ) -> None:
     """Add a camera to a trained model, training only its calibration net (the rest stays bit-identical)."""
     from towerkit.descriptors import load_camera
@@ -104,11 +105,10 @@ def camera_add(
         raise DataError("give exactly one of --data DATASET_DIR or --observations CSV")
     camera = load_camera(camera_yaml)
     base = AddCameraConfig()
-    config = base.model_copy(update={
-        "seed": seed, "max_minutes": max_minutes,
-        **({"phase": base.phase.model_copy(update={"epochs": epochs})} if epochs is not None else {}),
-    })
-    config = AddCameraConfig.model_validate(config.model_dump())
+    update: dict[str, Any] = {"seed": seed, "max_minutes": max_minutes, "threads": threads}
+    if epochs is not None:
+        update["phase"] = {**base.phase.model_dump(), "epochs": epochs}
+    config = AddCameraConfig.model_validate({**base.model_dump(), **update})
     with RichReporter(console) as reporter:
         result = add_camera(model, camera, data or observations, out, config, reporter)
     console.print(_bins_table(f"held-out frames without {camera.id}", result.without_camera))

@@ -3,17 +3,18 @@
 Not a unit test (minutes of CPU): run it by hand when a detector or the renderer changes.
 
     python -m towerkit.detect.bench live   [--codec raw|jpeg95] [--setting k=v ...] [--mode tiled]   # no files
-    python -m towerkit.detect.bench render --out runs/detect-clips [--fourcc mp4v|MJPG]   # ~2 min: 5 times x 2 cams
+    python -m towerkit.detect.bench render --out runs/detect-clips [--fourcc mp4v|MJPG]   # 5 times x 2 cameras
     python -m towerkit.detect.bench score  --clips runs/detect-clips [--setting k=v ...] [--mode tiled]
-    python -m towerkit.detect.bench speed  --clips runs/detect-clips
+    python -m towerkit.detect.bench speed  [--times 12:00]
 
-Every command flies the benchmark's five test scenarios (DESIGN.md section 6: WSSS 02L, B737-800, one per time of day,
-`scenario_grid(25, seed)`), keeps every `every`-th frame between 10 and 2 NM to touchdown and renders each with the
-simulator's renderer (`towerkit.sim`). `live` detects on the frames as rendered (`raw`) or after a JPEG round trip
-(`jpeg95`: what OpenCV's MJPG writer does), without files. `render` writes `<HHMM>/<camera_id>.mp4` (mp4v, so the detector sees codec
-artefacts like a real feed) and `<HHMM>/truth.csv` (the detect-eval schema, frames renumbered from 0, the source
-frame in `src_frame`). `score` runs a detector over every clip and prints recall, centre error and false
-detections per time of day and camera; `speed` times the full tiled pass and the ROI pass on rendered frames.
+Every command flies the benchmark's five test scenarios (DESIGN.md section 6: WSSS 02L, B737-800, one per time of
+day, `scenario_grid(25, seed)`), keeps every `every`-th frame between 10 and 2 NM to touchdown and renders each
+with the simulator's renderer (`towerkit.sim`). `live` detects on the frames as rendered (`raw`) or after a JPEG
+round trip (`jpeg95`: what OpenCV's MJPG writer does), without files. `render` writes `<HHMM>/<camera_id>.mp4`
+(mp4v, the renderer's default codec) or `.avi` (MJPG) and `<HHMM>/truth.csv` (the detect-eval schema, frames
+renumbered from 0, the source frame in `src_frame`). `score` runs a detector over every clip and prints recall,
+centre error and false detections per time of day and camera; `speed` times the full tiled pass, the ROI pass and
+the whole-frame pass on rendered frames.
 """
 
 from __future__ import annotations
@@ -40,13 +41,15 @@ class Stream:
     time_of_day: str
     camera_id: str
     truth: pd.DataFrame  # the detect-eval truth schema, frames renumbered from 0, source frame in src_frame
-    frames: Callable[[], Iterator[np.ndarray]]  # a fresh generator of the BGR frames, in truth order
+    frames: Callable[[], Iterator[list[np.ndarray]]]  # per truth row, the `burst` frames ending at it (BGR)
 
 
 def benchmark_streams(times: Sequence[str] | None = None, camera_ids: Sequence[str] = CAMERAS, every: int = 15,
-                      near_nm: float = 2.0, far_nm: float = 10.0, master_seed: int = 0) -> Iterator[Stream]:
+                      near_nm: float = 2.0, far_nm: float = 10.0, master_seed: int = 0, burst: int = 1
+                      ) -> Iterator[Stream]:
     """The benchmark's test scenarios (one per time of day), each camera a `Stream` of every `every`-th frame
-    with near_nm < distance to touchdown <= far_nm. Frames are rendered on demand (~10 ms each)."""
+    with near_nm < distance to touchdown <= far_nm, each with the `burst` - 1 consecutive frames before it (for
+    detectors that integrate over time). Frames are rendered on demand (~10 ms each)."""
     from towerkit.camera import CameraModel
     from towerkit.descriptors import Registry
     from towerkit.sim.aircraft import aircraft_type
@@ -81,9 +84,11 @@ def benchmark_streams(times: Sequence[str] | None = None, camera_ids: Sequence[s
                 "true_w_px": boxes[keep, 2], "true_h_px": boxes[keep, 3],
             })
 
-            def frames(renderer=renderer, centres=centres, rotations=rotations, seed=spec.seed) -> Iterator[np.ndarray]:
+            def frames(renderer=renderer, centres=centres, rotations=rotations, seed=spec.seed
+                       ) -> Iterator[list[np.ndarray]]:
                 for k in keep:
-                    yield renderer.render(Pose(centres[k], rotations[k]), np.random.default_rng([seed, int(k)]))
+                    yield [renderer.render(Pose(centres[j], rotations[j]), np.random.default_rng([seed, int(j)]))
+                           for j in range(max(int(k) - burst + 1, 0), int(k) + 1)]
 
             yield Stream(time_of_day, camera_id, truth, frames)
 
@@ -99,11 +104,11 @@ def render_clips(out_dir: Path, times: Sequence[str] | None = None, every: int =
     for stream in benchmark_streams(times, every=every):
         folder = Path(out_dir) / stream.time_of_day.replace(":", "")
         folder.mkdir(parents=True, exist_ok=True)
-        first = next(stream.frames())
+        first = next(stream.frames())[-1]
         with AtomicVideoWriter(folder / f"{stream.camera_id}{suffix}", 30.0, (first.shape[1], first.shape[0]),
                                fourcc) as writer:
-            for frame in stream.frames():
-                writer.write(frame)
+            for burst in stream.frames():
+                writer.write(burst[-1])
         truths.setdefault(folder, []).append(stream.truth)
         print(f"rendered {folder.name}/{stream.camera_id}{suffix} ({len(stream.truth)} frames)", flush=True)
     for folder, tables in truths.items():
@@ -121,8 +126,10 @@ def _transcode(frame: np.ndarray, codec: str) -> np.ndarray:
 
 
 def score_live(times: Sequence[str] | None = None, every: int = 15, codec: str = "raw", detector: str = "contrast",
-               settings: dict[str, Any] | None = None, mode: str = "auto") -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Render, (optionally) JPEG-compress and detect every benchmark stream without files. Returns one row per
+               settings: dict[str, Any] | None = None, mode: str = "auto", temporal: int = 1
+               ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Render, (optionally) JPEG-compress and detect every benchmark stream without files; with `temporal` > 1
+    the detector sees the mean of each scored frame and the temporal - 1 frames before it. Returns one row per
     (time, camera) and the per-bin table of every stream pooled per time of day."""
     from towerkit.detect.io import detections_frame
     from towerkit.detect.metrics import score_detections
@@ -130,11 +137,14 @@ def score_live(times: Sequence[str] | None = None, every: int = 15, codec: str =
     from towerkit.detect.run import wrap_detector
 
     rows, pooled = [], {}
-    for stream in benchmark_streams(times, every=every):
-        wrapped, _ = wrap_detector(create_detector(detector, **(settings or {})), mode)  # type: ignore[arg-type]
+    for stream in benchmark_streams(times, every=every, burst=temporal):
+        backend = create_detector(detector, **(settings or {}))
         found, busy = [], 0.0
-        for i, frame in enumerate(stream.frames()):
-            frame = _transcode(frame, codec)
+        for i, burst in enumerate(stream.frames()):
+            wrapped, _ = wrap_detector(backend, mode, temporal_frames=temporal)  # type: ignore[arg-type]
+            for frame in burst[:-1]:  # the frames before the scored one, into the temporal mean
+                wrapped(_transcode(frame, codec))
+            frame = _transcode(burst[-1], codec)
             start = time.perf_counter()
             found.append((i, i / 30.0, stream.camera_id, wrapped(frame)))
             busy += time.perf_counter() - start
@@ -175,8 +185,10 @@ def score_clips(clip_dir: Path, detector: str = "contrast", settings: dict[str, 
         for video in sorted([*folder.glob("*.mp4"), *folder.glob("*.avi")]):
             camera_id = video.stem
             out = folder / f"detections-{camera_id}.csv"
-            run = detect_video(video, camera_id, detector, dict(settings or {}), out, mode=mode)  # type: ignore[arg-type]
-            table = score_detections(read_detections_csv(out), read_truth_csv(folder / "truth.csv", camera_id)).table
+            run = detect_video(video, camera_id, detector, dict(settings or {}), out,
+                               mode=mode)  # type: ignore[arg-type]
+            truth = read_truth_csv(folder / "truth.csv", camera_id)
+            table = score_detections(read_detections_csv(out), truth).table
             rows.append(_row(f"{folder.name[:2]}:{folder.name[2:]}", camera_id, table, run.ms_per_frame))
     return pd.DataFrame(rows)
 
@@ -219,10 +231,11 @@ def _main(argv: Sequence[str] | None = None) -> None:
     render.add_argument("--fourcc", default="mp4v", help="mp4v (the renderer's default) or MJPG")
     live = sub.add_parser("live", help="render and detect without files (codec raw or jpegQ)")
     live.add_argument("--codec", default="raw")
+    live.add_argument("--temporal", type=int, default=1, help="detect on the mean of N consecutive frames")
     score = sub.add_parser("score", help="detect on the clips written by render")
     score.add_argument("--clips", type=Path, required=True)
     speed = sub.add_parser("speed", help="time the full tiled pass, the ROI pass and the whole-frame pass")
-    speed.add_argument("--clips", type=Path, required=True)
+    speed.add_argument("--times", nargs="*", default=["12:00"])
     for p in (render, live):
         p.add_argument("--every", type=int, default=15)
         p.add_argument("--times", nargs="*", default=None)
@@ -238,7 +251,7 @@ def _main(argv: Sequence[str] | None = None) -> None:
         render_clips(args.out, args.times, every=args.every, fourcc=args.fourcc)
     elif args.command == "live":
         streams, bins = score_live(args.times, args.every, args.codec, args.detector, parse_settings(args.setting),
-                                   args.mode)
+                                   args.mode, args.temporal)
         print(streams.to_string(**show))
         print(bins[["time", "bin_nm", "frames", "visible", "found", "recall", "centre_err_median_px",
                     "centre_err_p95_px", "w_err_median_px", "h_err_median_px", "false_per_100_frames"]]
@@ -246,17 +259,10 @@ def _main(argv: Sequence[str] | None = None) -> None:
     elif args.command == "score":
         print(score_clips(args.clips, args.detector, parse_settings(args.setting), args.mode).to_string(**show))
     else:
-        import cv2
-
-        for video in sorted([*args.clips.glob("*/*.mp4"), *args.clips.glob("*/*.avi")]):
-            capture = cv2.VideoCapture(str(video))
-            capture.set(cv2.CAP_PROP_POS_FRAMES, int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) // 2)
-            ok, frame = capture.read()
-            capture.release()
-            if ok:
-                timing = time_passes(frame, args.detector, parse_settings(args.setting))
-                print(video.relative_to(args.clips), {k: round(v, 2) for k, v in timing.items()}, flush=True)
-
+        for stream in benchmark_streams(args.times, every=100):
+            frames = [burst[-1] for burst in stream.frames()]
+            timing = time_passes(frames[len(frames) // 2], args.detector, parse_settings(args.setting))
+            print(stream.time_of_day, stream.camera_id, {k: round(v, 2) for k, v in timing.items()}, flush=True)
 
 if __name__ == "__main__":
     _main()

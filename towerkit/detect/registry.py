@@ -23,7 +23,7 @@ from importlib import metadata
 from typing import Any
 
 from towerkit.detect.protocol import Detector, DetectorFactory
-from towerkit.errors import DetectorError
+from towerkit.errors import DetectorError, TowerkitError
 
 __all__ = ["ENTRY_POINT_GROUP", "DetectorEntry", "DetectorRegistry", "create_detector", "default_registry",
            "installed_entry_points", "list_detectors"]
@@ -145,14 +145,32 @@ class DetectorRegistry:
         factory = self.factory(name)
         try:
             detector = factory(**settings)
-        except DetectorError:
+        except TowerkitError:  # already says what is wrong (a missing model file, a bad truth CSV)
             raise
         except (TypeError, ValueError) as exc:  # unknown keyword, pydantic validation: the user's settings
-            raise DetectorError(f"detector {name!r} rejected settings {sorted(settings)}: {exc}") from exc
+            raise DetectorError(f"detector {name!r} rejected settings {sorted(settings)}: {_one_line(exc)}") from exc
         if not callable(detector) or not hasattr(detector, "info"):
             raise DetectorError(f"detector {name!r}: factory {self._entries[name].target} returned "
                                 f"{type(detector).__name__}, which lacks __call__ or info (see Detector protocol)")
         return detector
+
+
+def _one_line(exc: Exception) -> str:
+    """A settings error in one line: pydantic's per-field errors joined, anything else as is."""
+    errors = getattr(exc, "errors", None)
+    if callable(errors):
+        try:
+            parts = []
+            for e in errors():
+                field = ".".join(str(p) for p in e.get("loc", ())) or "settings"
+                if e.get("type") == "extra_forbidden":
+                    parts.append(f"{field}: unknown setting")
+                else:
+                    parts.append(f"{field}: {e.get('msg')} (got {e.get('input')!r})")
+            return "; ".join(parts)
+        except TypeError:
+            pass
+    return " ".join(str(exc).split())
 
 
 _DEFAULT: DetectorRegistry | None = None

@@ -7,6 +7,7 @@ tiles) or as `mode` says:
 - "tiled":  `TiledDetector` (paper's six tiles + second pass) on every frame;
 - "roi":    `RoiTracker` over `TiledDetector`: full tiling to acquire, then ROI tiles around the predictions;
 - "auto":   "tiled" if the backend's info says wants_tiling, else "direct".
+Any mode can detect on the running mean of the last N frames (`temporal_frames`, see `towerkit.detect.temporal`).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from towerkit.detect.io import detections_frame, write_csv_atomic
 from towerkit.detect.protocol import Detector
 from towerkit.detect.registry import create_detector
 from towerkit.detect.roi import RoiTracker
+from towerkit.detect.temporal import TemporalMean
 from towerkit.detect.tiling import TiledDetector, TilingConfig
 from towerkit.errors import DataError, DetectorError
 
@@ -50,30 +52,36 @@ class DetectRun:
         return 1000.0 * self.seconds / max(self.frames, 1)
 
 
-def wrap_detector(detector: Detector, mode: Mode, tiling: TilingConfig | None = None) -> tuple[Detector, str]:
-    """`detector` wrapped for `mode`, and the mode actually used ("auto" resolved)."""
+def wrap_detector(detector: Detector, mode: Mode, tiling: TilingConfig | None = None, temporal_frames: int = 1
+                  ) -> tuple[Detector, str]:
+    """`detector` wrapped for `mode` (and, with temporal_frames > 1, fed the mean of that many frames), and the
+    mode actually used ("auto" resolved)."""
     if mode == "auto":
         mode = "tiled" if detector.info.wants_tiling else "direct"
     if mode == "direct":
-        return detector, mode
-    tiled = TiledDetector(detector, tiling)
-    if mode == "tiled":
-        return tiled, mode
-    if mode == "roi":
-        return RoiTracker(tiled), mode
-    raise DetectorError(f"unknown detection mode {mode!r}; use auto, direct, tiled or roi")
+        wrapped: Detector = detector
+    elif mode == "tiled":
+        wrapped = TiledDetector(detector, tiling)
+    elif mode == "roi":
+        wrapped = RoiTracker(TiledDetector(detector, tiling))
+    else:
+        raise DetectorError(f"unknown detection mode {mode!r}; use auto, direct, tiled or roi")
+    if temporal_frames > 1:
+        return TemporalMean(wrapped, temporal_frames), f"{mode}, mean of {temporal_frames} frames"
+    return wrapped, mode
 
 
 def detect_video(video: Path, camera_id: str, detector_name: str, settings: dict[str, Any], out: Path,
                  mode: Mode = "auto", tiling: TilingConfig | None = None, max_frames: int | None = None,
-                 progress: Progress | None = None) -> DetectRun:
-    """Detect aircraft in every frame of `video` (one camera) and write the detections CSV to `out`."""
+                 progress: Progress | None = None, temporal_frames: int = 1) -> DetectRun:
+    """Detect aircraft in every frame of `video` (one camera) and write the detections CSV to `out`;
+    `temporal_frames` > 1 detects on the running mean of that many frames (`towerkit.detect.temporal`)."""
     import cv2
 
     video = Path(video)
     if not video.is_file():
         raise DataError(f"video {video} does not exist")
-    detector, used = wrap_detector(create_detector(detector_name, **settings), mode, tiling)
+    detector, used = wrap_detector(create_detector(detector_name, **settings), mode, tiling, temporal_frames)
     capture = cv2.VideoCapture(str(video))
     if not capture.isOpened():
         raise DataError(f"{video}: OpenCV cannot open it as a video (is it an .mp4/.avi file?)")

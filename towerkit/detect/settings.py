@@ -1,8 +1,8 @@
 """`--setting key=value` pairs -> keyword settings for a detector factory.
 
 Values are read as YAML scalars/flow collections (`640` -> int, `0.3` -> float, `true` -> bool, `[4, 5]` -> list,
-`none`/`null` -> None), so one syntax serves the command line and bundle manifests; anything YAML cannot read
-stays a string. The factory's own settings model then validates types and names.
+`null` -> None; `none` stays the word, which some settings use), so one syntax serves the command line and bundle
+manifests; anything YAML cannot read stays a string. The factory's own settings model then validates types and names.
 """
 
 from __future__ import annotations
@@ -18,8 +18,6 @@ __all__ = ["parse_settings"]
 
 
 def _value(text: str) -> Any:
-    if text.strip().lower() == "none":
-        return None
     try:
         return yaml.safe_load(text) if text.strip() else ""
     except yaml.YAMLError:

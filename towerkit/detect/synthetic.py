@@ -1,6 +1,7 @@
 """Synthetic sky frames with tiny anti-aliased aircraft, for testing and tuning detectors without the renderer.
 
-A frame is a vertical sky gradient above a horizon line, textured ground below it, Gaussian sensor noise, and
+A frame is a vertical sky gradient above a horizon line, textured ground with small bright and dark clutter
+(lights, buildings) below it, Gaussian sensor noise, and
 aircraft drawn as a head-on silhouette (wing, fuselage, fin, engines) by 8x supersampling, so edge pixels carry
 partial coverage like a real camera's. The tight true box of each silhouette comes back with the frame, in the
 DESIGN.md box convention (centre, size; pixel (0, 0) is the centre of the top-left pixel).
@@ -69,7 +70,7 @@ def aircraft_coverage(span_px: float) -> tuple[np.ndarray, tuple[float, float, f
 
 def sky_frame(width_px: int = 1920, height_px: int = 1080, aircraft: Sequence[SyntheticAircraft] = (),
               horizon_row: float | None = 760.0, sky_top: float = 150.0, sky_bottom: float = 215.0,
-              noise_sigma: float = 2.0, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+              noise_sigma: float = 2.0, seed: int = 0, ground_clutter: int = 40) -> tuple[np.ndarray, np.ndarray]:
     """A BGR uint8 frame and the true boxes (N, 4) of `aircraft` (tight box of each silhouette).
 
     Each aircraft is placed with the centre of its tight box at (x_px, y_px) to within 1/8 px."""
@@ -84,6 +85,10 @@ def sky_frame(width_px: int = 1920, height_px: int = 1080, aircraft: Sequence[Sy
         ground_rows = slice(int(np.ceil(horizon_row)), height_px)
         texture = cv2.GaussianBlur(rng.normal(0, 25, size=gray[ground_rows].shape).astype(np.float32), (0, 0), 2.5)
         gray[ground_rows] = 95.0 + texture
+        for _ in range(ground_clutter):  # lights and buildings: what a small-target detector trips over
+            x, y = int(rng.integers(0, width_px - 6)), int(rng.integers(ground_rows.start + 4, height_px - 4))
+            w, h = int(rng.integers(2, 6)), int(rng.integers(1, 4))
+            gray[y:y + h, x:x + w] = rng.choice([20.0, 240.0])
     boxes = []
     for plane in aircraft:
         coverage, (bx, by, bw, bh) = aircraft_coverage(plane.span_px)

@@ -12,7 +12,9 @@ the camera descriptors) with an ASSUMED attitude: track = runway course, wings l
 glide slope. The box height is not used by default: it depends mostly on pitch, which the baseline does not know.
 
 - geometric multi-view: all cameras that detected the aircraft (bearings from every camera + wingspan ranging);
-- monocular: one camera alone (bearing + wingspan ranging: 3 equations, 3 unknowns).
+- monocular: one camera alone (bearing + wingspan ranging: 3 equations, 3 unknowns);
+- geometric + profile prior: multi-view plus the pseudo-measurement up = profile(along) +- sigma (the runway's
+  nominal vertical profile): the classical estimator that knows what a model trained on such approaches learns.
 
 The descriptors are the baselines' only calibration, so a wrong descriptor (robustness run) biases them; that is the
 point of the comparison with the learned model, which never reads a descriptor.
@@ -20,7 +22,7 @@ point of the comparison with the learned model, which never reads a descriptor.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Annotated
 
@@ -109,6 +111,22 @@ def _chi2(predicted: np.ndarray, observed: np.ndarray, weight: np.ndarray) -> np
     return np.where(bad, np.inf, np.nansum(np.where(used, r * r, 0.0), axis=(1, 2)))
 
 
+@dataclass(frozen=True)
+class ProfilePrior:
+    """A pseudo-measurement up - profile(along) = 0 +- sigma_m: the nominal vertical profile as prior knowledge."""
+
+    up_m: Callable[[np.ndarray], np.ndarray]
+    sigma_m: float
+
+    def terms(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Weighted residual (S,) and its derivative w.r.t. p (S, 3), same conventions as the box terms."""
+        along = p[:, 0]
+        slope = self.up_m(along + 0.5) - self.up_m(along - 0.5)
+        residual = (self.up_m(along) - p[:, 2]) / self.sigma_m  # observed 0 minus predicted (up - profile)
+        jac = np.stack([-slope, np.zeros_like(slope), np.ones_like(slope)], axis=1) / self.sigma_m
+        return residual, jac
+
+
 def least_squares_position(
     projector: BoxProjector,
     boxes_px: np.ndarray,
@@ -117,9 +135,14 @@ def least_squares_position(
     attitude: Attitude,
     config: LeastSquaresConfig = LeastSquaresConfig(),
     slots: Sequence[int] | None = None,
+    prior: ProfilePrior | None = None,
 ) -> LeastSquaresEstimate:
-    """Weighted least-squares position from the boxes of the cameras in `slots` (default: all) that detected.
+    """Weighted least-squares position from the boxes of the cameras in `slots` (default: all) that detected,
+    plus the profile prior when given (maximum a posteriori under it).
 
+    Without a prior the start is the monocular ranging solution of the camera with the widest box. With one, the
+    start is the solution without it: restricted to the profile surface the cost can have local minima (the
+    fillet where the level segment meets the glide path), which a start from a 10 % ranging guess can fall into.
     boxes_px (S, N, 4) and detected (S, N) are in `projector.cameras` order; inputs are not modified.
     """
     boxes = np.asarray(boxes_px, np.float64)
@@ -132,18 +155,24 @@ def least_squares_position(
     components = np.array([1.0, 1.0, 1.0, 1.0 if config.use_box_height else 0.0])
     weight = np.where(use[..., None], components / residual_sigmas(boxes, noise), 0.0)
     observed = np.where(use[..., None], boxes, 0.0)
-    # Start from the monocular solution of the camera with the widest box (the best-ranged one).
-    widths = np.where(use, np.nan_to_num(boxes[..., 2], nan=-1.0), -1.0)
-    best = widths.argmax(axis=1)
-    p = np.full((n, 3), np.nan)
-    for slot in range(n_slots):
-        rows = (best == slot) & use[:, slot]
-        if rows.any():
-            p[rows] = ranging_guess(projector, boxes[rows], slot, attitude.take(rows), config.ranging_steps)
+    if prior is not None:
+        p = least_squares_position(projector, boxes, use, noise, attitude, config).runway_m
+    else:
+        widths = np.where(use, np.nan_to_num(boxes[..., 2], nan=-1.0), -1.0)
+        best = widths.argmax(axis=1)
+        p = np.full((n, 3), np.nan)
+        for slot in range(n_slots):
+            rows = (best == slot) & use[:, slot]
+            if rows.any():
+                p[rows] = ranging_guess(projector, boxes[rows], slot, attitude.take(rows), config.ranging_steps)
     solvable = use.any(axis=1) & np.isfinite(p).all(axis=1)
     p = np.where(solvable[:, None], p, 0.0)
+    def total(boxes: np.ndarray, at: np.ndarray) -> np.ndarray:
+        cost = _chi2(boxes, observed, weight)
+        return cost if prior is None else cost + prior.terms(at)[0] ** 2
+
     current = projector.project(p, attitude)
-    cost = _chi2(current.boxes, observed, weight)
+    cost = total(current.boxes, p)
     damping = np.full(n, config.initial_damping)
     for iteration in range(config.iterations):
         jac = projector.jacobian(p, attitude, at=current, central=False)  # (S, N, 4, 3)
@@ -151,6 +180,10 @@ def least_squares_position(
         residual = np.nan_to_num((observed - current.boxes) * weight)
         a = np.einsum("snki,snkj->sij", jw, jw)
         g = np.einsum("snki,snk->si", jw, residual)
+        if prior is not None:
+            r_prior, j_prior = prior.terms(p)
+            a = a + j_prior[:, :, None] * j_prior[:, None, :]
+            g = g + j_prior * r_prior[:, None]
         diag = np.einsum("sii->si", a)
         lhs = a + (damping[:, None] * np.maximum(diag, 1e-12))[:, :, None] * np.eye(3)
         step = np.linalg.solve(lhs + 1e-12 * np.eye(3), g[:, :, None])[:, :, 0]
@@ -159,14 +192,14 @@ def least_squares_position(
             trial = projector.project(trial_p, attitude)
         else:
             trial = projector.project(trial_p, attitude, current.extremes, current.rotations)
-        trial_cost = _chi2(trial.boxes, observed, weight)
+        trial_cost = total(trial.boxes, trial_p)
         better = trial_cost < cost
         p = np.where(better[:, None], trial_p, p)
         cost = np.where(better, trial_cost, cost)
         current = _merge(current, trial, better)
         damping = np.clip(np.where(better, damping / 3.0, damping * 4.0), 1e-9, 1e9)
     if config.iterations > config.full_iterations:
-        cost = _chi2(projector.project(p, attitude).boxes, observed, weight)
+        cost = total(projector.project(p, attitude).boxes, p)
     p = np.where(solvable[:, None], p, np.nan)
     return LeastSquaresEstimate(p, np.where(solvable, cost, np.nan), use.sum(axis=1))
 

@@ -63,7 +63,8 @@ def _inverse(matrices: np.ndarray) -> np.ndarray:
 
 def expected_norm(var_a: np.ndarray, var_b: np.ndarray, cov_ab: np.ndarray, nodes: int = 64) -> np.ndarray:
     """E|e| for e ~ N(0, [[var_a, cov_ab], [cov_ab, var_b]]): sqrt(pi/2) times the angular mean of the standard
-    deviation along each direction (exact for a smooth periodic integrand on a uniform grid)."""
+    deviation along each direction (midpoint rule on a periodic integrand: spectrally accurate for a proper
+    ellipse, ~4e-4 relative for a degenerate one with 64 nodes)."""
     theta = (np.arange(nodes) + 0.5) * (2.0 * np.pi / nodes)
     c, s = np.cos(theta), np.sin(theta)
     var_dir = var_a[..., None] * c * c + var_b[..., None] * s * s + 2.0 * cov_ab[..., None] * c * s

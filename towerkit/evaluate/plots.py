@@ -5,7 +5,8 @@
 - Fig. 9 `error_vs_distance.png`: along-track, cross-track and Euclidean error per distance bin (box plots), with
   the paper's mean and the Cramer-Rao bound;
 - Fig. 10 `latlon_error.png`: latitude and longitude errors per bin (box plots);
-- `methods.png`: mean Euclidean error per bin of every method, the paper and the bound (log scale).
+- `methods.png`: mean Euclidean error per bin of every method, the paper and the mean error an efficient estimator
+  would make at the bound (log scale).
 Boxes span the quartiles, whiskers the 5th to 95th percentiles; outliers are not drawn.
 """
 
@@ -40,7 +41,7 @@ def _save(fig: Any, path: Path) -> Path:
     import io
 
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=DPI, bbox_inches="tight")
+    fig.savefig(buffer, format="png", dpi=DPI)
     _pyplot().close(fig)
     write_bytes_atomic(path, buffer.getvalue())
     return path
@@ -65,7 +66,7 @@ def plot_error_vs_distance(
 ) -> Path:
     """Fig. 9: |along|, |cross| and Euclidean error per bin with the paper's means and the bound's RMS."""
     plt = _pyplot()
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2), layout="constrained")
     x = np.arange(1, len(BIN_EDGES_NM))
     paper = {"along": [r.along_m[0] for r in PAPER_TABLE_II], "cross": [r.cross_m[0] for r in PAPER_TABLE_II],
              "euclidean": [r.euclidean_m[0] for r in PAPER_TABLE_II]}
@@ -76,15 +77,17 @@ def plot_error_vs_distance(
     names = {"along": "(a) along-track |error| (m)", "cross": "(b) cross-track |error| (m)",
              "euclidean": "(c) Euclidean error (m)"}
     for ax, key in zip(axes, ("along", "cross", "euclidean")):
-        _boxplot(ax, _per_bin(errors[key], samples.dtt_nm), x, "tab:blue")
+        # log axis: errors are |.|; exact zeros (rare) are lifted to 1 mm so they stay on the plot
+        _boxplot(ax, _per_bin(np.maximum(errors[key], 1e-3), samples.dtt_nm), x, "tab:blue")
         ax.plot(x, paper[key], "r^", label="paper mean")
         if bound:
-            ax.plot(x, [np.nan if v is None else v for v in bound_rms[key]], "k--", marker="o", ms=3, label="bound RMS")
+            ax.plot(x, [np.nan if v is None else v for v in bound_rms[key]], "k--", marker="o", ms=3,
+                    label="bound RMS (every camera detects)")
         ax.set_xticks(x, [f"{e:g}" for e in BIN_EDGES_NM[1:]])
         ax.set_xlabel("distance to touchdown bin (NM)")
         ax.set_title(names[key], fontsize=10)
-        ax.set_yscale("symlog", linthresh=1.0)
-        ax.grid(alpha=0.3)
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=8)
     fig.suptitle(title or f"{result.method}: error versus distance to touchdown", fontsize=11)
     return _save(fig, path)
@@ -93,7 +96,7 @@ def plot_error_vs_distance(
 def plot_latlon_errors(path: Path, result: MethodResult, samples: EvalSet) -> Path:
     """Fig. 10: latitude and longitude errors (1e-5 deg, signed) per bin, paper means marked."""
     plt = _pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
     x = np.arange(1, len(BIN_EDGES_NM))
     for ax, values, paper, name in (
         (axes[0], result.errors.lat_1e5deg, [r.lat_1e5deg[0] for r in PAPER_TABLE_II], "latitude error (1e-5 deg)"),
@@ -115,7 +118,7 @@ def plot_trajectories(path: Path, result: MethodResult, samples: EvalSet, runway
     """Fig. 8: true tracks (lines) and predictions (dots) of each test scenario, plan view in the runway frame,
     and the along-track error over the approach."""
     plt = _pyplot()
-    fig, (plan, err) = plt.subplots(2, 1, figsize=(12, 7.5), gridspec_kw={"height_ratios": [1.3, 1]})
+    fig, (plan, err) = plt.subplots(2, 1, figsize=(12, 7.5), gridspec_kw={"height_ratios": [1.3, 1]}, layout="constrained")
     along, cross, _ = runway_frame.geodetic_to_runway(result.pred_lat_deg, result.pred_lon_deg, samples.h_ell_m)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for k, scenario in enumerate(sorted(set(samples.scenario_id.tolist()))):
@@ -147,16 +150,17 @@ def plot_methods(
 ) -> Path:
     """Mean Euclidean error per bin of every method, the paper's Table II and the bound (log scale)."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
     x = np.array(BIN_EDGES_NM[1:])
     for name, result in results.items():
         means = [g.euclidean_m.mean for g in result.metrics.by_distance]
         ax.plot(x, [np.nan if m is None else m for m in means], marker="o", label=name)
     ax.plot(x, [r.euclidean_m[0] for r in PAPER_TABLE_II], "r^--", label="paper (Table II)")
-    if bound:
-        ax.plot(x, [np.nan if b.horizontal_rms_m is None else b.horizontal_rms_m for b in bound], "k--", label="bound: RMS")
-        ax.plot(x, [np.nan if b.horizontal_rms_profile_m is None else b.horizontal_rms_profile_m for b in bound],
-                "k:", label="bound: RMS, on the vertical profile")
+    if bound:  # an efficient estimator's mean error, comparable with the means plotted
+        ax.plot(x, [np.nan if b.expected_euclidean_m is None else b.expected_euclidean_m for b in bound], "k--",
+                label="bound: efficient mean error")
+        ax.plot(x, [np.nan if b.expected_euclidean_profile_m is None else b.expected_euclidean_profile_m for b in bound],
+                "k:", label="bound: efficient mean error on the vertical profile")
     ax.set_yscale("log")
     ax.set_xticks(x, [f"{e:g}" for e in x])
     ax.set_xlabel("distance to touchdown bin (NM)")
@@ -173,7 +177,7 @@ def plot_training_curves(path: Path, history: Any) -> Path | None:
     if history is None or "val_mape_lat_pct" not in getattr(history, "columns", ()):
         return None
     plt = _pyplot()
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4), layout="constrained")
     offset = 0
     for phase in list(dict.fromkeys(history["phase"].tolist())):
         part = history[history["phase"] == phase]

@@ -147,6 +147,14 @@ def bias_table(metrics: MethodMetrics) -> str:
     return _table(["NM", "along (signed) m", "cross (signed) m", "|height| m"], rows)
 
 
+def checks_section(report: EvaluationReport) -> list[str]:
+    if not report.checks:
+        return []
+    mark = {True: "pass", False: "**fail**", None: "not measured"}
+    rows = [[c.name, mark[c.passed], c.detail or "-"] for c in report.checks]
+    return ["## Checks", "", _table(["check", "result", "measured (mean Euclidean error)"], rows), ""]
+
+
 def robustness_section(report: EvaluationReport) -> list[str]:
     if not report.robustness:
         return []
@@ -177,6 +185,7 @@ def render_markdown(report: EvaluationReport, figures: Sequence[tuple[str, str]]
     if report.model:
         lines.append("Model: " + ", ".join(f"{k} {v}" for k, v in report.model.items()) + ".")
     lines += ["Detector noise model: " + ", ".join(f"{k} {v}" for k, v in report.noise.items()) + ".", ""]
+    lines += checks_section(report)
     if ref is not None:
         lines += [f"## Table II: {ref.method}, test scenarios", "", table_ii(ref), "",
                   "Paper (Ali, Pham, Alam, Table II):", "", paper_table_ii(), ""]

@@ -61,6 +61,14 @@ class PaperCheck(_Frozen):
     ours_at_or_below_paper: bool | None
 
 
+class Check(_Frozen):
+    """One acceptance check of the benchmark, measured (None: not measurable in this run)."""
+
+    name: str
+    passed: bool | None
+    detail: str
+
+
 class EvaluationReport(_Frozen):
     """Everything one evaluation measured (metrics.json)."""
 
@@ -76,6 +84,7 @@ class EvaluationReport(_Frozen):
     bound_by_camera_count: dict[str, tuple[BoundBin, ...]] = {}
     robustness: tuple[ConditionResult, ...] = ()
     paper_checks: tuple[PaperCheck, ...] = ()
+    checks: tuple[Check, ...] = ()
     paper_mape_pct: float = PAPER_MAPE_PCT
     timings_s: dict[str, float] = {}
     notes: tuple[str, ...] = ()
@@ -115,6 +124,59 @@ def paper_checks(ours: MethodMetrics | None, bound: tuple[BoundBin, ...]) -> tup
             ours_at_or_below_paper=None if mean is None else mean <= paper.euclidean_m[0],
         ))
     return tuple(checks)
+
+
+def _mean(metrics: MethodMetrics | None, edge: float | None = None) -> float | None:
+    if metrics is None:
+        return None
+    group = metrics.overall if edge is None else metrics.bin(edge)
+    return None if group is None else group.euclidean_m.mean
+
+
+def acceptance_checks(
+    reference: MethodMetrics | None,
+    baselines: tuple[MethodMetrics, ...],
+    robustness: tuple[ConditionResult, ...],
+    checks: tuple[PaperCheck, ...],
+    far_bins_nm: tuple[float, ...] = (6.0, 8.0, 10.0),
+) -> tuple[Check, ...]:
+    """The benchmark's checks on the reference (learned) model, by mean Euclidean error: it beats every baseline in
+    the far bins, it is at or below the paper's Table II in every bin, and it beats the geometric baseline under
+    0.5 deg descriptor errors (every pattern)."""
+    if reference is None:
+        return ()
+    out = []
+    parts, ok = [], True
+    for edge in far_bins_nm:
+        ours = _mean(reference, edge)
+        best = min((v for v in (_mean(b, edge) for b in baselines) if v is not None), default=None)
+        if ours is None or best is None:
+            ok = False if ours is None else ok
+            continue
+        parts.append(f"{edge:g} NM: {ours:.1f} vs best baseline {best:.1f} m")
+        ok &= ours < best
+    out.append(Check(name=f"learned beats every baseline at {', '.join(f'{e:g}' for e in far_bins_nm)} NM",
+                     passed=ok if parts else None, detail="; ".join(parts)))
+    measured = [c for c in checks if c.ours_at_or_below_paper is not None]
+    out.append(Check(
+        name="learned at or below the paper's Table II (Euclidean mean) in every bin",
+        passed=all(c.ours_at_or_below_paper for c in measured) if measured else None,
+        detail="; ".join(f"{c.bin_nm:g} NM: {c.ours_euclidean_mean_m:.1f} vs {c.paper_euclidean_mean_m:g} m"
+                         for c in measured),
+    ))
+    runs = [c for c in robustness if c.kind == "miscalibration" and c.condition.startswith("miscalibration 0.5 deg")]
+    parts, ok = [], True
+    for c in runs:
+        learned = next((m for m in c.methods if m.method == reference.method), None)
+        geometric = next((m for m in c.methods if m.method != reference.method), None)
+        a, b = _mean(learned), _mean(geometric)
+        if a is None or b is None:
+            continue
+        parts.append(f"{c.condition}: {a:.1f} vs geometric {b:.1f} m")
+        ok &= a < b
+    out.append(Check(name="learned beats the geometric baseline under 0.5 deg descriptor errors",
+                     passed=ok if parts else None, detail="; ".join(parts)))
+    return tuple(out)
 
 
 def paper_table() -> list[dict[str, Any]]:

@@ -16,11 +16,11 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from towerkit.descriptors import Airport, Camera
-from towerkit.evaluate.baselines import LeastSquaresConfig, assumed_attitude, least_squares_position
+from towerkit.evaluate.baselines import LeastSquaresConfig, ProfilePrior, assumed_attitude, least_squares_position
 from towerkit.evaluate.bound import BoundBin, FrameBound, cramer_rao_bound, summarise_bound
 from towerkit.evaluate.metrics import MethodMetrics, MethodResult, score, score_runway
 from towerkit.evaluate.projection import Attitude, BoxProjector
-from towerkit.evaluate.result import ConditionResult, EvaluationReport, paper_checks
+from towerkit.evaluate.result import ConditionResult, EvaluationReport, acceptance_checks, paper_checks
 from towerkit.evaluate.robustness import PATTERNS, miscalibrated, miscalibration_offsets, redraw_detections
 from towerkit.evaluate.samples import EvalSet
 from towerkit.geo import RunwayFrame
@@ -28,6 +28,7 @@ from towerkit.sim.aircraft import AircraftType
 from towerkit.sim.noise import NoiseConfig
 
 GEOMETRIC = "geometric multi-view"
+GEOMETRIC_PRIOR = "geometric + profile prior"
 
 
 class Predictor(Protocol):
@@ -54,6 +55,10 @@ class SuiteOptions(BaseModel):
     #: Stream of the re-drawn detections (robustness run (c)): independent of the stored ones.
     noise_extra_seed: int = 1
     least_squares: LeastSquaresConfig = LeastSquaresConfig()
+    #: One-sigma (m) of the profile prior of the `geometric + profile prior` baseline (None: skip that baseline).
+    #: The simulated approaches stay within ~1 m RMS of the nominal profile inside 8 NM (wander); only the first
+    #: ~2 km, where the random start altitude (+-60 m) is being captured, violate a 3 m prior.
+    profile_prior_sigma_m: Annotated[float, Field(gt=0.0)] | None = 3.0
 
 
 @dataclass(frozen=True)
@@ -104,13 +109,18 @@ class SuiteOutput:
 def geometric_result(
     name: str, geometry: Geometry, samples: EvalSet, config: LeastSquaresConfig,
     cameras: Sequence[Camera] | None = None, slots: Sequence[int] | None = None, description: str = "",
+    prior_sigma_m: float | None = None,
 ) -> MethodResult:
-    """Least-squares position from the boxes (all detecting cameras, or `slots`), scored on `samples`."""
+    """Least-squares position from the boxes (all detecting cameras, or `slots`), scored on `samples`; with
+    `prior_sigma_m` (and a geometry that knows its profile) the profile prior is added."""
     projector = geometry.projector(cameras)
     pitch = config.assumed_pitch_deg if config.assumed_pitch_deg is not None else geometry.assumed_pitch_deg
     attitude = assumed_attitude(len(samples), geometry.frame.runway.course_deg, pitch)
+    prior = None
+    if prior_sigma_m is not None and geometry.profile_up_m is not None:
+        prior = ProfilePrior(geometry.profile_up_m, prior_sigma_m)
     estimate = least_squares_position(
-        projector, samples.boxes_px, samples.detected, geometry.noise, attitude, config, slots=slots
+        projector, samples.boxes_px, samples.detected, geometry.noise, attitude, config, slots=slots, prior=prior
     )
     return score_runway(name, geometry.frame, samples, estimate.runway_m, description)
 
@@ -140,10 +150,12 @@ def bound_tables(bound: FrameBound, samples: EvalSet) -> dict[str, tuple[BoundBi
     return tables
 
 
-def _steps(options: SuiteOptions, predictors: Mapping[str, Predictor], samples: EvalSet) -> list[str]:
+def _steps(options: SuiteOptions, predictors: Mapping[str, Predictor], samples: EvalSet, with_prior: bool) -> list[str]:
     steps = [f"learned: {name}" for name in predictors]
     if options.baselines:
         steps += [GEOMETRIC] + [f"monocular {c}" for c in samples.camera_ids]
+        if with_prior:
+            steps.append(GEOMETRIC_PRIOR)
     if options.bound:
         steps.append("Cramer-Rao bound")
     if options.camera_missing and len(samples.camera_ids) > 1:
@@ -173,7 +185,8 @@ def run_suite(
         raise ValueError(f"geometry cameras {[c.id for c in geometry.cameras]} != sample slots {samples.camera_ids}")
     samples = samples.with_any_detection()
     reference = reference or next(iter(predictors), None)
-    steps = _steps(options, predictors, samples)
+    with_prior = options.profile_prior_sigma_m is not None and geometry.profile_up_m is not None
+    steps = _steps(options, predictors, samples, with_prior)
     timings: dict[str, float] = {}
     done = 0
 
@@ -201,6 +214,11 @@ def run_suite(
             name = f"monocular {camera_id}"
             nominal[name] = timed(name, lambda s=slot, n=name: geometric_result(
                 n, geometry, samples, ls, slots=[s], description="bearing + wingspan ranging, this camera alone"))
+        sigma = options.profile_prior_sigma_m
+        if with_prior and sigma is not None:
+            nominal[GEOMETRIC_PRIOR] = timed(GEOMETRIC_PRIOR, lambda: geometric_result(
+                GEOMETRIC_PRIOR, geometry, samples, ls, prior_sigma_m=sigma,
+                description=f"multi-view least squares + up = profile(along) +- {sigma:g} m"))
     bound = bounds = None
     if options.bound:
         bound = timed("Cramer-Rao bound", lambda: frame_bound(geometry, samples))
@@ -209,6 +227,8 @@ def run_suite(
     best_count = f"{len(samples.camera_ids)} camera{'s' if len(samples.camera_ids) != 1 else ''}"
     verdict_bound = () if bounds is None else bounds.get(best_count, bounds["all frames"])
     ref_metrics = nominal[reference].metrics if reference in nominal else None
+    comparison = paper_checks(ref_metrics, verdict_bound)
+    baselines = tuple(r.metrics for name, r in nominal.items() if name not in predictors)
     report = EvaluationReport(
         dataset=dict(dataset_info or {}),
         model=dict(model_info or {}),
@@ -218,7 +238,8 @@ def run_suite(
         bound=() if bounds is None else bounds["all frames"],
         bound_by_camera_count={} if bounds is None else {k: v for k, v in bounds.items() if k != "all frames"},
         robustness=tuple(conditions),
-        paper_checks=paper_checks(ref_metrics, verdict_bound),
+        paper_checks=comparison,
+        checks=acceptance_checks(ref_metrics, baselines, tuple(conditions), comparison),
         timings_s=timings,
     )
     if progress is not None:

@@ -32,20 +32,22 @@ from towerkit.train.config import PhaseConfig, TrainConfig
 #: Stage callback: (stage description, stages done, stages in all).
 StageProgress = Callable[[str, int, int], None]
 
-#: The paper's training schedule sized for this machine (~25 min on 2 cores: see PERFORMANCE.md).
+#: The paper's schedule sized for this machine: 54 epochs x 50k frame-sets = 2.7M samples, ~11 min at the ~4,400
+#: samples/s of PERFORMANCE.md; the 26 min wall-clock cap only matters on a loaded machine (and is then reported).
 PAPER_TRAINING = TrainConfig(
-    seed=0, samples_per_epoch=60_000,
-    calibration=PhaseConfig(epochs=8, lr=2e-3, patience=4),
-    estimator=PhaseConfig(epochs=24, lr=1e-3, patience=6),
-    finetune=PhaseConfig(epochs=6, lr=2e-4, warmup_epochs=0.0, patience=3),
+    seed=0, samples_per_epoch=50_000,
+    calibration=PhaseConfig(epochs=10, lr=2e-3, patience=4),
+    estimator=PhaseConfig(epochs=36, lr=1e-3, patience=8),
+    finetune=PhaseConfig(epochs=8, lr=2e-4, warmup_epochs=0.0, patience=4),
     max_minutes=26.0,
 )
+#: The one-view model: 22 epochs x 30k = 0.66M samples (~3 min), capped at 8 min.
 ONE_VIEW_TRAINING = PAPER_TRAINING.model_copy(update={
-    "samples_per_epoch": 40_000,
-    "calibration": PhaseConfig(epochs=4, lr=2e-3, patience=3),
-    "estimator": PhaseConfig(epochs=10, lr=1e-3, patience=4),
-    "finetune": PhaseConfig(epochs=2, lr=2e-4, warmup_epochs=0.0, patience=2),
-    "max_minutes": 7.0,
+    "samples_per_epoch": 30_000,
+    "calibration": PhaseConfig(epochs=5, lr=2e-3, patience=3),
+    "estimator": PhaseConfig(epochs=14, lr=1e-3, patience=5),
+    "finetune": PhaseConfig(epochs=3, lr=2e-4, warmup_epochs=0.0, patience=2),
+    "max_minutes": 8.0,
 })
 QUICK_TRAINING = TrainConfig(
     seed=0, val_scenarios=1, samples_per_epoch=12_000,
@@ -63,6 +65,8 @@ class BenchmarkConfig(BaseModel):
 
     airport: str = "WSSS"
     runway: str = "02L"
+    #: The protocol's two cameras (DESIGN.md section 6); other cameras of the airport are not part of it.
+    cameras: tuple[str, ...] = ("wsss-cam1", "wsss-cam2")
     dataset: DatasetConfig = DatasetConfig()
     training: TrainConfig = PAPER_TRAINING
     #: Cameras that each get a one-view model (empty: skip the one- versus two-view comparison).
@@ -139,7 +143,7 @@ def run_paper_benchmark(
     if data_dir is None:
         data_dir = out / "data"
         airport = registry.airport(config.airport)
-        cameras = registry.cameras_at(config.airport, config.runway)
+        cameras = [registry.camera(c) for c in config.cameras]
         generate_dataset(airport, config.runway, cameras, config.dataset, data_dir)
     seconds["simulate"] = time.perf_counter() - started
 

@@ -7,10 +7,12 @@
 4. build the airport's bundle (ONNX, checked against torch) and verify it;
 5. check the bundle against the evaluated torch model on every test frame-set (what is deployed is what was scored);
 6. render a short two-camera clip of a test approach and run the bundle on it (the live runtime with the `contrast`
-   detector, no torch), writing tracks.csv and the annotated video; score the clip's positions against its truth.
+   detector, no torch), writing tracks.csv and the annotated video; run it again with the oracle detector on the
+   clip's truth (the box-level noise model the model learnt from); score both against the clip's truth, which
+   separates the detector's share of the error from the model's.
 
 Layout of OUT: data/, run/, report/ (report.md, metrics.json, figures), <ICAO>-<RWY>.tkb, clip/ (one mp4 per
-camera, truth.csv, tracks.csv, annotated.mp4). Every step overwrites its outputs, so a second run starts clean.
+camera, truth.csv, tracks.csv, tracks-oracle.csv, annotated.mp4). Every step overwrites its outputs, so a second run starts clean.
 """
 
 from __future__ import annotations
@@ -28,7 +30,11 @@ from towerkit.errors import DataError
 
 #: (step name, step index, number of steps) before each step starts.
 StepCallback = Callable[[str, int, int], None]
+#: (what, done, total) during the evaluation and rendering steps.
+ProgressCallback = Callable[[str, int, int], None]
 STEPS = ("simulate", "train", "evaluate", "bundle", "bundle vs torch", "render clip", "run bundle on clip")
+#: The paper protocol's cameras (docs/ARCHITECTURE.md: wsss-cam3 is the later add-camera example).
+PAPER_CAMERAS = ("wsss-cam1", "wsss-cam2")
 
 
 class DemoConfig(BaseModel):
@@ -38,6 +44,8 @@ class DemoConfig(BaseModel):
 
     airport: str = "WSSS"
     runway: str = "02L"
+    #: Camera ids to use; None = every camera watching the runway.
+    cameras: tuple[str, ...] | None = PAPER_CAMERAS
     scenarios: Annotated[int, Field(ge=10, le=100)] = 25  # the grid holds test scenarios from 10 on
     seed: Annotated[int, Field(ge=0)] = 0
     train_minutes: Annotated[float, Field(gt=0.0, le=60.0)] = 3.0
@@ -74,7 +82,8 @@ class DemoResult:
     annotated: Path
     report: Any  # towerkit.evaluate.result.EvaluationReport
     bundle_gap_m: float
-    clip: ClipScore
+    clip: ClipScore  # the bundle's detector on the rendered clip
+    clip_oracle: ClipScore  # the oracle (truth through the box-level noise model) on the same clip
     seconds: dict[str, float] = field(default_factory=dict)
     dropped: dict[str, str] = field(default_factory=dict)
 
@@ -99,9 +108,11 @@ def run_demo(
     step: StepCallback | None = None,
     train_reporter: Callable[[], Any] | None = None,
     notify: Callable[[str], None] = print,
+    progress: ProgressCallback | None = None,
 ) -> DemoResult:
     """Run the demo into `out_dir` (module docstring); `train_reporter()` makes a towerkit.train Reporter context
-    manager for the training step; `notify` receives the runtime's warnings."""
+    manager for the training step; `notify` receives the runtime's warnings; `progress` the evaluation's and the
+    renderer's (what, done, total)."""
     from towerkit.descriptors import Registry
 
     registry = registry or Registry.default()
@@ -109,7 +120,10 @@ def run_demo(
     out.mkdir(parents=True, exist_ok=True)
     seconds: dict[str, float] = {}
     airport = registry.airport(config.airport)
-    cameras = registry.cameras_at(config.airport, config.runway)
+    if config.cameras is None:
+        cameras = registry.cameras_at(config.airport, config.runway)
+    else:
+        cameras = [registry.camera(c) for c in sorted(config.cameras)]
     if len(cameras) < 2:
         raise DataError(f"the demo needs two cameras watching {config.airport} {config.runway} (found {len(cameras)})")
 
@@ -133,7 +147,8 @@ def run_demo(
     options = SuiteOptions(camera_missing=True, miscalibration_deg=(), noise_factor=None)
     output = evaluate_runs({REFERENCE: run_dir}, data_dir, out / "report", options, registry,
                            title="towerkit demo (short training; not the paper's protocol)",
-                           notes=(f"demo: {config.scenarios} scenarios, {config.train_minutes:g} min of training",))
+                           notes=(f"demo: {config.scenarios} scenarios, {config.train_minutes:g} min of training",),
+                           progress=progress)
     seconds["evaluate"] = time.perf_counter() - started
 
     started = begin(3)
@@ -152,15 +167,15 @@ def run_demo(
     seconds["bundle vs torch"] = time.perf_counter() - started
 
     started = begin(5)
-    clip_dir, videos, truth_csv = _render_clip(out / "clip", data_dir, airport, cameras, config)
+    clip_dir, videos, truth_csv = _render_clip(out / "clip", data_dir, airport, cameras, config, progress)
     seconds["render clip"] = time.perf_counter() - started
 
     started = begin(6)
     tracks, annotated = clip_dir / "tracks.csv", clip_dir / "annotated.mp4"
-    clip, dropped = _run_clip(bundle_path, videos, truth_csv, tracks, annotated, notify)
+    clip, clip_oracle, dropped = _run_clip(bundle_path, videos, truth_csv, tracks, annotated, notify, config.seed)
     seconds["run bundle on clip"] = time.perf_counter() - started
     return DemoResult(out, data_dir, run_dir, out / "report", bundle_path, clip_dir, tracks, annotated, output.report,
-                      gap_m, clip, seconds, dropped)
+                      gap_m, clip, clip_oracle, seconds, dropped)
 
 
 def _simulate(data_dir: Path, airport: Any, cameras: list[Any], config: DemoConfig) -> Path:
@@ -205,8 +220,8 @@ def bundle_vs_torch(bundle_path: Path, output: Any, method: str) -> float:
     return float(np.max(distance, initial=0.0))
 
 
-def _render_clip(clip_dir: Path, data_dir: Path, airport: Any, cameras: list[Any], config: DemoConfig
-                 ) -> tuple[Path, dict[str, Path], Path]:
+def _render_clip(clip_dir: Path, data_dir: Path, airport: Any, cameras: list[Any], config: DemoConfig,
+                 progress: ProgressCallback | None = None) -> tuple[Path, dict[str, Path], Path]:
     """Render clip_seconds of the first test approach from clip_start_nm, for every camera."""
     from towerkit.camera import CameraModel
     from towerkit.sim.aircraft import aircraft_type
@@ -222,16 +237,20 @@ def _render_clip(clip_dir: Path, data_dir: Path, airport: Any, cameras: list[Any
     clip = trajectory.slice(start, start + frames)
     models = [CameraModel.from_descriptor(c, airport) for c in cameras]
     result = render_scenario(clip, models, aircraft_type(str(dataset.manifest["aircraft_type"])), str(row["time_of_day"]),
-                             clip_dir, seed=int(row["seed"]))
+                             clip_dir, seed=int(row["seed"]),
+                             progress=None if progress is None else (lambda done, total: progress("render frames", done, total)))
     return clip_dir, dict(result.videos), result.truth_csv
 
 
 def _run_clip(bundle_path: Path, videos: dict[str, Path], truth_csv: Path, tracks: Path, annotated: Path,
-              notify: Callable[[str], None]) -> tuple[ClipScore, dict[str, str]]:
+              notify: Callable[[str], None], seed: int) -> tuple[ClipScore, ClipScore, dict[str, str]]:
+    """Run the bundle on the clip twice: with its own detector (writing tracks.csv and the annotated video), and
+    with the oracle on the clip's truth (the box-level noise model the model was trained on), so the summary
+    separates what the detector costs from what the model does."""
     import pandas as pd
 
     from towerkit.bundle import open_bundle
-    from towerkit.geo import geodesic_inverse
+    from towerkit.bundle.detector import DetectorSpec
     from towerkit.runtime import RuntimeConfig, open_sink, run_video
 
     bundle = open_bundle(bundle_path)
@@ -240,20 +259,29 @@ def _run_clip(bundle_path: Path, videos: dict[str, Path], truth_csv: Path, track
     rows: list[Any] = []
     summary = run_video(bundle, videos, [open_sink(tracks, bundle.manifest.output.with_height)], RuntimeConfig(),
                         notify, annotated, rows.append, truth)
+    oracle = DetectorSpec(backend="oracle", mode="direct", settings={"seed": seed},
+                          camera_settings={c: {"truth_csv": str(truth_csv), "camera_id": c} for c in videos})
+    oracle_rows: list[Any] = []
+    oracle_summary = run_video(bundle, videos, [open_sink(tracks.with_name("tracks-oracle.csv"), bundle.manifest.output.with_height)],
+                               RuntimeConfig(detector=oracle), notify, None, oracle_rows.append)
+    return _score(rows, truth, summary), _score(oracle_rows, truth, oracle_summary), dict(summary.dropped)
+
+
+def _score(rows: list[Any], truth: dict[int, tuple[float, float, float]], summary: Any) -> ClipScore:
+    from towerkit.geo import geodesic_inverse
+
     located = [r for r in rows if r.located and r.frame in truth]
     errors = np.array([])
     if located:
         _, errors = geodesic_inverse(np.array([truth[r.frame][0] for r in located]),
                                      np.array([truth[r.frame][1] for r in located]),
                                      np.array([r.lat_deg for r in located]), np.array([r.lon_deg for r in located]))
-    latency = summary.stages.get("latency", {}).get("median_ms")
-    score = ClipScore(
-        frames=summary.frames, located=len(located), two_cameras=sum(len(r.cameras) == 2 for r in rows),
+    return ClipScore(
+        frames=summary.frames, located=len(located), two_cameras=sum(len(r.cameras) >= 2 for r in rows),
         median_error_m=float(np.median(errors)) if errors.size else None,
         p95_error_m=float(np.percentile(errors, 95)) if errors.size else None,
-        frame_sets_per_s=summary.frame_sets_per_s, median_latency_ms=latency,
+        frame_sets_per_s=summary.frame_sets_per_s, median_latency_ms=summary.stages.get("latency", {}).get("median_ms"),
     )
-    return score, dict(summary.dropped)
 
 
 def table_ii_rows(report: Any, method: str) -> list[dict[str, Any]]:

@@ -118,6 +118,11 @@ def evaluate_runs(
     """Score the run directories `models` (name -> RUN_DIR; the first is the reference) and the baselines on the
     test split of `data_dir`; write the report directory when `out_dir` is given."""
     registry = registry or Registry.default()
+    if models:  # fail on a bad run directory before reading the dataset (torch loads only when there are models)
+        from towerkit.train import read_config
+
+        for run in models.values():
+            read_config(Path(run))
     samples, dataset = load_eval_set(data_dir, split="test")
     samples = samples.with_any_detection()
     geometry = geometry_of(dataset, registry)

@@ -148,4 +148,5 @@ def _cross(image: np.ndarray, pixel: tuple[float, float], scale: float, colour: 
 
     u, v = int(round(pixel[0] * scale)), int(round(pixel[1] * scale))
     cv2.drawMarker(image, (u, v), colour, cv2.MARKER_CROSS, 18, 2)
-    cv2.putText(image, label, (u + 10, v - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1)
+    dy = -10 if label == "PRED" else 22  # PRED above, GT below: the two labels never overlap
+    cv2.putText(image, label, (u + 10, v + dy), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1)

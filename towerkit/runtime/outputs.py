@@ -72,11 +72,14 @@ def row_values(row: PositionRow, with_height: bool) -> dict[str, object]:
 
 
 class Sink(Protocol):
-    """Receives rows in frame order; `close()` finishes the output (rename into place)."""
+    """Receives rows in frame order; `close()` finishes the output (rename into place); `abort()` removes an
+    output no row was written to (a run that failed before its first frame)."""
 
     def write(self, row: PositionRow) -> None: ...
 
     def close(self) -> None: ...
+
+    def abort(self) -> None: ...
 
 
 class _PartialFile:
@@ -90,6 +93,14 @@ class _PartialFile:
         self.partial = self.path.with_name(self.path.name + ".partial")
         self.handle: IO[str] = open(self.partial, "w", encoding="utf-8", newline="")
         self.closed = False
+
+    def abort(self) -> None:
+        """Close and delete the partial file (nothing is renamed into place)."""
+        if self.closed:
+            return
+        self.closed = True
+        self.handle.close()
+        self.partial.unlink(missing_ok=True)
 
     def finish(self) -> None:
         if self.closed:
@@ -175,6 +186,10 @@ class JsonLinesSink:
             self._file.finish()
         else:
             self.stream.flush()
+
+    def abort(self) -> None:
+        if self._file is not None:
+            self._file.abort()
 
 
 def open_sink(out: str | Path, with_height: bool, properties: dict[str, object] | None = None) -> Sink:

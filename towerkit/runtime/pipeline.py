@@ -29,10 +29,11 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from towerkit.bundle.detector import DetectorSpec
 from towerkit.bundle.load import Bundle
 from towerkit.detect.detections import Detections
 from towerkit.errors import DataError
-from towerkit.runtime.detection import BoxSelector, camera_detector, last_pass
+from towerkit.runtime.detection import BoxSelector, camera_detector
 from towerkit.runtime.feeds import FeedSet, FrameSource, ThreadedFeed, open_video, read_detections, video_properties
 from towerkit.runtime.outputs import PositionRow, Sink
 from towerkit.runtime.timing import StageTimes
@@ -53,6 +54,12 @@ class RuntimeConfig(BaseModel):
     gate_px: Annotated[float, Field(gt=0)] = 60.0
     parallel_detection: bool = True
     detector_settings: dict[str, Any] = {}
+    #: Run with this detector stage instead of the bundle's (e.g. the oracle on a clip's truth, another plugin).
+    detector: DetectorSpec | None = None
+
+    def detector_spec(self, bundle: Bundle) -> DetectorSpec:
+        """The detector stage to run: the override or the bundle's, with `detector_settings` applied on top."""
+        return (self.detector or bundle.detector).with_settings(self.detector_settings)
 
 
 @dataclass
@@ -134,11 +141,12 @@ def run_video(bundle: Bundle, videos: Mapping[str, str | Path], sinks: Sequence[
               on_row: Callable[[PositionRow], None] | None = None,
               truth: Mapping[int, tuple[float, float, float]] | None = None) -> RunSummary:
     """Run the bundle over camera videos (camera id -> file or URL); see the module docstring. `truth`
-    (frame -> lat, lon, h_ell) only adds the true position to the annotated video."""
-    check_cameras(bundle, list(videos))
-    fps = _camera_fps(bundle, list(videos))
+    (frame -> lat, lon, h_ell) only adds the true position to the annotated video. A run that fails before its
+    first frame (unknown camera, unreadable video) aborts the sinks: no empty output file is left behind."""
     sources: dict[str, FrameSource] = {}
     try:
+        check_cameras(bundle, list(videos))
+        fps = _camera_fps(bundle, list(videos))
         for camera_id, path in sorted(videos.items()):
             capture = open_video(path)
             sources[camera_id] = capture
@@ -149,6 +157,7 @@ def run_video(bundle: Bundle, videos: Mapping[str, str | Path], sinks: Sequence[
     except BaseException:
         for capture in sources.values():
             capture.release()
+        _abort_all(sinks)
         raise
     return run_sources(bundle, sources, sinks, config, notify, annotate, on_row, truth)
 
@@ -161,8 +170,8 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
     try:
         check_cameras(bundle, list(sources))
         fps = _camera_fps(bundle, list(sources))
-        spec = bundle.detector.with_settings(config.detector_settings)
-        detectors = {camera_id: camera_detector(spec, camera_id) for camera_id in sorted(sources)}
+        spec = config.detector_spec(bundle)
+        detectors = {camera_id: camera_detector(spec, camera_id, config.gate_px) for camera_id in sorted(sources)}
         locator = Locator(bundle, config.onnx_threads)
         annotator = None
         if annotate is not None:
@@ -172,16 +181,16 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
     except BaseException:
         for source in sources.values():
             source.release()
+        _abort_all(sinks)
         raise
     sizes = {c: (bundle.camera(c).intrinsics.width_px, bundle.camera(c).intrinsics.height_px) for c in sources}
     feeds = FeedSet({c: ThreadedFeed(c, s, config.buffer_frames) for c, s in sources.items()}, fps, sizes,
                     config.stall_timeout_s, config.first_frame_timeout_s, notify)
-    selectors = {c: BoxSelector(config.gate_px) for c in sources}
     summary, times = RunSummary(), StageTimes()
     passes: dict[str, int] = {}
     workers = ThreadPoolExecutor(max_workers=len(sources)) if config.parallel_detection and len(sources) > 1 else None
 
-    def detect(camera_id: str, image: np.ndarray) -> tuple[Detections, float]:
+    def detect(camera_id: str, image: np.ndarray) -> tuple[tuple[Detections, np.ndarray | None], float]:
         started = time.perf_counter()
         found = detectors[camera_id](image)
         return found, time.perf_counter() - started
@@ -201,12 +210,11 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
                 if error is not None:
                     feeds.drop(camera_id, frameset.frame, f"detector error: {type(error).__name__}: {error}")
                     continue
-                dets, seconds = found
-                kind = last_pass(detectors[camera_id])
+                (dets, box), seconds = found
+                kind = detectors[camera_id].last_pass
                 times.add(f"detect[{kind}]", seconds)
                 passes[kind] = passes.get(kind, 0) + 1
                 detections[camera_id] = dets
-                box = selectors[camera_id].choose(dets.xywh, dets.score)
                 if box is not None:
                     chosen[camera_id] = box
             row = locator.locate(frameset.frame, frameset.t_s, chosen, frameset.ready_s, times)
@@ -225,11 +233,16 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
                 on_row(row)
             if config.max_frames is not None and summary.frames >= config.max_frames:
                 break
-    finally:
-        feeds.close()
-        if workers is not None:
-            workers.shutdown(wait=True, cancel_futures=True)
-        _close_all(sinks, annotator)
+    except BaseException:
+        _finish(feeds, workers)
+        if summary.frames == 0:  # e.g. a first frame of the wrong size: no empty output left behind
+            _abort_all(sinks)
+            _close_all([], annotator)
+        else:  # everything written so far is kept, renamed into place
+            _close_all(sinks, annotator)
+        raise
+    _finish(feeds, workers)
+    _close_all(sinks, annotator)
     summary.wall_s = time.perf_counter() - started
     summary.dropped = dict(feeds.dropped)
     summary.stages = times.summary()
@@ -237,11 +250,24 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
     return summary
 
 
+def _finish(feeds: FeedSet, workers: ThreadPoolExecutor | None) -> None:
+    feeds.close()
+    if workers is not None:
+        workers.shutdown(wait=True, cancel_futures=True)
+
+
 def _outcome(call: Callable[[], Any]) -> tuple[Any, BaseException | None]:
     try:
         return call(), None
     except Exception as exc:  # noqa: BLE001 - a failing camera is dropped, the others go on
         return None, exc
+
+
+def _abort_all(sinks: Sequence[Sink]) -> None:
+    for sink in sinks:
+        abort = getattr(sink, "abort", None)
+        if abort is not None:
+            abort()
 
 
 def _close_all(sinks: Sequence[Sink], annotator: Any) -> None:
@@ -260,10 +286,14 @@ def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], conf
                    notify: Notify = print, on_row: Callable[[PositionRow], None] | None = None) -> RunSummary:
     """Replay a detections CSV (docs/RUNTIME.md) through the locator: one row per frame from its first to its
     last frame; frames without rows are frame-sets nobody detected anything in."""
-    rows = read_detections(path)
-    check_cameras(bundle, list(rows.camera_ids))
-    fps = _camera_fps(bundle, list(rows.camera_ids))
-    locator = Locator(bundle, config.onnx_threads)
+    try:
+        rows = read_detections(path)
+        check_cameras(bundle, list(rows.camera_ids))
+        fps = _camera_fps(bundle, list(rows.camera_ids))
+        locator = Locator(bundle, config.onnx_threads)
+    except BaseException:
+        _abort_all(sinks)
+        raise
     selectors = {c: BoxSelector(config.gate_px) for c in rows.camera_ids}
     summary, times = RunSummary(), StageTimes()
     started = time.perf_counter()

@@ -126,9 +126,15 @@ def train(
         return validate_aux(model, val, frame, kind, beta, config.eval_batch_size)
 
     calibration_params = [p for name in ("calibration", "aux") for p in getattr(model, name).parameters()]
+    history: list[dict[str, Any]] = []
+
+    def record(rows: list[dict[str, Any]]) -> None:
+        history.extend(rows)
+        write_history(out_dir / "history.csv", history)
+
     common = dict(
         n_train=len(train_set), batch_size=config.batch_size, samples_per_epoch=config.samples_per_epoch, rng=rng,
-        reporter=reporter, grad_clip=config.grad_clip, weight_decay=config.weight_decay,
+        reporter=reporter, grad_clip=config.grad_clip, weight_decay=config.weight_decay, on_epoch=record,
     )
     phases = [
         run_phase("calibration", model, calibration_params, calibration_step, check_aux, config.calibration,
@@ -138,7 +144,7 @@ def train(
         run_phase("finetune", model, list(model.parameters()), finetune_step, check_estimator, config.finetune,
                   deadline=deadline("finetune"), validate_first=True, **common),  # type: ignore[arg-type]
     ]
-    write_history(out_dir / "history.csv", [row for phase in phases for row in phase.history])
+    write_history(out_dir / "history.csv", history)
     metrics = _final_metrics(model, data, config.eval_batch_size, phases)
     run_config = RunConfig(
         cameras=tuple(

@@ -71,11 +71,13 @@ def run_phase(
     grad_clip: float = 5.0,
     weight_decay: float = 0.0,
     validate_first: bool = False,
+    on_epoch: Callable[[list[dict[str, Any]]], None] | None = None,
 ) -> PhaseOutcome:
     """Train `parameters` on `step_loss`, keep the weights with the lowest `validate()` score.
 
     With validate_first the starting weights are scored as epoch 0 and kept when no epoch beats them (so a
-    fine-tune can never leave the model worse on validation than it found it).
+    fine-tune can never leave the model worse on validation than it found it). `on_epoch(rows)` receives each
+    epoch's history rows as soon as they exist (e.g. to keep RUN/history.csv current during long runs).
     """
     outcome = PhaseOutcome(name)
     started = time.perf_counter()
@@ -89,6 +91,8 @@ def run_phase(
         score, rows = validate()
         outcome.initial_score = outcome.best_score = score
         outcome.history.extend({"phase": name, "epoch": 0, **row} for row in rows)
+        if on_epoch is not None:
+            on_epoch(outcome.history[-len(rows):])
     optimiser = torch.optim.Adam(parameters, lr=phase.lr, weight_decay=weight_decay)
     total_steps = phase.epochs * steps_per_epoch
     warmup = int(round(phase.warmup_epochs * steps_per_epoch))
@@ -125,7 +129,10 @@ def run_phase(
             since_best += 1
         elapsed = time.perf_counter() - started
         common = {"phase": name, "epoch": epoch, "lr": lr_now, "train_loss": total / max(1, count), "elapsed_s": elapsed}
-        outcome.history.extend({**common, **row} for row in rows)
+        new_rows = [{**common, **row} for row in rows]
+        outcome.history.extend(new_rows)
+        if on_epoch is not None:
+            on_epoch(new_rows)
         reporter.end_epoch(name, epoch, {**(rows[0] if rows else {}), "improved": improved})
         outcome.epochs_run = epoch
         if out_of_time:

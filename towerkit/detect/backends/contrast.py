@@ -1,17 +1,22 @@
 """`contrast`: a classical small-target detector for aircraft against the sky (no model, no training).
 
 Pipeline per image (a whole frame or a 640-px tile):
-1. grey, then a small box filter, wider than tall by default (5 x 1): a distant airliner seen head-on is mostly
-   a 1-px line of wing, so averaging along it lifts its contrast over the sensor noise ~2x;
-2. black-hat and top-hat with a `kernel_px` square: the local contrast of anything thinner than the kernel
-   (an airliner at 2-10 NM is a few px of wing, fuselage and fin), dark or bright;
+1. grey; local contrast |pixel - background|, the background a (2 kernel + 1) x kernel box mean (or, with
+   `background="morphology"`, black-hat / top-hat with a kernel square); both polarities at once, since a
+   sunlit airliner is part bright, part dark;
+2. the contrast averaged over short box filters, the max kept: a 5 x 1 line (a distant airliner seen head-on is
+   mostly a 1-px line of wing), 1 x 3 (the fin), 3 x 2 (lights, blobs). Averaging before thresholding lifts a
+   thin target over the noise ~2x, where smoothing the grey image would cancel a half-bright, half-dark wing;
 3. sky mask: rows above the horizon (`horizon="auto"` estimates it, see `horizon.py`; or a row, or "none");
-4. threshold adaptive to the image's noise: median response + `k_sigma` x the pixel noise sigma (robust, from
-   the MAD of pixel differences) over the sky, never below `min_contrast` grey levels;
-5. `cv2.findContours` on the (slightly dilated, to join wing and fuselage) binary image;
-6. per blob, the box edges at half the local contrast plateau with linear interpolation between pixel centres:
-   sub-pixel edges for anti-aliased shapes, hence centres well inside a pixel; score from contrast / noise;
-   size filters.
+4. threshold adaptive to the image: median + `k_sigma` x the spread of the sky's response, the spread read off
+   its 99th percentile (the tail decides false alarms), never below `min_contrast` grey levels;
+5. `cv2.findContours` on the (slightly dilated) binary image; side-by-side parts of one aircraft (landing
+   lights, wing-tip lights at dusk) are joined;
+6. per blob, sub-pixel box edges where the contrast falls to `edge_fraction` of its local plateau (linear
+   interpolation between pixel centres); score from contrast over spread; size and aspect filters.
+
+Tuned on rendered WSSS clips (`python -m towerkit.detect.bench`); the defaults hold < 1 false detection per 100
+frames there. The contrast of an airliner at 8-10 NM at noon is a few grey levels, so that is where it misses.
 """
 
 from __future__ import annotations
@@ -34,20 +39,24 @@ class ContrastSettings(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    kernel_px: int = Field(15, ge=3)  # morphology square; larger than the thickest part of an aircraft
-    smooth_px: tuple[int, int] = (5, 1)  # box filter (width, height) before the morphology; (1, 1) = none
-    response_smooth_px: tuple[int, int] = (1, 1)  # box filter on the contrast response (polarity-free)
+    kernel_px: int = Field(15, ge=3)  # background box (2k+1) x k, or morphology square; > an aircraft's thickness
+    smooth_px: tuple[int, int] = (1, 1)  # box filter (width, height) on the grey image first; (1, 1) = none
+    response_smooth_px: list[tuple[int, int]] = [(5, 1), (1, 3), (3, 2)]  # box filters (w, h) on the contrast,
+    # the max is kept: lines of wing (5 x 1), the fin (1 x 3), small blobs (3 x 2)
     polarity: Literal["both", "dark", "bright"] = "both"
-    k_sigma: float = Field(7.0, gt=0)  # threshold = median response + k_sigma x pixel noise sigma
-    min_contrast: float = Field(6.0, ge=0)  # grey levels; the threshold never goes below it
+    background: Literal["mean", "morphology"] = "mean"  # local background: a box mean, or closing/opening
+    k_sigma: float = Field(7.0, gt=0)  # threshold = median response + k_sigma x its spread (see _threshold)
+    min_contrast: float = Field(1.0, ge=0)  # grey levels; the threshold never goes below it
     merge_gap_px: int = Field(1, ge=0)  # blobs this close join (wing fragments)
-    edge_fraction: float = Field(0.5, gt=0, lt=1)  # box edge where contrast falls to this part of its plateau
+    edge_fraction: tuple[float, float] = (0.2, 0.4)  # (x, y): box edge where contrast falls to this part of
+    # its local plateau (low along x: wing tips fade out)
     min_area_px: int = Field(2, ge=1)  # pixels above threshold
     min_size_px: float = Field(2.0, ge=0)  # longer box side at least
     max_size_px: float = Field(400.0, gt=0)
-    max_aspect: float = Field(12.0, gt=1)  # longer / shorter side at most (rejects wires, edges)
+    max_aspect: float = Field(24.0, gt=1)  # longer / shorter side at most (a row of lights at dusk is ~12)
+    wing_gap_fraction: float = Field(1.0, ge=0)  # side-by-side parts this close (x their width) are one aircraft
     horizon: Literal["auto", "none"] | int = "auto"  # "auto", "none" (all sky), or the first ground row
-    horizon_margin_px: int = Field(8, ge=0)  # sky ends this far above the horizon (morphology sees past it)
+    horizon_margin_px: int = Field(8, ge=0)  # sky ends this far above the horizon (the background box sees past)
     band_px: int = Field(64, ge=8)
     horizon_min_step: float = Field(8.0, gt=0)
     max_candidates: int = Field(64, ge=1)  # strongest blobs refined per image
@@ -63,6 +72,9 @@ class ContrastDetector:
         self.settings = settings
         self.info = DetectorInfo(name="contrast", version=VERSION, input_size_px=None, wants_tiling=False)
         self._kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (settings.kernel_px, settings.kernel_px))
+        # box filters as separable kernels: sepFilter2D (uint8 -> float32) is the fastest OpenCV path for them
+        self._smoothing = [(np.full(w, 1.0 / w, np.float32), np.full(h, 1.0 / h, np.float32))
+                           for w, h in settings.response_smooth_px]
         gap = settings.merge_gap_px
         self._dilate = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * gap + 1, 2 * gap + 1)) if gap else None
 
@@ -74,30 +86,86 @@ class ContrastDetector:
         gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
         h, w = gray.shape
         sky_end = self._sky_rows(gray)  # first ground row per band
-        rows = int(min(h, sky_end.max() + s.kernel_px))  # nothing below needs the morphology
         if sky_end.max() <= 0:
             return Detections.empty()
+        rows = int(min(h, sky_end.max() + s.kernel_px))  # nothing further down can reach a sky pixel
         g = gray[:rows]
         if s.smooth_px != (1, 1):
             g = cv2.blur(g, s.smooth_px)
-        dark = cv2.morphologyEx(g, cv2.MORPH_BLACKHAT, self._kernel) if s.polarity != "bright" else None
-        bright = cv2.morphologyEx(g, cv2.MORPH_TOPHAT, self._kernel) if s.polarity != "dark" else None
-        response = dark if bright is None else bright if dark is None else cv2.max(dark, bright)
-        if s.response_smooth_px != (1, 1):
-            response = cv2.blur(response, s.response_smooth_px)
+        response = self._smooth(self._local_contrast(g))
         sky = self._sky_mask(sky_end, rows, w)
-        threshold, centre, spread = self._threshold(response, g, sky)
-        _, binary = cv2.threshold(response, threshold, 255, cv2.THRESH_BINARY)
-        binary &= sky
+        threshold, centre, spread = self._threshold(response, sky)
+        binary = cv2.compare(response, threshold, cv2.CMP_GT) & sky
         if self._dilate is not None:
             binary = cv2.dilate(binary, self._dilate)
         contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         if not contours:
             return Detections.empty()
         rects = np.array([cv2.boundingRect(c) for c in contours], dtype=np.int64).reshape(-1, 4)
-        return self._boxes(rects, response, threshold, centre, spread, sky_end)
+        return self._boxes(rects, g, response, threshold, centre, spread, sky_end)
 
     # stages -------------------------------------------------------------------------------------------------
+    def _smooth(self, contrast: np.ndarray) -> np.ndarray:
+        """The max over the `response_smooth_px` box averages of `contrast` (float32, so the averages keep their
+        fractions of a grey level); `contrast` itself when there are none."""
+        import cv2
+
+        smoothed = None
+        for kx, ky in self._smoothing:
+            one = cv2.sepFilter2D(contrast, cv2.CV_32F, kx, ky, borderType=cv2.BORDER_REPLICATE)
+            smoothed = one if smoothed is None else cv2.max(smoothed, one)
+        return contrast if smoothed is None else smoothed
+
+    def _patch(self, g: np.ndarray, response: np.ndarray, rect: np.ndarray, threshold: float
+               ) -> tuple[np.ndarray, int, int]:
+        """The response around one blob (2 px beyond its rectangle) and the patch's origin, for measuring its box.
+
+        With the box-mean background the response is recomputed there with the blob itself left out of the
+        mean (a normalised box filter over the other pixels): a strongly dark or bright target pulls the mean
+        around it and would leave a halo that grows its box."""
+        import cv2
+
+        s = self.settings
+        x, y, w, h = (int(v) for v in rect)
+        rows, width = response.shape
+        x0, y0, x1, y1 = max(x - 2, 0), max(y - 2, 0), min(x + w + 2, width), min(y + h + 2, rows)
+        if s.background != "mean":
+            return np.asarray(response[y0:y1, x0:x1], dtype=np.float32), x0, y0
+        kw, kh = 2 * s.kernel_px + 1, s.kernel_px
+        # the patch plus the background box's reach, and the pixels that belong to the target in it
+        X0, Y0 = max(x0 - kw // 2 - 2, 0), max(y0 - kh // 2 - 2, 0)
+        X1, Y1 = min(x1 + kw // 2 + 2, width), min(y1 + kh // 2 + 2, rows)
+        area = g[Y0:Y1, X0:X1].astype(np.float32)
+        keep = (response[Y0:Y1, X0:X1] <= threshold).astype(np.float32)
+        keep = cv2.erode(keep, np.ones((3, 3), np.uint8))  # also leave out the target's faint rim
+        weight = cv2.blur(keep, (kw, kh), borderType=cv2.BORDER_REPLICATE)
+        mean = cv2.blur(area * keep, (kw, kh), borderType=cv2.BORDER_REPLICATE)
+        background = np.where(weight > 0.05, mean / np.maximum(weight, 1e-6), cv2.blur(area, (kw, kh)))
+        contrast = self._signed(area - background)
+        local = self._smooth(np.ascontiguousarray(contrast, dtype=np.float32))
+        return local[y0 - Y0:y1 - Y0, x0 - X0:x1 - X0], x0, y0
+
+    def _signed(self, difference: np.ndarray) -> np.ndarray:
+        """Contrast of the wanted polarity from pixel - background."""
+        polarity = self.settings.polarity
+        if polarity == "both":
+            return np.abs(difference)
+        return np.maximum(-difference, 0.0) if polarity == "dark" else np.maximum(difference, 0.0)
+
+    def _local_contrast(self, g: np.ndarray) -> np.ndarray:
+        """|pixel - local background| (uint8), by morphology (black-hat / top-hat) or against a box mean."""
+        import cv2
+
+        s = self.settings
+        if s.background == "mean":
+            background = cv2.blur(g, (2 * s.kernel_px + 1, s.kernel_px))
+            if s.polarity == "both":
+                return cv2.absdiff(g, background)
+            return cv2.subtract(background, g) if s.polarity == "dark" else cv2.subtract(g, background)
+        dark = cv2.morphologyEx(g, cv2.MORPH_BLACKHAT, self._kernel) if s.polarity != "bright" else None
+        bright = cv2.morphologyEx(g, cv2.MORPH_TOPHAT, self._kernel) if s.polarity != "dark" else None
+        return dark if bright is None else bright if dark is None else cv2.max(dark, bright)
+
     def _sky_rows(self, gray: np.ndarray) -> np.ndarray:
         from towerkit.detect.backends.horizon import estimate_horizon, horizon_rows
 
@@ -108,7 +176,8 @@ class ContrastDetector:
             line = estimate_horizon(gray, s.band_px, s.horizon_min_step)
         else:
             line = (float(s.horizon), 0.0)
-        return np.maximum(horizon_rows(line, w, s.band_px, h) - s.horizon_margin_px, 0)
+        margin = s.horizon_margin_px if line is not None else 0
+        return np.maximum(horizon_rows(line, w, s.band_px, h) - margin, 0)
 
     def _sky_mask(self, sky_end: np.ndarray, rows: int, width: int) -> np.ndarray:
         band = self.settings.band_px
@@ -117,50 +186,78 @@ class ContrastDetector:
             mask[:end, i * band:(i + 1) * band] = 255
         return mask
 
-    def _threshold(self, response: np.ndarray, image: np.ndarray, sky: np.ndarray) -> tuple[float, float, float]:
-        """(threshold, median, robust spread) of the response over the sky, from every 4th row and column."""
+    def _threshold(self, response: np.ndarray, sky: np.ndarray) -> tuple[float, float, float]:
+        """(threshold, median, spread) of the response over the sky, from every 8th row and column.
+
+        The spread is read off the tail, (99th percentile - median) / 2.326 (a Gaussian's), not the MAD: the
+        contrast of noise is peaked and quantised, so its MAD says little about the far tail that decides the
+        false alarms."""
         s = self.settings
-        sample = response[::4, ::4][sky[::4, ::4] > 0]
-        if sample.size < 64:
+        sample = response[::8, ::8][sky[::8, ::8] > 0]
+        if sample.size < 256:
             return max(s.min_contrast, 1.0), 0.0, 1.0
-        centre = float(np.median(sample))
-        spread = max(1.4826 * float(np.median(np.abs(sample - centre))), 0.5)  # a flat sky has MAD 0
+        centre, tail = (float(v) for v in np.percentile(sample, [50.0, 99.0]))
+        spread = max((tail - centre) / 2.326, 0.1)
         return max(centre + s.k_sigma * spread, s.min_contrast), centre, spread
 
-    def _boxes(self, rects: np.ndarray, response: np.ndarray, threshold: float, centre: float, spread: float,
-               sky_end: np.ndarray) -> Detections:
+    def _boxes(self, rects: np.ndarray, g: np.ndarray, response: np.ndarray, threshold: float, centre: float,
+               spread: float, sky_end: np.ndarray) -> Detections:
         s = self.settings
-        rows, width = response.shape
-        peaks = [int(response[y:y + h, x:x + w].max()) for x, y, w, h in rects]
+        peaks = [float(response[y:y + h, x:x + w].max()) for x, y, w, h in rects]
         # strongest candidates first (ties by position), at most max_candidates of them
         order = sorted(range(len(rects)), key=lambda i: (-peaks[i], tuple(rects[i])))[:s.max_candidates]
-        out, scores = [], []
+        boxes, snrs = [], []
         for i in order:
-            x, y, w, h = rects[i]
-            pad = 2
-            x0, y0 = max(x - pad, 0), max(y - pad, 0)
-            x1, y1 = min(x + w + pad, width), min(y + h + pad, rows)
-            patch = response[y0:y1, x0:x1].astype(np.float32) - centre
+            patch, x0, y0 = self._patch(g, response, rects[i], threshold)
+            patch = patch - centre
             core = patch > (threshold - centre)
             if core.sum() < s.min_area_px:
                 continue
             box = _subpixel_box(patch, core, s.edge_fraction)
-            if box is None:
-                continue
-            bx, by, bw, bh = box
-            bx, by = bx + x0, by + y0
+            if box is not None:
+                boxes.append((box[0] + x0, box[1] + y0, box[2], box[3]))
+                snrs.append((peaks[i] - centre) / spread)
+        out, scores = [], []
+        for (bx, by, bw, bh), snr in zip(*_merge_wing_parts(boxes, snrs, s.wing_gap_fraction, s.merge_gap_px)):
             longer, shorter = max(bw, bh), min(bw, bh)
             if longer < s.min_size_px or longer > s.max_size_px or longer > s.max_aspect * max(shorter, 0.5):
                 continue
             band = min(max(int((bx + 0.5) // s.band_px), 0), len(sky_end) - 1)
             if by + bh / 2 > sky_end[band] + s.merge_gap_px:  # reaches into the ground
                 continue
-            snr = (peaks[i] - centre) / spread
             out.append((bx, by, bw, bh))
             scores.append(snr / (snr + s.k_sigma))
         if not out:
             return Detections.empty()
         return Detections(np.array(out), np.array(scores), np.full(len(out), s.class_id))
+
+
+def _merge_wing_parts(boxes: list[tuple[float, float, float, float]], snrs: list[float], gap_fraction: float,
+                      gap_y_px: float) -> tuple[list[tuple[float, float, float, float]], list[float]]:
+    """Join boxes that are parts of one aircraft seen head-on: side by side (horizontal gap at most
+    `gap_fraction` x the wider one's width, rows overlapping within gap_y_px), as the landing lights, the
+    wing-tip lights and a faint wing between them are at dusk. The joined box is the union; its SNR the best."""
+    boxes = [tuple(b) for b in boxes]
+    snrs = list(snrs)
+    merged = True
+    while merged and len(boxes) > 1:
+        merged = False
+        for i in range(len(boxes)):
+            for j in range(i + 1, len(boxes)):
+                (xa, ya, wa, ha), (xb, yb, wb, hb) = boxes[i], boxes[j]
+                gap_x = abs(xa - xb) - (wa + wb) / 2
+                gap_y = abs(ya - yb) - (ha + hb) / 2
+                if gap_x <= gap_fraction * max(wa, wb) and gap_y <= gap_y_px:
+                    x0, y0 = min(xa - wa / 2, xb - wb / 2), min(ya - ha / 2, yb - hb / 2)
+                    x1, y1 = max(xa + wa / 2, xb + wb / 2), max(ya + ha / 2, yb + hb / 2)
+                    boxes[i] = ((x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0)
+                    snrs[i] = max(snrs[i], snrs[j])
+                    del boxes[j], snrs[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return boxes, snrs
 
 
 def _edge(profile: np.ndarray, first: int, direction: int, fraction: float) -> float:
@@ -182,17 +279,19 @@ def _edge(profile: np.ndarray, first: int, direction: int, fraction: float) -> f
     return i + direction * min(max(t, 0.0), 1.0)
 
 
-def _subpixel_box(patch: np.ndarray, core: np.ndarray, fraction: float) -> tuple[float, float, float, float] | None:
-    """(x, y, w, h) in patch pixels of the blob `core` (bool) in the contrast `patch`, edges sub-pixel."""
+def _subpixel_box(contrast: np.ndarray, core: np.ndarray, fraction: tuple[float, float]
+                  ) -> tuple[float, float, float, float] | None:
+    """(x, y, w, h) in patch pixels of the blob `core` (bool), edges sub-pixel from the per-column and per-row
+    maxima of `contrast` over the blob and a 2-px rim around it."""
     cols, rows = np.flatnonzero(core.any(axis=0)), np.flatnonzero(core.any(axis=1))
     if cols.size == 0:
         return None
-    weights = np.where(_grow(_grow(core)), np.maximum(patch, 0.0), 0.0)
+    weights = np.where(_grow(_grow(core)), np.maximum(contrast, 0.0), 0.0)
     col_profile, row_profile = weights.max(axis=0), weights.max(axis=1)
-    left = _edge(col_profile, int(cols[0]), -1, fraction)
-    right = _edge(col_profile, int(cols[-1]), +1, fraction)
-    top = _edge(row_profile, int(rows[0]), -1, fraction)
-    bottom = _edge(row_profile, int(rows[-1]), +1, fraction)
+    left = _edge(col_profile, int(cols[0]), -1, fraction[0])
+    right = _edge(col_profile, int(cols[-1]), +1, fraction[0])
+    top = _edge(row_profile, int(rows[0]), -1, fraction[1])
+    bottom = _edge(row_profile, int(rows[-1]), +1, fraction[1])
     width, height = right - left, bottom - top
     if width <= 0 or height <= 0:
         return None

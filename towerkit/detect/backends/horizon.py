@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["estimate_horizon", "horizon_rows"]
+__all__ = ["content_height", "estimate_horizon", "horizon_rows"]
 
 
 def _fit_line(xs: np.ndarray, ys: np.ndarray, inlier_px: float) -> tuple[float, float, np.ndarray]:
@@ -27,6 +27,14 @@ def _fit_line(xs: np.ndarray, ys: np.ndarray, inlier_px: float) -> tuple[float, 
     return intercept, slope, inliers
 
 
+def content_height(gray: np.ndarray) -> int:
+    """Rows of `gray` above its trailing all-black rows (tiling pads frames with black at the bottom)."""
+    if gray.shape[0] == 0 or gray[-1].any():
+        return int(gray.shape[0])
+    row_max = gray.max(axis=1)
+    return int(gray.shape[0] - np.argmax(row_max[::-1] > 0)) if row_max.any() else 0
+
+
 def estimate_horizon(gray: np.ndarray, band_px: int = 64, min_step: float = 8.0, smooth_px: float = 3.0,
                      inlier_px: float = 6.0) -> tuple[float, float] | None:
     """(intercept, slope) of the horizon line row = intercept + slope * column in `gray` (H, W) uint8 pixels, or
@@ -35,8 +43,7 @@ def estimate_horizon(gray: np.ndarray, band_px: int = 64, min_step: float = 8.0,
     import cv2
 
     h, w = gray.shape
-    row_max = gray.max(axis=1)
-    valid = h - int(np.argmax(row_max[::-1] > 0)) if row_max.any() else 0  # drop trailing black (padding) rows
+    valid = content_height(gray)
     if valid < 8:
         return None
     bands = max(1, w // band_px)

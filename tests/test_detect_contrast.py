@@ -1,0 +1,112 @@
+"""The contrast detector and the horizon estimate on synthetic sky frames (towerkit.detect.synthetic).
+
+Synthetic frames: sky gradient, textured ground below a horizon, Gaussian noise, head-on airliner silhouettes
+drawn by 8x supersampling with their exact tight boxes. The measured accuracy on rendered clips is in the
+benchmark (`python -m towerkit.detect.bench`), not here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from towerkit.detect.backends.contrast import ContrastSettings
+from towerkit.detect.backends.horizon import estimate_horizon, horizon_rows
+from towerkit.detect.registry import DetectorRegistry
+from towerkit.detect.synthetic import SyntheticAircraft, sky_frame
+from towerkit.errors import DetectorError
+
+
+@pytest.fixture(scope="module")
+def contrast():
+    return DetectorRegistry().create("contrast")
+
+
+def nearest(dets, xy):
+    d = np.linalg.norm(dets.xywh[:, :2] - np.asarray(xy), axis=1)
+    return int(np.argmin(d)), float(d.min())
+
+
+@pytest.mark.parametrize("level", [140.0, 250.0], ids=["dark", "bright"])
+def test_finds_small_aircraft_of_either_polarity_with_subpixel_centres(contrast, level):
+    rng = np.random.default_rng(7)
+    errors = []
+    for seed in range(6):
+        planes = [SyntheticAircraft(float(rng.uniform(100, 1800)), float(rng.uniform(80, 650)),
+                                    float(rng.uniform(8, 40)), level) for _ in range(2)]
+        frame, truth = sky_frame(aircraft=planes, seed=seed, noise_sigma=1.5)
+        dets = contrast(frame)
+        assert len(dets) == 2, (seed, dets.xywh)
+        for box in truth:
+            i, err = nearest(dets, box[:2])
+            errors.append(err)
+            assert dets.class_id[i] == 4 and 0.5 < dets.score[i] < 1.0
+            assert abs(dets.xywh[i, 2] - box[2]) < 0.35 * box[2] + 2.0  # width within a third (+2 px)
+    assert np.median(errors) < 0.5 and max(errors) < 1.5, errors
+
+
+def test_no_false_alarms_on_empty_noisy_frames_and_ground_texture_is_ignored(contrast):
+    found = 0
+    for seed, sigma in enumerate([0.5, 1.0, 2.0, 4.0, 8.0]):
+        frame, _ = sky_frame(seed=seed, noise_sigma=sigma)  # textured ground below row 760
+        found += len(contrast(frame))
+    assert found == 0
+    # without the horizon mask the same ground texture is full of "targets": the mask is what removes them
+    unmasked = DetectorRegistry().create("contrast", horizon="none")
+    frame, _ = sky_frame(seed=1, noise_sigma=2.0)
+    assert (unmasked(frame).xywh[:, 1] > 760).sum() > 0
+
+
+def test_works_the_same_on_a_640_tile(contrast):
+    frame, truth = sky_frame(aircraft=[SyntheticAircraft(1000.3, 900.6, 20.0, 150.0)], height_px=1280,
+                             horizon_row=None, seed=4)
+    whole = contrast(frame)
+    tile = contrast(np.ascontiguousarray(frame[640:1280, 640:1280])).shifted(640, 640)
+    assert len(whole) == len(tile) == 1
+    np.testing.assert_allclose(tile.xywh, whole.xywh, atol=0.05)
+    assert nearest(tile, truth[0, :2])[1] < 0.5
+
+
+def test_frame_is_not_modified_and_garbage_is_rejected(contrast):
+    frame, _ = sky_frame(aircraft=[SyntheticAircraft(500, 300, 12)], seed=2)
+    before = frame.copy()
+    contrast(frame)
+    np.testing.assert_array_equal(frame, before)
+    with pytest.raises(DetectorError, match="H x W x 3 uint8"):
+        contrast(frame.astype(np.float32))
+    with pytest.raises(DetectorError, match="rejected settings"):
+        DetectorRegistry().create("contrast", k_sigma=-1)
+    with pytest.raises(ValueError):
+        ContrastSettings(polarity="sideways")
+
+
+@pytest.mark.parametrize("slope", [0.0, 0.02, -0.03])
+def test_horizon_line_is_found_with_roll(slope):
+    import cv2
+
+    frame, _ = sky_frame(seed=3, noise_sigma=2.0)
+    gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+    # tilt the image about its centre: the horizon row becomes 760 + slope * (x - 960) (small-angle shear)
+    shear = np.float32([[1, 0, 0], [slope, 1, -slope * 960]])
+    tilted = cv2.warpAffine(gray, shear, (1920, 1080), borderMode=cv2.BORDER_REPLICATE)
+    intercept, found_slope = estimate_horizon(tilted)
+    assert abs(found_slope - slope) < 0.002
+    assert abs(intercept + found_slope * 960 - 760) < 2.0
+
+
+def test_no_horizon_in_an_all_sky_image_and_padding_rows_are_ignored():
+    import cv2
+
+    sky, _ = sky_frame(horizon_row=None, seed=5)
+    gray = cv2.cvtColor(sky, cv2.COLOR_BGR2GRAY)
+    assert estimate_horizon(gray) is None
+    padded = np.zeros((1280, 1920), np.uint8)
+    padded[:1080] = gray  # tiling's black padding below an all-sky frame: not a horizon
+    assert estimate_horizon(padded) is None
+    assert (horizon_rows(None, 1920, 64, 1080) == 1080).all()
+
+
+def test_sky_rows_follow_the_line_band_by_band():
+    rows = horizon_rows((500.0, 0.1), 256, 64, 1080)
+    np.testing.assert_array_equal(rows, [500, 506, 512, 519])  # the higher end of the line in each band
+

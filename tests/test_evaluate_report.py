@@ -1,0 +1,132 @@
+"""End to end on a tiny simulated dataset: the suite, the report directory, and `towerkit evaluate` on a trained run."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from towerkit.evaluate.result import read_report
+from towerkit.evaluate.suite import GEOMETRIC, GEOMETRIC_PRIOR, SuiteOptions
+from towerkit.pipeline.evaluation import evaluate_runs
+from towerkit.sim.dataset import DatasetConfig, generate_dataset
+from towerkit.sim.trajectory import ApproachConfig
+
+from .evaluate_helpers import CAMERAS, registry
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+SMALL_SUITE = SuiteOptions(miscalibration_deg=(0.5,), miscalibration_patterns=("common",))
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    """10 full approaches (5 train, 5 test, one test per time of day) at one frame every 2 s."""
+    out = tmp_path_factory.mktemp("evaluate") / "data"
+    reg = registry()
+    config = DatasetConfig(n_scenarios=10, approach=ApproachConfig(fps=0.5))
+    generate_dataset(reg.airport("WSSS"), "02L", [reg.camera(c) for c in CAMERAS], config, out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def run_dir(dataset, tmp_path_factory) -> Path:
+    from towerkit.train import PhaseConfig, TrainConfig, load_dataset, resolve_airport, train
+
+    data = load_dataset(dataset)
+    airport, runway = resolve_airport(data, registry())
+    config = TrainConfig(
+        val_scenarios=1, batch_size=256, calibration=PhaseConfig(epochs=1, lr=2e-3),
+        estimator=PhaseConfig(epochs=1, lr=1e-3), finetune=PhaseConfig(epochs=0, lr=1e-4),
+    )
+    out = tmp_path_factory.mktemp("evaluate") / "run"
+    train(data, airport, runway, out, config)
+    return out
+
+
+def test_suite_without_a_model_writes_a_complete_report(dataset, tmp_path):
+    out = tmp_path / "report"
+    output = evaluate_runs({}, dataset, out, SMALL_SUITE, registry())
+    report = output.report
+    names = [m.method for m in report.nominal]
+    assert names == [GEOMETRIC, "monocular wsss-cam1", "monocular wsss-cam2", GEOMETRIC_PRIOR]
+    assert [c.condition for c in report.robustness] == [
+        "without wsss-cam1", "without wsss-cam2", "miscalibration 0.5 deg common", "noise x2"]
+    assert len(report.bound) == 5 and set(report.bound_by_camera_count) <= {"1 camera", "2 cameras"}
+    assert report.dataset["test scenarios"] == 5
+    for name in ("report.md", "metrics.json", "predictions.csv", "trajectories.png", "error_vs_distance.png",
+                 "latlon_error.png", "methods.png"):
+        assert (out / name).stat().st_size > 0, name
+    assert (out / "methods.png").read_bytes()[:8] == PNG_MAGIC
+    assert read_report(out / "metrics.json") == report
+    text = (out / "report.md").read_text()
+    assert "16.7 ± 28.2" in text and "Cramér-Rao bound" in text and "## Robustness" in text
+    assert not list(out.glob(".*.tmp"))  # atomic writes leave no temporaries
+
+
+def towerkit(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
+    """Run the console entry point in-process (torch is already loaded): exit code, stdout, stderr."""
+    from towerkit.cli.main import main
+
+    monkeypatch.setattr(sys, "argv", ["towerkit", *args])
+    with pytest.raises(SystemExit) as exit_info:
+        main()
+    out, err = capsys.readouterr()
+    return int(exit_info.value.code or 0), out, err
+
+
+def test_evaluate_cli_scores_a_trained_run(dataset, run_dir, tmp_path, monkeypatch, capsys):
+    out = tmp_path / "report"
+    code, stdout, stderr = towerkit(monkeypatch, capsys, "evaluate", "--model", str(run_dir), "--data", str(dataset),
+                                    "--out", str(out), "--no-robustness", "--no-baselines", "--no-bound",
+                                    "--extra", f"again={run_dir}")
+    assert code == 0, stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["reference_method"] == "learned"
+    assert [m["method"] for m in metrics["nominal"]] == ["learned", "again"]
+    assert metrics["nominal"][0]["by_distance"] == metrics["nominal"][1]["by_distance"]  # same run, same numbers
+    learned = metrics["nominal"][0]
+    assert learned["n_predicted"] == learned["n_frames"] > 0  # the two-camera model predicts every frame with a box
+    assert metrics["robustness"] == [] and len(metrics["paper_checks"]) == 5
+    text = (out / "report.md").read_text()
+    assert "## Table II: learned" in text and "training_curves.png" in text
+    assert (out / "training_curves.png").read_bytes()[:8] == PNG_MAGIC
+    assert "learned" in stdout and "wrote" in stdout
+
+
+def test_evaluate_cli_reports_a_bad_run_directory_in_one_line(dataset, tmp_path, monkeypatch, capsys):
+    code, _, stderr = towerkit(monkeypatch, capsys, "evaluate", "--model", str(tmp_path), "--data", str(dataset),
+                               "--out", str(tmp_path / "r"))
+    lines = stderr.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and "config.json" in lines[0] and "Traceback" not in stderr
+    assert not (tmp_path / "r").exists()
+
+
+def test_evaluate_cli_rejects_a_dataset_directory_that_is_not_one(run_dir, tmp_path, monkeypatch, capsys):
+    code, _, stderr = towerkit(monkeypatch, capsys, "evaluate", "--model", str(run_dir), "--data", str(tmp_path),
+                               "--out", str(tmp_path / "r"))
+    assert code == 2 and "manifest.json" in stderr and len(stderr.strip().splitlines()) == 1
+
+
+def test_evaluate_cli_checks_extra_runs(dataset, run_dir, tmp_path, monkeypatch, capsys):
+    code, _, stderr = towerkit(monkeypatch, capsys, "evaluate", "--model", str(run_dir), "--data", str(dataset),
+                               "--out", str(tmp_path / "r"), "--extra", "no-equals-sign")
+    assert code == 2 and "NAME=RUN_DIR" in stderr
+
+
+def test_benchmark_reuses_a_dataset_and_a_run_and_reports_its_stages(dataset, run_dir, tmp_path):
+    from towerkit.pipeline.benchmark import BenchmarkConfig, run_paper_benchmark
+
+    stages: list[tuple[str, int, int]] = []
+    config = BenchmarkConfig.quick_config(
+        data_dir=dataset, model_dir=run_dir, one_view_cameras=(),
+        suite=SuiteOptions(baselines=False, bound=False, camera_missing=False, miscalibration_deg=(), noise_factor=None),
+    )
+    outcome = run_paper_benchmark(tmp_path / "bench", config, registry(), stage=lambda *a: stages.append(a))
+    assert [s[0] for s in stages] == ["simulate", "train learned", "evaluate", "done"]
+    assert not (tmp_path / "bench" / "data").exists() and not (tmp_path / "bench" / "runs").exists()
+    report = outcome.output.report
+    assert "--quick" in report.title and report.reference_method == "learned"
+    assert (tmp_path / "bench" / "report.md").read_text().startswith("# towerkit paper benchmark (--quick")
+    assert BenchmarkConfig().cameras == ("wsss-cam1", "wsss-cam2") and BenchmarkConfig().dataset.n_scenarios == 25

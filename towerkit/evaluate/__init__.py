@@ -1,0 +1,60 @@
+"""Evaluation: the paper's metrics (Table II, MAPE), classical baselines, the per-frame Cramer-Rao bound, robustness
+runs, and the report directory (report.md, metrics.json, PNG figures). No torch: learned models enter as
+`Predictor` callables (boxes, detected) -> (lat, lon, h | None); `towerkit.pipeline.evaluation` wraps a trained run.
+
+Example (baselines and the bound on a dataset's test scenarios)::
+
+    from towerkit.descriptors import Registry
+    from towerkit.evaluate import SuiteOptions, load_eval_set, run_suite, write_report_dir
+    from towerkit.pipeline.evaluation import geometry_of
+
+    samples, dataset = load_eval_set("data/wsss", split="test")
+    geometry = geometry_of(dataset, Registry.default())
+    output = run_suite(geometry, samples, predictors={}, options=SuiteOptions(noise_factor=None))
+    for row in output.report.bound:
+        print(row.label, row.horizontal_rms_m)
+    write_report_dir("report/", output, geometry.frame)
+
+Hand-built metrics (a prediction 100 m further down the centreline)::
+
+    from towerkit.evaluate import position_errors
+    from towerkit.geo import RunwayFrame
+
+    frame = RunwayFrame.of(Registry.default().airport("WSSS"), "02L")
+    lat, lon, h = frame.runway_to_geodetic(-9000.0, 0.0, 480.0)
+    lat2, lon2, _ = frame.runway_to_geodetic(-8900.0, 0.0, 480.0)
+    errors = position_errors(frame, [lat], [lon], [h], [lat2], [lon2])
+    errors.along_m, errors.cross_m, errors.euclidean_m   # ~[100.], ~[0.], ~[100.] (runway frame, geodesic)
+
+Importing this package loads numpy, pandas, pydantic and pyproj only: OpenCV loads when a projector is built,
+matplotlib when a figure is drawn.
+"""
+
+from towerkit.evaluate.baselines import LeastSquaresConfig, LeastSquaresEstimate, least_squares_position
+from towerkit.evaluate.bound import BoundBin, FrameBound, cramer_rao_bound, summarise_bound
+from towerkit.evaluate.metrics import (
+    GroupMetrics,
+    MethodMetrics,
+    MethodResult,
+    PositionErrors,
+    mape_pct,
+    position_errors,
+    score,
+    score_runway,
+)
+from towerkit.evaluate.output import write_report_dir
+from towerkit.evaluate.paper import PAPER_MAPE_PCT, PAPER_TABLE_II, PaperRow
+from towerkit.evaluate.projection import Attitude, BoxProjector
+from towerkit.evaluate.result import ConditionResult, EvaluationReport, PaperCheck, read_report
+from towerkit.evaluate.samples import EvalSet, eval_set_from_tables, load_eval_set
+from towerkit.evaluate.stats import BIN_EDGES_NM, Summary, distance_bin_index
+from towerkit.evaluate.suite import GEOMETRIC, Geometry, Predictor, SuiteOptions, SuiteOutput, run_suite
+
+__all__ = [
+    "BIN_EDGES_NM", "GEOMETRIC", "PAPER_MAPE_PCT", "PAPER_TABLE_II", "Attitude", "BoundBin", "BoxProjector",
+    "ConditionResult", "EvalSet", "EvaluationReport", "FrameBound", "Geometry", "GroupMetrics", "LeastSquaresConfig",
+    "LeastSquaresEstimate", "MethodMetrics", "MethodResult", "PaperCheck", "PaperRow", "PositionErrors", "Predictor",
+    "Summary", "SuiteOptions", "SuiteOutput", "cramer_rao_bound", "distance_bin_index", "eval_set_from_tables",
+    "least_squares_position", "load_eval_set", "mape_pct", "position_errors", "read_report", "run_suite", "score",
+    "score_runway", "summarise_bound", "write_report_dir",
+]
