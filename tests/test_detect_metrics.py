@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -72,6 +74,9 @@ def test_csv_round_trip_and_file_checks(tmp_path):
     write_csv_atomic(detections_table(), det_path)
     truth_table().assign(visible=lambda t: t.visible.astype(int), scenario_id="s03").to_csv(truth_path, index=False)
     assert [p.name for p in det_path.parent.iterdir()] == ["det.csv"]  # no temporary file left behind
+    umask = os.umask(0)
+    os.umask(umask)
+    assert det_path.stat().st_mode & 0o777 == 0o666 & ~umask  # an ordinary file, not a private temp file
     back = read_detections_csv(det_path)
     assert len(back) == 7 and back.frame.dtype == np.int64  # one row per box
     scores = score_files(det_path, truth_path, camera_id="c", scenario_id="s03")

@@ -35,9 +35,11 @@ def test_built_ins_and_the_motion_plugin_are_listed_from_installed_metadata():
     assert BUILT_INS <= set(entries)
     assert all(entries[n].distribution == "towerkit" and entries[n].status == "available" for n in BUILT_INS)
     assert entries["oracle"].target == "towerkit.detect.backends.oracle:create"
+    import towerkit_motion
+
     motion = entries["motion"]
     assert (motion.distribution, motion.version, motion.target) == (
-        "towerkit-motion", "0.1.0", "towerkit_motion.detector:create")
+        "towerkit-motion", towerkit_motion.__version__, "towerkit_motion.detector:create")
 
 
 def test_listing_imports_no_backend():
@@ -131,3 +133,19 @@ def test_parse_settings_reads_yaml_values():
         parse_settings(["k_sigma"])
     with pytest.raises(DetectorError, match="given twice"):
         parse_settings(["a=1", "a=2"])
+
+
+def test_a_stale_copy_of_towerkit_metadata_first_on_sys_path_does_not_hide_the_built_ins(tmp_path, monkeypatch):
+    # what a leftover `towerkit.egg-info` in the working directory looks like to importlib.metadata
+    info = tmp_path / "towerkit-0.0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: towerkit\nVersion: 0.0.1\n")
+    (info / "entry_points.txt").write_text("[console_scripts]\ntowerkit = towerkit.cli.main:main\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    from importlib import metadata
+
+    assert not [ep for ep in metadata.entry_points(group="towerkit.detectors") if ep.dist.name == "towerkit"]
+    entries = {e.name: e for e in DetectorRegistry().entries()}
+    import towerkit
+
+    assert BUILT_INS <= set(entries) and entries["oracle"].version == towerkit.__version__

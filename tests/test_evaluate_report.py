@@ -130,3 +130,12 @@ def test_benchmark_reuses_a_dataset_and_a_run_and_reports_its_stages(dataset, ru
     assert "--quick" in report.title and report.reference_method == "learned"
     assert (tmp_path / "bench" / "report.md").read_text().startswith("# towerkit paper benchmark (--quick")
     assert BenchmarkConfig().cameras == ("wsss-cam1", "wsss-cam2") and BenchmarkConfig().dataset.n_scenarios == 25
+
+
+def test_benchmark_reuse_refuses_a_dataset_of_another_protocol(dataset):
+    from towerkit.errors import DataError
+    from towerkit.pipeline.benchmark import BenchmarkConfig, _check_reusable
+
+    _check_reusable(dataset, BenchmarkConfig.quick_config())  # 10 scenarios, seed 0, the two paper cameras
+    with pytest.raises(DataError, match="10 scenarios.*needs 25"):
+        _check_reusable(dataset, BenchmarkConfig())

@@ -33,7 +33,7 @@ def detect(
     mode: str = typer.Option("auto", "--mode", help="auto | direct | tiled | roi"),
     max_frames: int = typer.Option(None, "--max-frames", min=1, help="Stop after this many frames"),
     temporal: int = typer.Option(1, "--temporal", min=1, max=64,
-                                 help="Detect on the mean of the last N frames (fixed camera; 1 = off)"),
+                                 help="Detect on a running mean of ~N frames (fixed camera; 1 = off)"),
 ) -> None:
     """Detect aircraft in every frame of VIDEO and write one CSV row per box."""
     from towerkit.detect.run import detect_video
@@ -47,6 +47,8 @@ def detect(
     task = bar.add_task("frames", total=None, start=False)
 
     def progress(done: int, total: int) -> None:
+        if not console.is_terminal:  # a log file gets the summary line only
+            return
         if not bar.live.is_started:  # started on the first frame, so a bad argument prints only its error
             bar.start()
         bar.update(task, completed=done, total=total or None)

@@ -100,6 +100,7 @@ def paper(
     data: Path = typer.Option(None, "--data", help="Reuse this dataset directory instead of simulating"),
     model: Path = typer.Option(None, "--model", help="Reuse this trained run instead of training the two-view model"),
     one_view: bool = typer.Option(True, "--one-view/--no-one-view", help="Also train the one-camera model"),
+    reuse: bool = typer.Option(False, "--reuse", help="Reuse OUT/data and OUT/runs/* of an earlier run (re-score only)"),
     root: Path = typer.Option(None, "--root", help="Descriptor tree (default: the embedded one)"),
 ) -> None:
     """Run the paper protocol (DESIGN.md section 6): simulate, train, evaluate, baselines, bound, robustness."""
@@ -107,7 +108,7 @@ def paper(
     from towerkit.pipeline.benchmark import BenchmarkConfig, run_paper_benchmark
     from towerkit.train import RichReporter
 
-    overrides: dict[str, Any] = {"data_dir": data, "model_dir": model}
+    overrides: dict[str, Any] = {"data_dir": data, "model_dir": model, "reuse": reuse}
     if not one_view:
         overrides["one_view_cameras"] = ()
     config = BenchmarkConfig.quick_config(**overrides) if quick else BenchmarkConfig.paper(**overrides)

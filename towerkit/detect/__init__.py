@@ -1,8 +1,9 @@
 """Detection: find aircraft boxes in camera frames, behind one tiny protocol and an entry-point registry.
 
 Backends (`oracle`, `contrast`, `onnx-yolo`, and plugins such as `motion`) are listed and loaded by name through
-the entry-point group `towerkit.detectors`; tiling (the paper's auto-segmentation) and ROI tracking wrap any of
-them. Importing this package loads neither OpenCV nor onnxruntime; a backend loads them when it is created.
+the entry-point group `towerkit.detectors`; tiling (the paper's auto-segmentation), ROI tracking and temporal
+integration wrap any of them. Importing this package loads neither OpenCV nor onnxruntime; a backend loads them
+when it is created.
 
 Example::
 
@@ -19,9 +20,11 @@ from towerkit.detect.nms import nms
 from towerkit.detect.protocol import Detector, DetectorFactory, DetectorInfo, check_frame
 from towerkit.detect.registry import DetectorEntry, DetectorRegistry, create_detector, list_detectors
 from towerkit.detect.roi import RoiTracker, RoiTrackerConfig
+from towerkit.detect.temporal import TemporalMean
 from towerkit.detect.tiling import TiledDetector, TilingConfig
 
 __all__ = [
     "Detections", "Detector", "DetectorEntry", "DetectorFactory", "DetectorInfo", "DetectorRegistry", "RoiTracker",
-    "RoiTrackerConfig", "TiledDetector", "TilingConfig", "check_frame", "create_detector", "list_detectors", "nms",
+    "RoiTrackerConfig", "TemporalMean", "TiledDetector", "TilingConfig", "check_frame", "create_detector",
+    "list_detectors", "nms",
 ]

@@ -3,18 +3,32 @@
 Not a unit test (minutes of CPU): run it by hand when a detector or the renderer changes.
 
     python -m towerkit.detect.bench live   [--codec raw|jpeg95] [--setting k=v ...] [--mode tiled]   # no files
-    python -m towerkit.detect.bench render --out runs/detect-clips [--fourcc mp4v|MJPG]   # 5 times x 2 cameras
+    python -m towerkit.detect.bench render --out runs/detect-clips [--video mp4v|mjpg|ffv1]   # 5 times x 2 cams
     python -m towerkit.detect.bench score  --clips runs/detect-clips [--setting k=v ...] [--mode tiled]
     python -m towerkit.detect.bench speed  [--times 12:00]
 
 Every command flies the benchmark's five test scenarios (DESIGN.md section 6: WSSS 02L, B737-800, one per time of
 day, `scenario_grid(25, seed)`), keeps every `every`-th frame between 10 and 2 NM to touchdown and renders each
 with the simulator's renderer (`towerkit.sim`). `live` detects on the frames as rendered (`raw`) or after a JPEG
-round trip (`jpeg95`: what OpenCV's MJPG writer does), without files. `render` writes `<HHMM>/<camera_id>.mp4`
-(mp4v, the renderer's default codec) or `.avi` (MJPG) and `<HHMM>/truth.csv` (the detect-eval schema, frames
-renumbered from 0, the source frame in `src_frame`). `score` runs a detector over every clip and prints recall,
+round trip (`jpeg95`), without files. `render` writes `<HHMM>/<camera_id>.mp4` (the renderer's video formats:
+mp4v, the default, or mjpg / ffv1) and `<HHMM>/truth.csv` (the detect-eval schema, frames renumbered from 0, the
+source frame in `src_frame`). `score` runs a detector over every clip and prints recall,
 centre error and false detections per time of day and camera; `speed` times the full tiled pass, the ROI pass and
 the whole-frame pass on rendered frames.
+
+Measured (contrast defaults, both WSSS cameras pooled, 2 shared cores; recall / median centre error px / false
+detections per 100 frames; `live --every 50 --temporal 4`, and `--every 25` for single frames):
+
+    frames                        06:00            08:00            12:00            17:00            18:00
+    raw, running mean of 4   1.000/1.27/0     0.991/0.79/0     0.945/0.70/0     1.000/0.76/0     1.000/0.73/0
+    raw, single frame        1.000/1.32/0     0.937/0.87/0     0.899/0.76/0.5   0.995/0.80/0     0.995/0.75/0
+    jpeg95, single frame     1.000/1.33/2.7   0.925/0.97/0.7   0.779/1.09/0     0.991/0.88/0     0.993/0.81/0.5
+    mp4v clips, single       1.000/1.3/~1     0.55/1.9/~1.6    0.45/2.1/~0.5    0.72/1.8/~1.4    0.77/1.7/~5
+
+Misses are at 8-10 NM (noon (8,10]: 0.79 with the running mean, 0.63 without), where the aircraft is a few grey
+levels against the sky; mp4v (OpenCV's fixed quantiser) erases most of that. At 06:00 only the lights show, so
+the box centre sits ~1 px below the true box's. Speed, one OpenCV thread, 1920 x 1080: whole frame 7-9 ms, full
+tiled pass (six tiles + second pass) 13-15 ms, ROI pass 0.8 ms, running mean +3.6 ms.
 """
 
 from __future__ import annotations
@@ -93,20 +107,21 @@ def benchmark_streams(times: Sequence[str] | None = None, camera_ids: Sequence[s
             yield Stream(time_of_day, camera_id, truth, frames)
 
 
-def render_clips(out_dir: Path, times: Sequence[str] | None = None, every: int = 15, fourcc: str = "mp4v"
+def render_clips(out_dir: Path, times: Sequence[str] | None = None, every: int = 15, video: str = "mp4v"
                  ) -> list[Path]:
-    """Write every benchmark stream as `<HHMM>/<camera_id>.mp4` (or .avi for MJPG) plus `<HHMM>/truth.csv`."""
+    """Write every benchmark stream as `<HHMM>/<camera_id>.<suffix>` in the renderer's `video` format (mp4v,
+    mjpg or ffv1, see `towerkit.sim.video`) plus `<HHMM>/truth.csv`."""
     from towerkit.detect.io import write_csv_atomic
-    from towerkit.sim.video import AtomicVideoWriter
+    from towerkit.sim.video import AtomicVideoWriter, video_format
 
-    suffix = ".mp4" if fourcc == "mp4v" else ".avi"
+    suffix = video_format(video).suffix
     truths: dict[Path, list[pd.DataFrame]] = {}
     for stream in benchmark_streams(times, every=every):
         folder = Path(out_dir) / stream.time_of_day.replace(":", "")
         folder.mkdir(parents=True, exist_ok=True)
         first = next(stream.frames())[-1]
         with AtomicVideoWriter(folder / f"{stream.camera_id}{suffix}", 30.0, (first.shape[1], first.shape[0]),
-                               fourcc) as writer:
+                               video) as writer:
             for burst in stream.frames():
                 writer.write(burst[-1])
         truths.setdefault(folder, []).append(stream.truth)
@@ -129,15 +144,17 @@ def score_live(times: Sequence[str] | None = None, every: int = 15, codec: str =
                settings: dict[str, Any] | None = None, mode: str = "auto", temporal: int = 1
                ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Render, (optionally) JPEG-compress and detect every benchmark stream without files; with `temporal` > 1
-    the detector sees the mean of each scored frame and the temporal - 1 frames before it. Returns one row per
-    (time, camera) and the per-bin table of every stream pooled per time of day."""
+    the detector runs on the running mean (`TemporalMean`) over each scored frame and the 2 x temporal - 1
+    consecutive frames before it. Returns one row per (time, camera) and the per-bin table of every stream
+    pooled per time of day."""
     from towerkit.detect.io import detections_frame
     from towerkit.detect.metrics import score_detections
     from towerkit.detect.registry import create_detector
     from towerkit.detect.run import wrap_detector
 
     rows, pooled = [], {}
-    for stream in benchmark_streams(times, every=every, burst=temporal):
+    burst = 1 if temporal <= 1 else 2 * temporal  # long enough for the running mean to settle
+    for stream in benchmark_streams(times, every=every, burst=burst):
         backend = create_detector(detector, **(settings or {}))
         found, busy = [], 0.0
         for i, burst in enumerate(stream.frames()):
@@ -182,7 +199,7 @@ def score_clips(clip_dir: Path, detector: str = "contrast", settings: dict[str, 
 
     rows = []
     for folder in sorted(p for p in Path(clip_dir).iterdir() if (p / "truth.csv").is_file()):
-        for video in sorted([*folder.glob("*.mp4"), *folder.glob("*.avi")]):
+        for video in sorted(p for p in folder.iterdir() if p.suffix in (".mp4", ".avi", ".mkv")):
             camera_id = video.stem
             out = folder / f"detections-{camera_id}.csv"
             run = detect_video(video, camera_id, detector, dict(settings or {}), out,
@@ -228,7 +245,7 @@ def _main(argv: Sequence[str] | None = None) -> None:
     sub = parser.add_subparsers(dest="command", required=True)
     render = sub.add_parser("render", help="write the benchmark clips (videos + truth.csv)")
     render.add_argument("--out", type=Path, required=True)
-    render.add_argument("--fourcc", default="mp4v", help="mp4v (the renderer's default) or MJPG")
+    render.add_argument("--video", default="mp4v", help="mp4v (the renderer's default), mjpg or ffv1")
     live = sub.add_parser("live", help="render and detect without files (codec raw or jpegQ)")
     live.add_argument("--codec", default="raw")
     live.add_argument("--temporal", type=int, default=1, help="detect on the mean of N consecutive frames")
@@ -248,7 +265,7 @@ def _main(argv: Sequence[str] | None = None) -> None:
     pd.set_option("display.max_columns", 30)
     show = {"index": False, "float_format": lambda v: f"{v:.3f}"}
     if args.command == "render":
-        render_clips(args.out, args.times, every=args.every, fourcc=args.fourcc)
+        render_clips(args.out, args.times, every=args.every, video=args.video)
     elif args.command == "live":
         streams, bins = score_live(args.times, args.every, args.codec, args.detector, parse_settings(args.setting),
                                    args.mode, args.temporal)

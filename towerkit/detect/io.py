@@ -10,7 +10,7 @@ Truth CSV (written by the renderer next to a clip, or the dataset's boxes.csv), 
 from __future__ import annotations
 
 import os
-import tempfile
+import uuid
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -52,13 +52,13 @@ def write_csv_atomic(table: pd.DataFrame, path: Path, float_format: str = "%.4f"
     """Write `table` to `path` through a temporary file and os.replace, so readers never see half a file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")  # opened "x": new, with the umask's mode
     try:
-        with os.fdopen(fd, "w", newline="") as handle:
+        with open(tmp, "x", newline="") as handle:
             table.to_csv(handle, index=False, float_format=float_format)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 

@@ -1,16 +1,15 @@
-"""Temporal integration: detect on the mean of the last N frames of a fixed camera.
+"""Temporal integration: detect on a running mean of the recent frames of a fixed camera.
 
 A distant airliner on final barely moves in a tower camera's image (a fraction of a pixel per frame at 30 fps,
-even at 2 NM), while sensor noise is new in every frame; so the mean of the last N frames keeps the aircraft's
-contrast and divides the noise by about sqrt(N). At 8-10 NM by day that contrast is a few grey levels, which is
-the difference between seeing the aircraft and not. The price is a lag of (N - 1) / 2 frames in position (well
-under 0.5 px for N = 4 here) and ~5 ms per 1920 x 1080 frame. The mean is a running sum of the last N frames in
-uint16, rounded back to uint8, so the wrapped detector sees an ordinary frame.
+even at 2 NM), while sensor noise is new in every frame; so a running mean keeps the aircraft's contrast and
+divides the noise by about sqrt(N). At 8-10 NM by day that contrast is a few grey levels, which is the difference
+between seeing the aircraft and not. The mean is exponential with alpha = 2 / (N + 1), which has the noise
+variance of an N-frame mean and the same lag, (N - 1) / 2 frames (well under 0.5 px for N = 4 here), and costs
+two passes over the frame (~3.5 ms at 1920 x 1080, float32 accumulator, rounded back to uint8 so the wrapped
+detector sees an ordinary frame).
 """
 
 from __future__ import annotations
-
-from collections import deque
 
 import numpy as np
 
@@ -22,7 +21,8 @@ __all__ = ["TemporalMean"]
 
 
 class TemporalMean:
-    """A stateful `Detector` (one per video stream): `detector` applied to the mean of the last `frames` frames."""
+    """A stateful `Detector` (one per video stream): `detector` applied to the running mean of about the last
+    `frames` frames (1 = the frame itself)."""
 
     def __init__(self, detector: Detector, frames: int = 4) -> None:
         if not 1 <= int(frames) <= 64:
@@ -36,23 +36,18 @@ class TemporalMean:
 
     def reset(self) -> None:
         """Forget the past frames (a new clip, a camera move)."""
-        self._recent: deque[np.ndarray] = deque()
-        self._sum: np.ndarray | None = None
+        self._mean: np.ndarray | None = None
 
     def mean_frame(self, frame: np.ndarray) -> np.ndarray:
-        """Add `frame` to the window and return the window's mean (uint8, a new array)."""
+        """Fold `frame` into the running mean and return the mean (uint8, a new array)."""
         import cv2
 
         check_frame(frame)
-        if self._sum is None or self._sum.shape != frame.shape:
-            self.reset()
-            self._sum = np.zeros(frame.shape, dtype=np.uint16)
-        own = frame.copy()  # the caller may reuse its buffer (video readers do)
-        cv2.add(self._sum, own, dst=self._sum, dtype=cv2.CV_16U)
-        self._recent.append(own)
-        if len(self._recent) > self.frames:
-            cv2.subtract(self._sum, self._recent.popleft(), dst=self._sum, dtype=cv2.CV_16U)
-        return cv2.convertScaleAbs(self._sum, alpha=1.0 / len(self._recent))
+        if self._mean is None or self._mean.shape != frame.shape:
+            self._mean = frame.astype(np.float32)
+        else:
+            cv2.accumulateWeighted(frame, self._mean, 2.0 / (self.frames + 1))
+        return cv2.convertScaleAbs(self._mean)
 
     def __call__(self, frame: np.ndarray) -> Detections:
         return self.detector(self.mean_frame(frame))

@@ -150,7 +150,7 @@ def plot_methods(
 ) -> Path:
     """Mean Euclidean error per bin of every method, the paper's Table II and the bound (log scale)."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+    fig, ax = plt.subplots(figsize=(10.5, 4.5), layout="constrained")
     x = np.array(BIN_EDGES_NM[1:])
     for name, result in results.items():
         means = [g.euclidean_m.mean for g in result.metrics.by_distance]
@@ -166,7 +166,7 @@ def plot_methods(
     ax.set_xlabel("distance to touchdown bin (NM)")
     ax.set_ylabel("mean Euclidean error (m)")
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title("methods on the same test frames", fontsize=10)
     return _save(fig, path)
 

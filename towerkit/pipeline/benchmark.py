@@ -33,13 +33,14 @@ from towerkit.train.config import PhaseConfig, TrainConfig
 StageProgress = Callable[[str, int, int], None]
 
 #: The paper's schedule sized for this machine: 54 epochs x 50k frame-sets = 2.7M samples, ~11 min at the ~4,400
-#: samples/s of PERFORMANCE.md; the 26 min wall-clock cap only matters on a loaded machine (and is then reported).
+#: samples/s of PERFORMANCE.md; the 30 min wall-clock cap (which keeps the whole benchmark under 45 min) only matters
+#: on a loaded machine, and the report then says which phases it cut short.
 PAPER_TRAINING = TrainConfig(
     seed=0, samples_per_epoch=50_000,
     calibration=PhaseConfig(epochs=10, lr=2e-3, patience=4),
     estimator=PhaseConfig(epochs=36, lr=1e-3, patience=8),
     finetune=PhaseConfig(epochs=8, lr=2e-4, warmup_epochs=0.0, patience=4),
-    max_minutes=26.0,
+    max_minutes=30.0,
 )
 #: The one-view model: 22 epochs x 30k = 0.66M samples (~3 min), capped at 8 min.
 ONE_VIEW_TRAINING = PAPER_TRAINING.model_copy(update={
@@ -77,6 +78,9 @@ class BenchmarkConfig(BaseModel):
     #: Reuse an existing dataset directory / trained run instead of simulating / training (same protocol checks).
     data_dir: Path | None = None
     model_dir: Path | None = None
+    #: Reuse OUT/data and OUT/runs/* from an earlier run of the same command where they are complete (a manifest,
+    #: a config.json): re-scores after a change to the evaluation without re-simulating or retraining.
+    reuse: bool = False
     threads: Annotated[int, Field(ge=1, le=64)] = 2
 
     @classmethod
@@ -140,6 +144,10 @@ def run_paper_benchmark(
 
     started = begin(0)
     data_dir = config.data_dir
+    if data_dir is None and config.reuse and (out / "data" / "manifest.json").is_file():
+        data_dir = out / "data"
+        _check_reusable(data_dir, config)
+        notes.append(f"dataset reused from {data_dir}")
     if data_dir is None:
         data_dir = out / "data"
         airport = registry.airport(config.airport)
@@ -151,18 +159,21 @@ def run_paper_benchmark(
     started = begin(1)
     if config.model_dir is not None:
         models[REFERENCE] = Path(config.model_dir)
+    elif config.reuse and (out / "runs" / "learned" / "config.json").is_file():
+        models[REFERENCE] = out / "runs" / "learned"
     else:
         models[REFERENCE] = out / "runs" / "learned"
-        result = _run_training(data_dir, None, models[REFERENCE], config.training, registry, train_reporter, config.threads)
-        notes += _training_notes("learned", result)
+        _run_training(data_dir, None, models[REFERENCE], config.training, registry, train_reporter, config.threads)
+    notes += run_notes(REFERENCE, models[REFERENCE])
     seconds["train learned"] = time.perf_counter() - started
     for i, camera_id in enumerate(config.one_view_cameras, start=2):
         started = begin(i)
         name = f"learned one-view ({camera_id} only)"
         models[name] = out / "runs" / f"one-view-{camera_id}"
-        result = _run_training(data_dir, (camera_id,), models[name], config.one_view_training, registry, train_reporter,
-                               config.threads)
-        notes += _training_notes(name, result)
+        if not (config.reuse and (models[name] / "config.json").is_file()):
+            _run_training(data_dir, (camera_id,), models[name], config.one_view_training, registry, train_reporter,
+                          config.threads)
+        notes += run_notes(name, models[name])
         seconds[f"train one-view {camera_id}"] = time.perf_counter() - started
     started = begin(len(stages) - 1)
     title = "towerkit paper benchmark" + (" (--quick: reduced protocol, not the paper's numbers)" if config.quick else "")
@@ -171,6 +182,22 @@ def run_paper_benchmark(
     if stage is not None:
         stage("done", len(stages), len(stages))
     return BenchmarkOutcome(out, output, seconds)
+
+
+def _check_reusable(data_dir: Path, config: BenchmarkConfig) -> None:
+    """--reuse only reuses a dataset of the same protocol (scenario count, seed, cameras)."""
+    import json
+
+    from towerkit.errors import DataError
+
+    manifest = json.loads((data_dir / "manifest.json").read_text(encoding="utf-8"))
+    found = (manifest.get("n_scenarios"), manifest.get("seed"), tuple(sorted(c["id"] for c in manifest.get("cameras", []))))
+    wanted = (config.dataset.n_scenarios, config.dataset.seed, tuple(sorted(config.cameras)))
+    if found != wanted:
+        raise DataError(
+            f"{data_dir / 'manifest.json'}: holds {found[0]} scenarios, seed {found[1]}, cameras {list(found[2])}; this "
+            f"benchmark needs {wanted[0]}, seed {wanted[1]}, cameras {list(wanted[2])} (drop --reuse or use another --out)"
+        )
 
 
 def _run_training(data_dir: Path, cameras: tuple[str, ...] | None, out: Path, config: TrainConfig, registry: Registry,
@@ -182,9 +209,18 @@ def _run_training(data_dir: Path, cameras: tuple[str, ...] | None, out: Path, co
         return _train(data_dir, cameras, out, config, registry, reporter)
 
 
-def _training_notes(name: str, result: Any) -> list[str]:
-    """One line per training run for the report: epochs, stops, time (and whether the safety net cut it short)."""
-    phases = "; ".join(
-        f"{p['name']} {p['epochs_run']} epochs (best {p['best_epoch']}, {p['stopped']})" for p in result.metrics["phases"]
+def run_notes(name: str, run_dir: Path) -> list[str]:
+    """One report line per run from its config.json: epochs per phase, why each stopped (a 'time budget' stop means
+    the wall-clock safety net cut it short on a loaded machine), and minutes."""
+    from towerkit.train import read_config
+
+    config = read_config(run_dir)
+    phases = config.metrics.get("phases", [])
+    text = "; ".join(
+        f"{p['name']} {p['epochs_run']} epochs (best {p['best_epoch']}, {p['stopped']})" for p in phases
     )
-    return [f"training of '{name}': {phases}; {result.seconds / 60:.1f} min"]
+    minutes = sum(float(p.get("seconds", 0.0)) for p in phases) / 60.0
+    planned = config.training
+    plan = ", ".join(f"{k} {planned[k]['epochs']}" for k in ("calibration", "estimator", "finetune") if k in planned)
+    return [f"training of '{name}' ({run_dir}): {text or 'no phases recorded'}; {minutes:.1f} min"
+            + (f" (planned epochs: {plan}; {planned.get('samples_per_epoch')} samples per epoch)" if plan else "")]

@@ -187,13 +187,15 @@ class ContrastDetector:
         return mask
 
     def _threshold(self, response: np.ndarray, sky: np.ndarray) -> tuple[float, float, float]:
-        """(threshold, median, spread) of the response over the sky, from every 8th row and column.
+        """(threshold, median, spread) of the response over the sky, sampled on a grid of every 8th row and
+        column (denser in small images such as ROI tiles).
 
         The spread is read off the tail, (99th percentile - median) / 2.326 (a Gaussian's), not the MAD: the
         contrast of noise is peaked and quantised, so its MAD says little about the far tail that decides the
         false alarms."""
         s = self.settings
-        sample = response[::8, ::8][sky[::8, ::8] > 0]
+        step = int(np.clip(np.sqrt(response.size / 4096.0), 1, 8))
+        sample = response[::step, ::step][sky[::step, ::step] > 0]
         if sample.size < 256:
             return max(s.min_contrast, 1.0), 0.0, 1.0
         centre, tail = (float(v) for v in np.percentile(sample, [50.0, 99.0]))

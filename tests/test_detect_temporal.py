@@ -1,0 +1,64 @@
+"""Temporal integration (TemporalMean) and the detection-mode wrapping the CLI uses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from towerkit.detect import Detections, DetectorInfo, RoiTracker, TiledDetector
+from towerkit.detect.registry import DetectorRegistry
+from towerkit.detect.run import wrap_detector
+from towerkit.detect.synthetic import SyntheticAircraft, sky_frame
+from towerkit.detect.temporal import TemporalMean
+from towerkit.errors import DetectorError
+
+
+class Recorder:
+    info = DetectorInfo(name="recorder", wants_tiling=True)
+
+    def __init__(self) -> None:
+        self.seen: list[np.ndarray] = []
+
+    def __call__(self, frame: np.ndarray) -> Detections:
+        self.seen.append(frame.copy())
+        return Detections.empty()
+
+
+def test_running_mean_weights_recent_frames_and_rounds():
+    recorder = Recorder()
+    mean = TemporalMean(recorder, frames=3)  # alpha = 2 / (3 + 1) = 0.5
+    buffer = np.zeros((2, 3, 3), np.uint8)
+    for value in (10, 20, 31, 100):
+        buffer[:] = value  # the same buffer refilled, as a video reader may do
+        mean(buffer)
+    assert [int(f[0, 0, 0]) for f in recorder.seen] == [10, 15, 23, 62]  # 10, 15, 23, 61.5 (rounded to even)
+    mean(np.full((4, 4, 3), 7, np.uint8))  # a new frame size starts over
+    assert int(recorder.seen[-1][0, 0, 0]) == 7
+    assert mean.info.name == "mean3-recorder" and mean.info.wants_tiling
+    with pytest.raises(DetectorError, match="1 \\(off\\) to 64"):
+        TemporalMean(recorder, frames=0)
+
+
+def test_averaging_finds_a_faint_aircraft_one_frame_misses():
+    contrast = DetectorRegistry().create("contrast")
+    # drawn 10 grey levels darker than the sky (its thin parts much less), noise sigma 3: lost in single frames,
+    # clear in the mean of 8 (noise / 2.8)
+    planes = [SyntheticAircraft(900.0, 400.0, 14.0, 200.0 - 10.0)]
+    frames = [sky_frame(aircraft=planes, seed=s, noise_sigma=3.0, sky_top=200.0, sky_bottom=200.0)[0]
+              for s in range(8)]
+    single = [len(contrast(f)) for f in frames]
+    mean = TemporalMean(contrast, frames=8)
+    found = [mean(f) for f in frames][-1]
+    assert sum(single) == 0
+    assert len(found) == 1 and np.linalg.norm(found.xywh[0, :2] - [900.0, 400.0]) < 1.5  # faint fin: ~1 px low
+
+
+def test_wrap_detector_modes():
+    recorder = Recorder()
+    assert isinstance(wrap_detector(recorder, "auto")[0], TiledDetector)  # wants_tiling
+    assert wrap_detector(recorder, "direct")[0] is recorder
+    assert isinstance(wrap_detector(recorder, "roi")[0], RoiTracker)
+    wrapped, used = wrap_detector(recorder, "tiled", temporal_frames=4)
+    assert isinstance(wrapped, TemporalMean) and used == "tiled, mean of 4 frames"
+    with pytest.raises(DetectorError, match="unknown detection mode"):
+        wrap_detector(recorder, "sideways")  # type: ignore[arg-type]
