@@ -65,8 +65,10 @@ def test_on_profile_bound_with_a_level_profile_is_the_height_known_bound():
     bound = cramer_rao_bound(p, pos, att, true, seen, NoiseConfig(), profile_slope=None)
     expected = np.linalg.inv(fisher[:, :2, :2])
     assert bound.covariance_profile_m2[:, :2, :2] == pytest.approx(expected, rel=1e-9)
-    # knowing more never hurts: height known <= free 3-D position
+    # knowing more never hurts: on the path <= height known <= free 3-D position
     assert (bound.covariance_profile_m2[:, 0, 0] <= bound.covariance_m2[:, 0, 0] * (1 + 1e-12)).all()
+    assert bound.along_var_path_m2 == pytest.approx(1.0 / fisher[:, 0, 0], rel=1e-9)
+    assert (bound.along_var_path_m2 <= bound.covariance_profile_m2[:, 0, 0] * (1 + 1e-12)).all()
 
 
 def test_expected_norm_matches_closed_forms_and_monte_carlo():

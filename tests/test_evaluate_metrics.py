@@ -126,32 +126,36 @@ def test_report_json_has_no_nan_and_round_trips(tmp_path, frame):
     assert report.paper_checks[0].paper_euclidean_mean_m == 16.7 and report.paper_checks[0].ours_euclidean_mean_m is None
 
 
-def _bound_row(label: str, rms: float, profile_rms: float):
+def _bound_row(label: str, rms: float, profile_rms: float, path_rms: float):
     from towerkit.evaluate.bound import BoundBin
 
     return BoundBin(label=label, n=10, along_rms_m=rms, cross_rms_m=1.0, up_rms_m=1.0, horizontal_rms_m=rms,
                     horizontal_median_m=rms, expected_euclidean_m=0.8 * rms, along_rms_profile_m=profile_rms,
-                    horizontal_rms_profile_m=profile_rms, expected_euclidean_profile_m=0.8 * profile_rms)
+                    horizontal_rms_profile_m=profile_rms, expected_euclidean_profile_m=0.8 * profile_rms,
+                    horizontal_rms_path_m=path_rms, expected_euclidean_path_m=0.8 * path_rms)
 
 
-def test_paper_checks_mark_figures_below_the_bound(frame):
+def test_paper_checks_say_which_prior_a_figure_needs(frame):
     from towerkit.evaluate.report import comparison_table
 
     samples = eval_set(seeds=(1,)).with_any_detection()
     pred = samples.runway_m[:, :2] + [10.0, 0.0]
     ours = score_runway("ours", frame, samples, pred).metrics
-    # paper RMS: 32.8, 8.2, 22.4, 84.1, 54.5 m
-    bound = (_bound_row("(0,2]", 25.0, 20.0), _bound_row("(2,4]", 20.0, 5.0), _bound_row("(4,6]", 30.0, 25.0),
-             _bound_row("(6,8]", 50.0, 40.0), _bound_row("(8,10]", 100.0, 30.0))
+    # paper RMS: 32.8, 8.2, 22.4, 84.1, 54.5 m; bounds (no prior, on profile, on path):
+    bound = (_bound_row("(0,2]", 25.0, 20.0, 10.0), _bound_row("(2,4]", 20.0, 5.0, 2.0),
+             _bound_row("(4,6]", 30.0, 25.0, 10.0), _bound_row("(6,8]", 100.0, 90.0, 85.0),
+             _bound_row("(8,10]", 50.0, 40.0, 30.0))
     checks = paper_checks(ours, bound)
-    assert [c.paper_below_bound for c in checks] == [False, True, True, False, True]
-    assert [c.paper_below_profile_bound for c in checks] == [False, False, True, False, False]
+    assert [c.paper_below_bound for c in checks] == [False, True, True, True, False]
+    assert [c.paper_below_profile_bound for c in checks] == [False, False, True, True, False]
+    assert [c.paper_below_path_bound for c in checks] == [False, False, False, True, False]
     assert checks[0].ours_at_or_below_paper  # 10 m everywhere beats 16.7 m at 2 NM, not 6.6 m at 4 NM
     assert checks[1].ours_euclidean_mean_m == pytest.approx(10.0, abs=0.01) and not checks[1].ours_at_or_below_paper
     report = EvaluationReport(dataset={}, noise={}, nominal=(ours,), reference_method="ours", paper_checks=checks)
     rows = comparison_table(report).splitlines()[2:]
-    assert "possible" in rows[0] and "impossible** per frame without a trajectory prior" in rows[1]
-    assert "even on the known profile" in rows[2] and rows[3].endswith("possible |")
+    assert rows[0].endswith("possible without priors |") and rows[4].endswith("possible without priors |")
+    assert "needs a trajectory prior" in rows[1] and "needs the lateral path" in rows[2]
+    assert "**impossible** (even on the known path)" in rows[3]
 
 
 def test_acceptance_checks_compare_means_bin_by_bin(frame):

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 from safetensors.torch import load_file
 
@@ -71,6 +72,9 @@ def test_add_camera_trains_the_new_camera(added, base_run: Path, data_dir: Path)
     assert alone["mean_error_m"] < 0.3 * constant_error  # the new camera alone, through the frozen estimator
     losses = [row["train_loss"] for row in added.phase.history if row["head"] == "estimator"]
     assert losses[-1] < losses[0]
+    history = pd.read_csv(added.run_dir / "history.csv")
+    assert {"calibration", "estimator", f"add {NEW_ID}"} <= set(history["phase"])
+    assert set(history.loc[history["phase"] == f"add {NEW_ID}", "head"]) == {"estimator", f"estimator:{NEW_ID}"}
     config = json.loads((added.run_dir / "config.json").read_text())
     assert [c["id"] for c in config["cameras"]] == [NEW_ID, "wsss-cam1", "wsss-cam2"]
     assert config["lineage"][-1].startswith(f"added camera {NEW_ID}")

@@ -180,7 +180,7 @@ def test_tampered_run_directories_are_refused(run, tmp_path: Path):
 
 
 def test_with_height_predicts_ellipsoidal_height(data_dir: Path, tmp_path: Path, wsss):
-    config = FAST.model_copy(update={"finetune": PhaseConfig(epochs=0, lr=1e-4)})
+    config = FAST.model_copy(update={"finetune": PhaseConfig(epochs=1, lr=1e-4), "virtual_camera": 0.3})
     result = train(load_dataset(data_dir), wsss, "02L", tmp_path / "h", config, SMALL_NET.model_copy(update={"with_height": True}))
     positioner = Positioner.load(result.run_dir)
     frames = load_dataset(data_dir).frames.with_any_detection()

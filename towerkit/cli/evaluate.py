@@ -50,6 +50,8 @@ def _summary(output: Any) -> Table:
                       *("-" if c.bound_horizontal_rms_m is None else f"{c.bound_horizontal_rms_m:.1f}" for c in report.paper_checks), "")
         table.add_row("bound RMS on the profile",
                       *("-" if c.bound_profile_rms_m is None else f"{c.bound_profile_rms_m:.1f}" for c in report.paper_checks), "")
+        table.add_row("bound RMS on the path",
+                      *("-" if c.bound_path_rms_m is None else f"{c.bound_path_rms_m:.1f}" for c in report.paper_checks), "")
     return table
 
 

@@ -21,6 +21,8 @@ app = typer.Typer(
 )
 app.add_typer(airport.app, name="airport")
 app.add_typer(camera.app, name="camera")
+camera.app.command("add")(train_cli.camera_add)
+camera.app.command("remove")(train_cli.camera_remove)
 app.command("demo")(demo.demo)
 app.command("detect")(detect.detect)
 app.command("detect-eval")(detect.detect_eval)

@@ -15,7 +15,11 @@ The "on the profile" variant is the bound for an estimator that knows the aircra
 vertical profile exactly, up = profile(along): two unknowns (along, cross) with
 J' = [dJ/d along + profile'(along) dJ/d up, dJ/d cross]. With profile' = 0 (the level segment) this is the
 height-known bound; on the glide path, where a camera near touchdown sees the elevation angle hardly change with
-range, it is much weaker. A learned model trained on approaches that fly that profile can approach this bound.
+range, it is much weaker. The "on the path" variant also fixes cross = 0 (the localizer centreline): one unknown,
+along, with J'' = dJ/d along + profile'(along) dJ/d up. For cameras beside the runway the lateral prior is the
+strong one: a bearing that must meet the centreline fixes the range. Simulated aircraft stay within a few metres of
+that path inside ~7 NM (outside it they are still capturing the localizer), so a model trained on such approaches
+can exploit it; each variant is a lower bound for an estimator that knows at most that much.
 
 Summaries per distance bin are root-mean-square over frames (sqrt of the mean variance), directly comparable with
 a method's RMS error, and the mean Euclidean error an efficient estimator would make (E|e| of the bivariate
@@ -73,11 +77,13 @@ def expected_norm(var_a: np.ndarray, var_b: np.ndarray, cov_ab: np.ndarray, node
 
 @dataclass(frozen=True)
 class FrameBound:
-    """Per-frame bound (S,): covariance (S, 3, 3) m^2 (NaN without detections) and the horizontal covariance of the
-    on-the-profile bound (S, 3, 3; its up row and column are zero: up follows along)."""
+    """Per-frame bound (S,): covariance (S, 3, 3) m^2 (NaN without detections), the horizontal covariance of the
+    on-the-profile bound (S, 3, 3; its up row and column are zero: up follows along) and the along-track variance
+    of the on-the-path bound (S,)."""
 
     covariance_m2: np.ndarray
     covariance_profile_m2: np.ndarray
+    along_var_path_m2: np.ndarray
 
     @property
     def along_sigma_m(self) -> np.ndarray:
@@ -101,7 +107,7 @@ class FrameBound:
         return np.sqrt(self.horizontal_var_m2)
 
     def take(self, index: np.ndarray) -> "FrameBound":
-        return FrameBound(self.covariance_m2[index], self.covariance_profile_m2[index])
+        return FrameBound(self.covariance_m2[index], self.covariance_profile_m2[index], self.along_var_path_m2[index])
 
     def expected_euclidean_m(self, on_profile: bool = False) -> np.ndarray:
         """Mean horizontal error of an efficient estimator (E|e| of the horizontal block), per frame."""
@@ -128,7 +134,10 @@ def cramer_rao_bound(
     slope = np.zeros(jac.shape[0]) if profile_slope is None else np.asarray(profile_slope, np.float64)
     along_on_profile = jac[..., 0] + slope[:, None, None] * jac[..., 2]
     constrained = fisher_information(np.stack([along_on_profile, jac[..., 1]], axis=-1), sigmas, detected)
-    return FrameBound(_inverse(fisher), _padded(_inverse(constrained)))
+    on_path = fisher_information(along_on_profile[..., None], sigmas, detected)[:, 0, 0]
+    with np.errstate(divide="ignore"):
+        path_var = np.where(on_path > 0.0, 1.0 / on_path, np.nan)
+    return FrameBound(_inverse(fisher), _padded(_inverse(constrained)), path_var)
 
 
 def _padded(cov2: np.ndarray) -> np.ndarray:
@@ -164,6 +173,9 @@ class BoundBin(BaseModel):
     along_rms_profile_m: float | None
     horizontal_rms_profile_m: float | None
     expected_euclidean_profile_m: float | None
+    #: On the path the error is along-track only: RMS = sigma, efficient mean error = sigma sqrt(2 / pi).
+    horizontal_rms_path_m: float | None = None
+    expected_euclidean_path_m: float | None = None
 
 
 def summarise_bound(bound: FrameBound, dtt_nm: np.ndarray, edges_nm: Sequence[float] = BIN_EDGES_NM) -> tuple[BoundBin, ...]:
@@ -188,5 +200,7 @@ def summarise_bound(bound: FrameBound, dtt_nm: np.ndarray, edges_nm: Sequence[fl
             along_rms_profile_m=_rms(known[inside, 0, 0]),
             horizontal_rms_profile_m=_rms(known[inside, 0, 0] + known[inside, 1, 1]),
             expected_euclidean_profile_m=_mean(expected_known[inside]),
+            horizontal_rms_path_m=_rms(bound.along_var_path_m2[inside]),
+            expected_euclidean_path_m=_mean(np.sqrt(2.0 / np.pi * bound.along_var_path_m2[inside])),
         ))
     return tuple(rows)

@@ -161,6 +161,8 @@ def plot_methods(
                 label="bound: efficient mean error")
         ax.plot(x, [np.nan if b.expected_euclidean_profile_m is None else b.expected_euclidean_profile_m for b in bound],
                 "k:", label="bound: efficient mean error on the vertical profile")
+        ax.plot(x, [np.nan if b.expected_euclidean_path_m is None else b.expected_euclidean_path_m for b in bound],
+                "k-.", label="bound: efficient mean error on the nominal path")
     ax.set_yscale("log")
     ax.set_xticks(x, [f"{e:g}" for e in x])
     ax.set_xlabel("distance to touchdown bin (NM)")

@@ -12,7 +12,7 @@ from collections.abc import Iterable, Sequence
 from towerkit.evaluate.bound import BoundBin
 from towerkit.evaluate.metrics import GroupMetrics, MethodMetrics
 from towerkit.evaluate.paper import PAPER_TABLE_II
-from towerkit.evaluate.result import EvaluationReport
+from towerkit.evaluate.result import EvaluationReport, PaperCheck
 from towerkit.evaluate.stats import Summary
 
 DEFINITIONS = (
@@ -29,10 +29,13 @@ DEFINITIONS = (
     "biased per frame and can beat this 3-D bound. 'on profile' is the bound for an estimator that knows the "
     "aircraft flies the nominal vertical profile exactly (up = profile(along): unknowns along and cross); in the "
     "level segment that is knowing the height, on the glide path it helps little (the elevation angle seen from "
-    "near touchdown barely changes with range). A learned model trained on such approaches can approach it.",
-    "A paper figure is marked 'impossible' when its RMS (sqrt(mean^2 + std^2)) is below the bound's RMS for frames "
-    "that every camera detected (the best case of this geometry and noise model): 'without a trajectory prior' for "
-    "the 3-D bound, 'even on the known profile' for the on-profile bound.",
+    "near touchdown barely changes with range). 'on path' also fixes cross = 0 (the localizer centreline), leaving "
+    "along as the only unknown: for cameras beside the runway a bearing that must meet the centreline fixes the "
+    "range, so this prior is strong. Simulated aircraft stay within a few metres of that path inside ~7 NM, so a "
+    "model trained on such approaches can learn and exploit it.",
+    "Verdicts compare the paper's RMS (sqrt(mean^2 + std^2)) with the bounds' RMS for frames that every camera "
+    "detected (the best case of this geometry and noise model): the weakest prior under which the figure is "
+    "reachable, or 'impossible' when it is below even the on-path bound.",
 )
 
 
@@ -81,25 +84,31 @@ def paper_table_ii() -> str:
 def comparison_table(report: EvaluationReport) -> str:
     rows = []
     for c in report.paper_checks:
-        if c.paper_below_profile_bound:
-            verdict = "**impossible** (even on the known profile)"
-        elif c.paper_below_bound:
-            verdict = "**impossible** per frame without a trajectory prior"
-        elif c.paper_below_bound is None:
-            verdict = "-"
-        else:
-            verdict = "possible"
+        verdict = paper_verdict(c)
         ours = "-" if c.ours_euclidean_mean_m is None else f"{_f(c.ours_euclidean_mean_m)} (RMS {_f(c.ours_euclidean_rms_m)})"
         rows.append([
             f"{c.bin_nm:g}", f"{c.paper_euclidean_mean_m:g} ± {c.paper_euclidean_std_m:g} (RMS {c.paper_euclidean_rms_m:.1f})",
             ours, {True: "yes", False: "no", None: "-"}[c.ours_at_or_below_paper],
-            _f(c.bound_horizontal_rms_m), _f(c.bound_profile_rms_m), verdict,
+            _f(c.bound_horizontal_rms_m), _f(c.bound_profile_rms_m), _f(c.bound_path_rms_m), verdict,
         ])
     return _table(
-        ["NM", "paper Euclidean m", f"ours ({report.reference_method}) m", "ours <= paper", "bound RMS m",
-         "bound RMS on the profile m", "paper figure"],
+        ["NM", "paper Euclidean m", f"ours ({report.reference_method}) m", "ours <= paper", "bound RMS: no prior m",
+         "on the profile m", "on the path m", "paper figure"],
         rows,
     )
+
+
+def paper_verdict(check: PaperCheck) -> str:
+    """What the bounds say about one paper figure, from the weakest prior that makes it reachable."""
+    if check.paper_below_bound is None:
+        return "-"
+    if check.paper_below_path_bound:
+        return "**impossible** (even on the known path)"
+    if check.paper_below_profile_bound:
+        return "needs the lateral path (localizer) as prior"
+    if check.paper_below_bound:
+        return "needs a trajectory prior (vertical profile)"
+    return "possible without priors"
 
 
 def methods_table(methods: Sequence[MethodMetrics], reference: str | None = None) -> str:
@@ -124,11 +133,11 @@ def bound_table(bins: Sequence[BoundBin]) -> str:
     rows = [[
         _bin_name(b.label), str(b.n), _f(b.along_rms_m), _f(b.cross_rms_m, 2), _f(b.up_rms_m, 2), _f(b.horizontal_rms_m),
         _f(b.horizontal_median_m), _f(b.expected_euclidean_m), _f(b.horizontal_rms_profile_m),
-        _f(b.expected_euclidean_profile_m),
+        _f(b.expected_euclidean_profile_m), _f(b.horizontal_rms_path_m), _f(b.expected_euclidean_path_m),
     ] for b in bins]
     return _table(
         ["NM", "frames", "along RMS m", "cross RMS m", "up RMS m", "horizontal RMS m", "horizontal median m",
-         "E|e| m", "on profile: RMS m", "on profile: E|e| m"],
+         "E|e| m", "on profile: RMS m", "on profile: E|e| m", "on path: RMS m", "on path: E|e| m"],
         rows,
     )
 

@@ -44,7 +44,8 @@ class PaperCheck(_Frozen):
 
     `paper_below_bound`: the paper's RMS horizontal error (sqrt(mean^2 + std^2)) is below the RMS bound of our
     geometry, i.e. no unbiased per-frame estimator can reach it here; `paper_below_profile_bound`: not even one that
-    knows the aircraft flies the nominal vertical profile exactly.
+    knows the aircraft flies the nominal vertical profile exactly; `paper_below_path_bound`: not even one that knows
+    it flies the nominal path (centreline and profile) exactly.
     """
 
     bin_label: str
@@ -56,8 +57,10 @@ class PaperCheck(_Frozen):
     ours_euclidean_rms_m: float | None
     bound_horizontal_rms_m: float | None
     bound_profile_rms_m: float | None
+    bound_path_rms_m: float | None = None
     paper_below_bound: bool | None
     paper_below_profile_bound: bool | None
+    paper_below_path_bound: bool | None = None
     ours_at_or_below_paper: bool | None
 
 
@@ -109,6 +112,7 @@ def paper_checks(ours: MethodMetrics | None, bound: tuple[BoundBin, ...]) -> tup
         rms = None if group is None else group.euclidean_m.rms
         bound_rms = None if b is None else b.horizontal_rms_m
         known_rms = None if b is None else b.horizontal_rms_profile_m
+        path_rms = None if b is None else b.horizontal_rms_path_m
         checks.append(PaperCheck(
             bin_label=label,
             bin_nm=edge,
@@ -119,8 +123,10 @@ def paper_checks(ours: MethodMetrics | None, bound: tuple[BoundBin, ...]) -> tup
             ours_euclidean_rms_m=rms,
             bound_horizontal_rms_m=bound_rms,
             bound_profile_rms_m=known_rms,
+            bound_path_rms_m=path_rms,
             paper_below_bound=None if bound_rms is None else paper.euclidean_rms_m < bound_rms,
             paper_below_profile_bound=None if known_rms is None else paper.euclidean_rms_m < known_rms,
+            paper_below_path_bound=None if path_rms is None else paper.euclidean_rms_m < path_rms,
             ours_at_or_below_paper=None if mean is None else mean <= paper.euclidean_m[0],
         ))
     return tuple(checks)

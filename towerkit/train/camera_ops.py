@@ -21,6 +21,7 @@ from towerkit.train.checkpoint import RunConfig, camera_record, load_run, save_r
 from towerkit.train.config import AddCameraConfig
 from towerkit.train.data import Dataset, FrameSets, dataset_from_tables, load_dataset
 from towerkit.train.evaluation import error_summary, head_row
+from towerkit.train.history import read_history, write_history
 from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed
 from towerkit.train.losses import calibration_loss, estimator_loss
 from towerkit.train.observations import block_roles, load_observations
@@ -197,10 +198,17 @@ def add_camera(
         "lineage": (*old_config.lineage, f"added camera {camera.id} from {observations}"),
     })
     saved = save_run(out_run_dir, model, new_config)
+    _write_lineage_history(Path(run_dir), Path(out_run_dir), outcome.history)
     return AddCameraResult(
         Path(out_run_dir), camera.id, saved, reports["without_camera"], reports["with_camera"],
         reports["with_camera_all_frames"], reports["camera_alone"], outcome, time.perf_counter() - started,
     )
+
+
+def _write_lineage_history(parent: Path, out: Path, rows: list[dict[str, Any]]) -> None:
+    """The new run's history.csv: the parent's rows, then the add-camera phase's (its own Fig. 7 curves)."""
+    previous = read_history(parent / "history.csv").to_dict("records") if (parent / "history.csv").is_file() else []
+    write_history(out / "history.csv", [*previous, *rows])
 
 
 def _compare(

@@ -49,6 +49,9 @@ class TrainConfig(BaseModel):
     finetune_aux_weight: Annotated[float, Field(ge=0.0)] = 0.1
     camera_dropout: Annotated[float, Field(ge=0.0, le=1.0)] = 0.5
     camera_dropout_mode: Literal["sample", "batch"] = "sample"
+    #: Probability that a sample gets one extra, re-jittered view of a detected camera at a random sequence position
+    #: (towerkit.train.augment): the estimator then handles more cameras than it was trained with (add-camera).
+    virtual_camera: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
     weight_decay: Annotated[float, Field(ge=0.0)] = 0.0
     grad_clip: Annotated[float, Field(gt=0.0)] = 5.0
     #: Wall-clock budget for the whole schedule (None = no limit). Runs that hit it are no longer bit-reproducible.

@@ -19,6 +19,7 @@ from towerkit.descriptors import Airport
 from towerkit.errors import DataError
 from towerkit.geo import RunwayFrame
 from towerkit.model import CameraShape, NetworkConfig, PositionModel
+from towerkit.train.augment import BoxJitter, add_virtual_camera
 from towerkit.train.checkpoint import CameraRecord, RunConfig, airport_record, save_run
 from towerkit.train.config import TrainConfig
 from towerkit.train.data import Dataset
@@ -82,6 +83,7 @@ def train(
     val = data["val"] if len(data["val"]) else data["train"]
     train_set = data["train"]
     kind, beta = config.loss, config.huber_beta
+    jitter = BoxJitter.from_manifest(dataset.manifest)
     budget_s = None if config.max_minutes is None else config.max_minutes * 60.0
     used_share = 0.0
 
@@ -101,18 +103,23 @@ def train(
     def dropped(mask: torch.Tensor) -> torch.Tensor:
         return drop_one_camera(mask, config.camera_dropout, dropout_generator, config.camera_dropout_mode == "batch")
 
+    def augmented(boxes: torch.Tensor, features: torch.Tensor, use: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if config.virtual_camera <= 0.0:
+            return features, use
+        return add_virtual_camera(model, boxes, features, use, config.virtual_camera, jitter, dropout_generator)
+
     def estimator_step(index: torch.Tensor) -> torch.Tensor:
         boxes, mask, target = batch(index)
-        with torch.no_grad():
-            features = model.features(boxes, mask)
         use = dropped(mask)
+        with torch.no_grad():
+            features, use = augmented(boxes, model.features(boxes, mask), use)
         return estimator_loss(model.estimator(features, use), target, use, kind, beta)
 
     def finetune_step(index: torch.Tensor) -> torch.Tensor:
         boxes, mask, target = batch(index)
         features = model.features(boxes, mask)
-        use = dropped(mask)
-        loss = estimator_loss(model.estimator(features, use), target, use, kind, beta)
+        sequence, use = augmented(boxes, features, dropped(mask))
+        loss = estimator_loss(model.estimator(sequence, use), target, use, kind, beta)
         if config.finetune_aux_weight > 0.0:
             aux = model.aux_predictions(features)
             aux_loss = calibration_loss(aux, target, mask, kind, beta, config.consistency_weight)[0]
