@@ -69,8 +69,11 @@ def test_add_camera_trains_the_new_camera(added, base_run: Path, data_dir: Path)
     test = frames.of_scenarios(config.dataset["split"]["test"]).with_any_detection()
     mean = frames.of_scenarios(config.dataset["split"]["train"]).runway_m[:, :2].mean(axis=0)
     constant_error = float(np.linalg.norm(test.runway_m[:, :2] - mean, axis=1).mean())
-    assert alone["mean_error_m"] < 0.3 * constant_error  # the new camera alone, through the frozen estimator
-    losses = [row["train_loss"] for row in added.phase.history if row["head"] == "estimator"]
+    assert alone["mean_error_m"] < 0.5 * constant_error  # the new camera alone, through the frozen estimator
+    rows = [row for row in added.phase.history if row["head"] == f"estimator:{NEW_ID}"]
+    assert rows[0]["epoch"] == 0  # the untrained new calibration net, scored before training
+    assert min(r["val_mean_error_m"] for r in rows[1:]) < 0.5 * rows[0]["val_mean_error_m"]
+    losses = [row["train_loss"] for row in added.phase.history if row["head"] == "estimator" and row["epoch"] > 0]
     assert losses[-1] < losses[0]
     history = pd.read_csv(added.run_dir / "history.csv")
     assert {"calibration", "estimator", f"add {NEW_ID}"} <= set(history["phase"])

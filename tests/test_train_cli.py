@@ -48,7 +48,11 @@ def test_training_config_from_options():
     from towerkit.train import TrainConfig
 
     config = train_cli.training_config(TrainConfig(), 40, 7, 256, None, None, 2, False, 2)
-    assert (config.calibration.epochs, config.estimator.epochs, config.finetune.epochs) == (12, 40, 0)
+    assert (config.calibration.epochs, config.estimator.epochs, config.finetune.epochs) == (10, 40, 0)
+    tuned = train_cli.training_config(TrainConfig(), 40, 7, 256, None, 0, 2, True, 2)
+    assert tuned.finetune.epochs == 5 and tuned.samples_per_epoch is None
+    default = train_cli.training_config(TrainConfig(), None, 0, 512, None, None, 3, True, 2)
+    assert default.estimator == TrainConfig().estimator and default.finetune.epochs == 10
     assert config.seed == 7 and config.batch_size == 256 and config.val_scenarios == 2
 
 

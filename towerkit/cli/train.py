@@ -32,14 +32,14 @@ def _bins_table(title: str, summary: dict[str, Any]) -> Table:
 def train(
     data: Path = typer.Option(..., "--data", help="Dataset directory written by `towerkit simulate`"),
     out: Path = typer.Option(..., "--out", help="Run directory to write (model.safetensors, config.json, history.csv)"),
-    epochs: int = typer.Option(None, "--epochs", help="Max estimator epochs (calibration 0.3x, fine-tune 0.25x)"),
+    epochs: int = typer.Option(None, "--epochs", help="Max estimator epochs (calibration N/4, --finetune N/8; default 80)"),
     seed: int = typer.Option(0, "--seed", help="Seed (same seed + data + threads -> identical weights)"),
     with_height: bool = typer.Option(False, "--with-height", help="Also predict ellipsoidal height"),
     batch_size: int = typer.Option(512, "--batch-size", help="Mini-batch size"),
     max_minutes: float = typer.Option(None, "--max-minutes", help="Wall-clock budget (makes runs non-reproducible)"),
-    samples_per_epoch: int = typer.Option(None, "--samples-per-epoch", help="Frame-sets drawn per epoch (default all)"),
+    samples_per_epoch: int = typer.Option(None, "--samples-per-epoch", help="Frame-sets drawn per epoch (default 50000; 0 = all)"),
     val_scenarios: int = typer.Option(3, "--val-scenarios", help="Train scenarios held out for validation"),
-    finetune: bool = typer.Option(True, "--finetune/--no-finetune", help="Joint fine-tune after the estimator"),
+    finetune: bool = typer.Option(False, "--finetune/--no-finetune", help="Joint fine-tune after the estimator"),
     threads: int = typer.Option(2, "--threads", help="torch CPU threads"),
     root: Path = typer.Option(None, "--root", help="Descriptor tree (default: the embedded one)"),
 ) -> None:
@@ -72,15 +72,21 @@ def training_config(
     samples_per_epoch: int | None, val_scenarios: int, finetune: bool, threads: int,
 ) -> Any:
     """TrainConfig from the CLI options (--epochs N scales the default schedule)."""
+    from towerkit.train.config import FINETUNE
+
     update: dict[str, Any] = {
-        "seed": seed, "batch_size": batch_size, "max_minutes": max_minutes, "samples_per_epoch": samples_per_epoch,
-        "val_scenarios": val_scenarios, "threads": threads,
+        "seed": seed, "batch_size": batch_size, "max_minutes": max_minutes, "val_scenarios": val_scenarios,
+        "threads": threads,
     }
+    if samples_per_epoch is not None:
+        update["samples_per_epoch"] = samples_per_epoch if samples_per_epoch > 0 else None
     if epochs is not None:
         update["estimator"] = base.estimator.model_copy(update={"epochs": epochs})
-        update["calibration"] = base.calibration.model_copy(update={"epochs": max(1, round(epochs * 0.3))})
-        update["finetune"] = base.finetune.model_copy(update={"epochs": max(1, round(epochs * 0.25))})
-    if not finetune:
+        update["calibration"] = base.calibration.model_copy(update={"epochs": max(1, round(epochs / 4))})
+    if finetune:
+        epochs_ft = FINETUNE.epochs if epochs is None else max(1, round(epochs / 8))
+        update["finetune"] = FINETUNE.model_copy(update={"epochs": epochs_ft})
+    else:
         update["finetune"] = base.finetune.model_copy(update={"epochs": 0})
     return type(base).model_validate({**base.model_dump(), **{k: v for k, v in update.items()}})
 

@@ -63,9 +63,11 @@ def _observation_frames(
     """Frame-sets with the new camera's boxes (and the others' where present) and a train/val/test role per row."""
     if path.is_dir():
         dataset = load_dataset(path)
-        manifest_airport = dataset.manifest.get("airport")
-        if isinstance(manifest_airport, str) and manifest_airport != config.airport.icao:
-            raise ModelMismatchError(f"{path}: dataset is for {manifest_airport}, the model for {config.airport.icao}")
+        where = (dataset.manifest.get("airport"), dataset.manifest.get("runway"))
+        if where != (config.airport.icao, config.airport.runway):
+            raise ModelMismatchError(
+                f"{path}: dataset is for {where[0]} {where[1]}, the model for {config.airport.icao} {config.airport.runway}"
+            )
         if camera.id not in dataset.camera_sha256:
             dataset = with_simulated_camera(dataset, camera, config.airport_descriptor())
         recorded = dataset.camera_sha256
@@ -121,8 +123,9 @@ def add_camera(
     """Train only `camera`'s CalibrationNet + AuxHead (everything else frozen) and write the new run directory.
 
     `observations` is a dataset directory (holding boxes for the new camera, or else they are simulated from its
-    truth with towerkit.sim's observe_new_camera) or an observations CSV (towerkit.train.observations). Loss: Eq. 1 for the new camera with the frozen cameras' aux outputs as the
-    consistency target, plus the frozen estimator's loss with the new camera's vector fed with the others and alone.
+    truth with towerkit.sim's observe_new_camera) or an observations CSV (towerkit.train.observations).
+    Loss: Eq. 1 for the new camera with the frozen cameras' aux outputs as the consistency target, plus the frozen
+    estimator's loss with the new camera's vector fed with a random subset of the others (all, some, or none).
     """
     started = time.perf_counter()
     reporter = reporter or SilentReporter()
@@ -158,6 +161,7 @@ def add_camera(
     kind, beta = config.loss, config.huber_beta
     alone_mask = torch.zeros(1, len(model.camera_ids), dtype=torch.bool)
     alone_mask[0, slot] = True
+    subset_generator = torch.Generator().manual_seed(config.seed + 1)
 
     def step(index: torch.Tensor) -> torch.Tensor:
         boxes, mask, target = train_set.boxes[index], train_set.mask[index], train_set.target[index]
@@ -165,10 +169,12 @@ def add_camera(
         aux = model.aux_predictions(features)
         loss = calibration_loss(aux, target, mask, kind, beta, config.consistency_weight, cameras=[slot])[0]
         if config.estimator_weight > 0.0:
-            alone = mask & alone_mask
-            with_others = estimator_loss(model.estimator(features, mask), target, mask, kind, beta)
-            by_itself = estimator_loss(model.estimator(features, alone), target, alone, kind, beta)
-            loss = loss + config.estimator_weight * 0.5 * (with_others + by_itself)
+            # One estimator pass over a random subset per sample: the new camera always, each other camera with
+            # probability others_keep (so "with all", "with some" and "alone" all occur, mostly "with all").
+            keep = torch.rand(mask.shape, generator=subset_generator) < config.others_keep
+            subset = mask & (keep | alone_mask)
+            estimate = model.estimator(features, subset)
+            loss = loss + config.estimator_weight * estimator_loss(estimate, target, subset, kind, beta)
         return loss
 
     def validate() -> tuple[float, list[dict[str, Any]]]:
@@ -178,13 +184,15 @@ def add_camera(
             loss = float(estimator_loss(estimate, val_set.target, mask, kind, beta))
             pred_m = model.target_scaler.to_metres(estimate).numpy()
             rows.append(head_row(head, pred_m, val_set, mask.any(dim=1).numpy(), frame, loss))
-        return rows[0].get("val_mean_error_m", float("inf")), rows
+        # Score: the mean of "with all cameras" and "new camera alone", so the kept weights serve both uses.
+        scores = [row.get("val_mean_error_m", float("inf")) for row in rows]
+        return 0.5 * (scores[0] + scores[1]), rows
 
     deadline = None if config.max_minutes is None else started + config.max_minutes * 60.0
     outcome = run_phase(
         f"add {camera.id}", model, trainable, step, validate, config.phase, len(train_set), config.batch_size,
         config.samples_per_epoch, np.random.default_rng(config.seed), reporter, deadline=deadline,
-        grad_clip=config.grad_clip,
+        grad_clip=config.grad_clip, validate_first=True,
     )
     for parameter in model.parameters():
         parameter.requires_grad_(True)
@@ -193,8 +201,9 @@ def add_camera(
     record = camera_record(camera)
     new_config = old_config.model_copy(update={
         "cameras": tuple(sorted([*old_config.cameras, record], key=lambda c: c.id)),
-        "training": {**old_config.training, "add_camera": {camera.id: config.model_dump(mode="json")}},
-        "metrics": {**old_config.metrics, "add_camera": {camera.id: reports}},
+        "training": {**old_config.training, "add_camera": {
+            **old_config.training.get("add_camera", {}), camera.id: config.model_dump(mode="json")}},
+        "metrics": {**old_config.metrics, "add_camera": {**old_config.metrics.get("add_camera", {}), camera.id: reports}},
         "lineage": (*old_config.lineage, f"added camera {camera.id} from {observations}"),
     })
     saved = save_run(out_run_dir, model, new_config)

@@ -37,10 +37,13 @@ class TrainConfig(BaseModel):
     val_scenarios: Annotated[int, Field(ge=0)] = 3
     #: Frames drawn (without replacement) per epoch; None = every training frame-set. At 30 fps neighbouring
     #: frames are near-duplicates, so shorter epochs mostly buy more frequent validation and early stopping.
-    samples_per_epoch: PositiveInt | None = None
-    calibration: PhaseConfig = PhaseConfig(epochs=12, lr=2e-3)
-    estimator: PhaseConfig = PhaseConfig(epochs=40, lr=1e-3)
-    finetune: PhaseConfig = PhaseConfig(epochs=10, lr=2e-4, warmup_epochs=0.0)
+    samples_per_epoch: PositiveInt | None = 50_000
+    #: The schedule measured on the 25-scenario WSSS benchmark (docs/TRAINING.md): the calibration phase is cheap
+    #: and a long one makes much better single-camera features; the estimator keeps improving to ~80 epochs. The
+    #: joint fine-tune is off by default: after this schedule it never beat its starting point (FINETUNE enables it).
+    calibration: PhaseConfig = PhaseConfig(epochs=20, lr=2e-3, patience=6)
+    estimator: PhaseConfig = PhaseConfig(epochs=80, lr=1e-3, patience=16)
+    finetune: PhaseConfig = PhaseConfig(epochs=0, lr=3e-4, warmup_epochs=0.0, patience=4)
     loss: LossKind = "huber"
     #: Huber threshold in normalised target units (about 0.01 std = tens of metres along track).
     huber_beta: Annotated[float, Field(gt=0.0)] = 0.01
@@ -51,11 +54,15 @@ class TrainConfig(BaseModel):
     camera_dropout_mode: Literal["sample", "batch"] = "sample"
     #: Probability that a sample gets one extra, re-jittered view of a detected camera at a random sequence position
     #: (towerkit.train.augment): the estimator then handles more cameras than it was trained with (add-camera).
-    virtual_camera: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+    virtual_camera: Annotated[float, Field(ge=0.0, le=1.0)] = 0.3
     weight_decay: Annotated[float, Field(ge=0.0)] = 0.0
     grad_clip: Annotated[float, Field(gt=0.0)] = 5.0
     #: Wall-clock budget for the whole schedule (None = no limit). Runs that hit it are no longer bit-reproducible.
     max_minutes: Annotated[float, Field(gt=0.0)] | None = None
+
+
+#: The optional joint fine-tune phase (`towerkit train --finetune`).
+FINETUNE = PhaseConfig(epochs=10, lr=3e-4, warmup_epochs=0.0, patience=4)
 
 
 class AddCameraConfig(BaseModel):
@@ -69,12 +76,14 @@ class AddCameraConfig(BaseModel):
     eval_batch_size: PositiveInt = 8192
     val_scenarios: Annotated[int, Field(ge=0)] = 3
     samples_per_epoch: PositiveInt | None = 40_000
-    phase: PhaseConfig = PhaseConfig(epochs=6, lr=2e-3, patience=3)
+    phase: PhaseConfig = PhaseConfig(epochs=7, lr=2e-3, patience=3)
     loss: LossKind = "huber"
     huber_beta: Annotated[float, Field(gt=0.0)] = 0.01
     consistency_weight: Annotated[float, Field(ge=0.0)] = 1.0
-    #: Weight of the frozen estimator's loss (fed the new camera with and without the others).
-    estimator_weight: Annotated[float, Field(ge=0.0)] = 1.0
+    #: Weight of the frozen estimator's loss (fed the new camera with a random subset of the others).
+    estimator_weight: Annotated[float, Field(ge=0.0)] = 2.0
+    #: Probability that each other camera is in that subset (0: the new camera alone only; 1: always with all).
+    others_keep: Annotated[float, Field(ge=0.0, le=1.0)] = 0.7
     grad_clip: Annotated[float, Field(gt=0.0)] = 5.0
     max_minutes: Annotated[float, Field(gt=0.0)] | None = None
     #: Start the new calibration net + aux head from this existing camera's weights instead of a fresh init.
