@@ -117,13 +117,17 @@ class ThreadedFeed:
             return "error", item.error
         return "frame", item
 
-    def close(self) -> None:
+    def close(self, join_timeout_s: float = 5.0) -> None:
+        """Stop the reader and wait for it: a daemon thread still inside the decoder when the interpreter exits
+        makes the C++ runtime abort the process ("terminate called without an active exception")."""
         self._stop.set()
         try:  # unblock a reader waiting on a full queue
             while True:
                 self._queue.get_nowait()
         except queue.Empty:
             pass
+        if self._thread is not threading.current_thread():
+            self._thread.join(join_timeout_s)
 
 
 @dataclass(frozen=True)
