@@ -32,16 +32,10 @@ from towerkit.train.config import PhaseConfig, TrainConfig
 #: Stage callback: (stage description, stages done, stages in all).
 StageProgress = Callable[[str, int, int], None]
 
-#: The paper's schedule sized for this machine: 54 epochs x 50k frame-sets = 2.7M samples, ~11 min at the ~4,400
-#: samples/s of PERFORMANCE.md; the 30 min wall-clock cap (which keeps the whole benchmark under 45 min) only matters
-#: on a loaded machine, and the report then says which phases it cut short.
-PAPER_TRAINING = TrainConfig(
-    seed=0, samples_per_epoch=50_000,
-    calibration=PhaseConfig(epochs=10, lr=2e-3, patience=4),
-    estimator=PhaseConfig(epochs=36, lr=1e-3, patience=8),
-    finetune=PhaseConfig(epochs=8, lr=2e-4, warmup_epochs=0.0, patience=4),
-    max_minutes=30.0,
-)
+#: The measured default schedule (towerkit.train.config.TrainConfig: 20 calibration + 80 estimator epochs x 50k
+#: frame-sets, ~12 min on this machine, docs/TRAINING.md); the 30 min wall-clock cap (which keeps the whole benchmark
+#: under 45 min) only matters on a loaded machine, and the report then says which phases it cut short.
+PAPER_TRAINING = TrainConfig(max_minutes=30.0)
 #: The one-view model: 22 epochs x 30k = 0.66M samples (~3 min), capped at 8 min.
 ONE_VIEW_TRAINING = PAPER_TRAINING.model_copy(update={
     "samples_per_epoch": 30_000,
