@@ -41,10 +41,15 @@ def make_run(run_dir: Path, registry, camera_ids=("wsss-cam1", "wsss-cam2"), wit
         cameras=tuple(camera_record(c) for c in sorted(cameras, key=lambda c: c.id)),
         airport=airport_record(airport, "02L"), with_height=with_height, network=config,
         normalisation=model.standardisation(), dataset={"n_scenarios": 0, "note": "random test model"},
-        metrics={"test": {"euclidean_m_mean": 123.0}},
+        metrics={"test": {"euclidean_m_mean": 123.0}, "val": {"bins": VAL_BINS}},
     )
     save_run(run_dir, model, run_config)
     return run_dir
+
+
+#: Per-bin validation rows as towerkit.train.metrics.summarise writes them: the track filter's sigma table.
+VAL_BINS = [{"bin_nm": float(e), "n": 100, "along_m_mean": 10.0 * e, "along_m_std": 8.0 * e, "cross_m_mean": 1.0 + e / 2,
+             "cross_m_std": 1.0, "euclidean_m_mean": 12.0 * e, "euclidean_m_std": 9.0 * e} for e in (2, 4, 6, 8, 10)]
 
 
 def approach_boxes(registry, camera_id: str, n_frames: int, start_nm: float = 6.0, speed_mps: float = 70.0,

@@ -78,7 +78,7 @@ def eval_set(seeds: tuple[int, ...] = (1, 2), noise: NoiseConfig | None = NoiseC
             else:
                 detected[:, j], boxes[:, j] = DetectorNoise(noise).observe(xywh, seen, model.image_size_px, rng)
         parts.append(dict(
-            scenario_id=np.full(n, f"s{seed:02d}"), frame=np.arange(n), time_of_day=np.full(n, times[k % len(times)]),
+            scenario_id=np.full(n, f"s{seed:02d}"), frame=np.arange(n), t_s=np.asarray(t.t_s, np.float64), time_of_day=np.full(n, times[k % len(times)]),
             lat_deg=t.lat_deg, lon_deg=t.lon_deg, h_ell_m=t.h_ell_m,
             runway_m=np.stack([t.along_m, t.cross_m, t.up_m], axis=1), dtt_nm=t.dtt_nm,
             track_deg=t.track_deg, pitch_deg=t.pitch_deg, bank_deg=t.bank_deg,

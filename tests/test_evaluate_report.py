@@ -6,10 +6,12 @@ import json
 import sys
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from towerkit.evaluate.result import read_report
 from towerkit.evaluate.suite import GEOMETRIC, GEOMETRIC_PRIOR, SuiteOptions
+from towerkit.evaluate.tracking import TRACKED
 from towerkit.pipeline.evaluation import evaluate_runs
 from towerkit.sim.dataset import DatasetConfig, generate_dataset
 from towerkit.sim.trajectory import ApproachConfig
@@ -84,13 +86,22 @@ def test_evaluate_cli_scores_a_trained_run(dataset, run_dir, tmp_path, monkeypat
     assert code == 0, stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["reference_method"] == "learned"
-    assert [m["method"] for m in metrics["nominal"]] == ["learned", "again"]
+    assert [m["method"] for m in metrics["nominal"]] == ["learned", "again", TRACKED]
     assert metrics["nominal"][0]["by_distance"] == metrics["nominal"][1]["by_distance"]  # same run, same numbers
-    learned = metrics["nominal"][0]
+    learned, tracked = metrics["nominal"][0], metrics["nominal"][2]
     assert learned["n_predicted"] == learned["n_frames"] > 0  # the two-camera model predicts every frame with a box
+    assert tracked["n_frames"] == learned["n_frames"] and tracked["n_predicted"] > 0
+    assert metrics["tracked_method"] == TRACKED and len(metrics["tracked_paper_checks"]) == 5
+    checks = [c["name"] for c in metrics["checks"]]
+    assert checks.index("learned + track filter at or below the paper's Table II in every bin") == \
+        checks.index("learned at or below the paper's Table II (Euclidean mean) in every bin") + 1
     assert metrics["robustness"] == [] and len(metrics["paper_checks"]) == 5
     text = (out / "report.md").read_text()
     assert "## Table II: learned" in text and "training_curves.png" in text
+    assert f"## Table II: {TRACKED}, test scenarios (tracked" in text and "metrics.val" in text
+    predictions = pd.read_csv(out / "predictions.csv")
+    assert set(predictions["track_status"]) <= {"init", "tracking", "coast", "rejected", "lost"}
+    assert (predictions["track_status"] == "init").sum() >= 5  # one track per test approach
     assert (out / "training_curves.png").read_bytes()[:8] == PNG_MAGIC
     assert "learned" in stdout and "wrote" in stdout
 

@@ -95,13 +95,27 @@ def test_detections_csv_gives_the_same_output_and_matches_torch(setup, tmp_path)
                    RuntimeConfig(), on_row=csv_rows.append)
     assert [r.frame for r in csv_rows] == [r.frame for r in video_rows]
     assert [r.cameras for r in csv_rows] == [r.cameras for r in video_rows]
-    gap = max(abs(a.lat_deg - b.lat_deg) + abs(a.lon_deg - b.lon_deg) for a, b in zip(csv_rows, video_rows))
-    assert gap < 1e-6  # the CSV keeps boxes to 1e-4 px
+    for field in ("raw_lat_deg", "raw_lon_deg", "lat_deg", "lon_deg"):  # per frame, and the filtered track
+        gap = max(abs(getattr(a, field) - getattr(b, field)) for a, b in zip(csv_rows, video_rows))
+        assert gap < 1e-6, field  # the CSV keeps boxes to 1e-4 px
     first = boxes[boxes["frame"] == 0]
     chosen = {r.camera_id: (r.x_px, r.y_px, r.w_px, r.h_px) for r in first.sort_values("score").itertuples()}
     reference = Positioner.load(setup["run"]).predict(chosen)
-    assert abs(reference.lat_deg - csv_rows[0].lat_deg) < 1e-7 and abs(reference.lon_deg - csv_rows[0].lon_deg) < 1e-7
-    assert abs(reference.h_ell_m - csv_rows[0].h_ell_m) < 1e-3
+    row = csv_rows[0]
+    assert abs(reference.lat_deg - row.raw_lat_deg) < 1e-7 and abs(reference.lon_deg - row.raw_lon_deg) < 1e-7
+    assert abs(reference.h_ell_m - row.raw_h_ell_m) < 1e-3
+    assert row.track == "init" and abs(row.lat_deg - row.raw_lat_deg) < 1e-9  # a new track starts at the estimate
+    assert {r.track for r in csv_rows[1:]} <= {"tracking", "rejected"}
+    untracked = []
+    run_detections(bundle, tmp_path / "boxes.csv", [open_sink(tmp_path / "raw.csv", True, with_track=False)],
+                   RuntimeConfig(track=False), on_row=untracked.append)
+    assert [r.lat_deg for r in untracked] == [r.raw_lat_deg for r in csv_rows] and untracked[0].track is None
+    assert "track" not in pd.read_csv(tmp_path / "raw.csv").columns
+    from towerkit.runtime.tracking import bundle_tracker_config
+
+    tracker, warning = bundle_tracker_config(bundle)  # the sigma table travels in the manifest's metrics
+    assert warning is None and tracker.measurement.source == "metrics.val (rms x0.5)"
+    assert tracker.measurement.up_sigma_m is not None  # a height model: up sigma from the Euclidean error
     lines = (tmp_path / "replay.jsonl").read_text().splitlines()
     assert len(lines) == len(csv_rows) and json.loads(lines[0])["cameras"] == "wsss-cam1;wsss-cam2"
 
@@ -260,8 +274,8 @@ def test_detector_override_oracle_gives_exactly_the_torch_positions(setup, tmp_p
         given = {c: tuple(b[row.frame]) for c, b in boxes.items() if row.frame < len(b)}
         want = positioner.predict(given)
         assert row.cameras == tuple(sorted(given))
-        assert abs(row.lat_deg - want.lat_deg) < 1e-7 and abs(row.lon_deg - want.lon_deg) < 1e-7
-        assert abs(row.h_ell_m - want.h_ell_m) < 1e-2
+        assert abs(row.raw_lat_deg - want.lat_deg) < 1e-7 and abs(row.raw_lon_deg - want.lon_deg) < 1e-7
+        assert abs(row.raw_h_ell_m - want.h_ell_m) < 1e-2
 
 
 def test_run_failing_before_the_first_frame_leaves_no_output(setup, tmp_path):

@@ -69,6 +69,7 @@ def evaluate(
     baselines: bool = typer.Option(True, "--baselines/--no-baselines", help="Geometric and monocular baselines"),
     bound: bool = typer.Option(True, "--bound/--no-bound", help="Per-frame Cramer-Rao bound"),
     robustness: bool = typer.Option(True, "--robustness/--no-robustness", help="Camera missing, miscalibration, noise x2"),
+    track: bool = typer.Option(True, "--track/--no-track", help="Also score the model through the causal track filter"),
     root: Path = typer.Option(None, "--root", help="Descriptor tree (default: the embedded one)"),
 ) -> None:
     """Score a trained model on a dataset's test scenarios against the paper, the baselines and the bound."""
@@ -86,7 +87,7 @@ def evaluate(
     options = SuiteOptions(
         baselines=baselines, bound=bound, camera_missing=robustness,
         miscalibration_deg=SuiteOptions().miscalibration_deg if robustness else (),
-        noise_factor=SuiteOptions().noise_factor if robustness else None,
+        noise_factor=SuiteOptions().noise_factor if robustness else None, track=track,
     )
     registry = Registry.from_root(root) if root else Registry.default()
     output = _run_with_progress(lambda progress: evaluate_runs(models, data, out, options, registry, progress))

@@ -60,6 +60,8 @@ def run(
     setting: list[str] = typer.Option([], "--setting", help="Override a detector setting key=value (repeatable)"),
     detector: str = typer.Option(None, "--detector", help="Run another installed backend than the bundle's"),
     mode: str = typer.Option(None, "--mode", help="Override the detection mode: roi, tiled, direct or auto"),
+    track: bool = typer.Option(True, "--track/--no-track",
+                               help="Filter positions over time (lat/lon = track; raw_* = per-frame estimate)"),
 ) -> None:
     """Locate the aircraft frame by frame from camera feeds with a bundle, writing WGS84 positions."""
     from rich.markup import escape
@@ -78,7 +80,7 @@ def run(
     opened = open_bundle(bundle)
     spec = opened.detector.overridden(detector, mode) if detector is not None or mode is not None else None
     config = RuntimeConfig(onnx_threads=threads, max_frames=max_frames, stall_timeout_s=stall_timeout,
-                           detector_settings=parse_settings(setting), detector=spec)
+                           detector_settings=parse_settings(setting), detector=spec, track=track)
     total = None
     videos = _videos(video)
     if videos:  # check what can be checked before any output file or progress bar exists
@@ -92,7 +94,7 @@ def run(
         total = max(counts) if counts and max(counts) > 0 else None
     truth_positions = _truth(truth)
     properties = {"airport": opened.manifest.airport.icao, "runway": opened.runway, "bundle": str(bundle)}
-    sink = open_sink(out, opened.manifest.output.with_height, properties)
+    sink = open_sink(out, opened.manifest.output.with_height, properties, with_track=track)
 
     def warn(message: str) -> None:
         err_console.print(f"[yellow]warning:[/yellow] {escape(message)}")

@@ -49,12 +49,13 @@ from towerkit.evaluate.result import ConditionResult, EvaluationReport, PaperChe
 from towerkit.evaluate.samples import EvalSet, eval_set_from_tables, load_eval_set
 from towerkit.evaluate.stats import BIN_EDGES_NM, Summary, distance_bin_index
 from towerkit.evaluate.suite import GEOMETRIC, Geometry, Predictor, SuiteOptions, SuiteOutput, run_suite
+from towerkit.evaluate.tracking import TRACKED, tracked_result
 
 __all__ = [
-    "BIN_EDGES_NM", "GEOMETRIC", "PAPER_MAPE_PCT", "PAPER_TABLE_II", "Attitude", "BoundBin", "BoxProjector",
+    "BIN_EDGES_NM", "GEOMETRIC", "PAPER_MAPE_PCT", "TRACKED", "PAPER_TABLE_II", "Attitude", "BoundBin", "BoxProjector",
     "ConditionResult", "EvalSet", "EvaluationReport", "FrameBound", "Geometry", "GroupMetrics", "LeastSquaresConfig",
     "LeastSquaresEstimate", "MethodMetrics", "MethodResult", "PaperCheck", "PaperRow", "PositionErrors", "Predictor",
     "Summary", "SuiteOptions", "SuiteOutput", "cramer_rao_bound", "distance_bin_index", "eval_set_from_tables",
     "least_squares_position", "load_eval_set", "mape_pct", "position_errors", "read_report", "run_suite", "score",
-    "score_runway", "summarise_bound", "write_report_dir",
+    "score_runway", "summarise_bound", "tracked_result", "write_report_dir",
 ]

@@ -19,6 +19,7 @@ from towerkit.evaluate.plots import (
 from towerkit.evaluate.report import render_markdown
 from towerkit.evaluate.result import write_text_atomic
 from towerkit.evaluate.suite import SuiteOutput
+from towerkit.evaluate.tracking import TRACKED
 from towerkit.geo import RunwayFrame
 
 
@@ -34,6 +35,12 @@ def predictions_table(output: SuiteOutput, method: str) -> pd.DataFrame:
     })
     if output.frame_bound is not None:
         table["bound_horizontal_sigma_m"] = output.frame_bound.horizontal_sigma_m
+    tracked = output.nominal.get(TRACKED)
+    if tracked is not None and method != TRACKED:  # the filtered positions beside the per-frame ones
+        table["track_lat_deg"], table["track_lon_deg"] = tracked.pred_lat_deg, tracked.pred_lon_deg
+        table["track_euclidean_m"] = tracked.errors.euclidean_m
+        if "track_status" in output.extra:
+            table["track_status"] = output.extra["track_status"]
     return table
 
 

@@ -81,7 +81,16 @@ def paper_table_ii() -> str:
     return _table(["NM", "lat err 1e-5 deg", "lon err 1e-5 deg", "along m", "cross m", "Euclidean m"], rows)
 
 
+TRACKED_NOTE = (
+    "The same model's per-frame positions through a causal Kalman filter (towerkit.track), run over each test "
+    "approach in time order: each frame's position uses that frame and earlier ones only, outliers are gated out and "
+    "missed frames coasted. The paper's Table II is per frame (the table above); this is what a tower system that "
+    "tracks reports, scored on the same frames."
+)
+
+
 def comparison_table(report: EvaluationReport) -> str:
+    tracked = {c.bin_nm: c for c in report.tracked_paper_checks}
     rows = []
     for c in report.paper_checks:
         verdict = paper_verdict(c)
@@ -89,13 +98,17 @@ def comparison_table(report: EvaluationReport) -> str:
         rows.append([
             f"{c.bin_nm:g}", f"{c.paper_euclidean_mean_m:g} ± {c.paper_euclidean_std_m:g} (RMS {c.paper_euclidean_rms_m:.1f})",
             ours, {True: "yes", False: "no", None: "-"}[c.ours_at_or_below_paper],
-            _f(c.bound_horizontal_rms_m), _f(c.bound_profile_rms_m), _f(c.bound_path_rms_m), verdict,
         ])
-    return _table(
-        ["NM", "paper Euclidean m", f"ours ({report.reference_method}) m", "ours <= paper", "bound RMS: no prior m",
-         "on the profile m", "on the path m", "paper figure"],
-        rows,
-    )
+        if tracked:
+            t = tracked.get(c.bin_nm)
+            rows[-1] += ["-" if t is None or t.ours_euclidean_mean_m is None else
+                         f"{_f(t.ours_euclidean_mean_m)} ({'yes' if t.ours_at_or_below_paper else 'no'})"]
+        rows[-1] += [_f(c.bound_horizontal_rms_m), _f(c.bound_profile_rms_m), _f(c.bound_path_rms_m), verdict]
+    headers = ["NM", "paper Euclidean m", f"ours ({report.reference_method}) m", "ours <= paper"]
+    if tracked:
+        headers.append(f"{report.tracked_method} m (<= paper)")
+    headers += ["bound RMS: no prior m", "on the profile m", "on the path m", "paper figure"]
+    return _table(headers, rows)
 
 
 def paper_verdict(check: PaperCheck) -> str:
@@ -200,6 +213,10 @@ def render_markdown(report: EvaluationReport, figures: Sequence[tuple[str, str]]
                   "Paper (Ali, Pham, Alam, Table II):", "", paper_table_ii(), ""]
         lines += [f"MAPE: latitude {_f(ref.mape_lat_pct, 4)} %, longitude {_f(ref.mape_lon_pct, 5)} % "
                   f"(paper: about {report.paper_mape_pct:g} % for both).", ""]
+    tracked = report.method(report.tracked_method) if report.tracked_method else None
+    if tracked is not None:
+        lines += [f"## Table II: {tracked.method}, test scenarios (tracked; not the paper's per-frame method)", "",
+                  TRACKED_NOTE, "", table_ii(tracked), "", f"Filter: {tracked.description}.", ""]
     if report.paper_checks:
         lines += ["## Ours, the paper and the physical limit", "", comparison_table(report), ""]
     if report.nominal:

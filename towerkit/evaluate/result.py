@@ -87,6 +87,9 @@ class EvaluationReport(_Frozen):
     bound_by_camera_count: dict[str, tuple[BoundBin, ...]] = {}
     robustness: tuple[ConditionResult, ...] = ()
     paper_checks: tuple[PaperCheck, ...] = ()
+    #: The reference model through the causal track filter (not the paper's per-frame method) and its Table II rows.
+    tracked_method: str | None = None
+    tracked_paper_checks: tuple[PaperCheck, ...] = ()
     checks: tuple[Check, ...] = ()
     paper_mape_pct: float = PAPER_MAPE_PCT
     timings_s: dict[str, float] = {}
@@ -145,10 +148,12 @@ def acceptance_checks(
     robustness: tuple[ConditionResult, ...],
     checks: tuple[PaperCheck, ...],
     far_bins_nm: tuple[float, ...] = (6.0, 8.0, 10.0),
+    tracked: tuple[PaperCheck, ...] = (),
 ) -> tuple[Check, ...]:
     """The benchmark's checks on the reference (learned) model, by mean Euclidean error: it beats every baseline in
-    the far bins, it is at or below the paper's Table II in every bin, and it beats the geometric baseline under
-    0.5 deg descriptor errors (every pattern)."""
+    the far bins, it is at or below the paper's Table II in every bin (per frame, the paper's method; and, when
+    `tracked` rows are given, through the track filter), and it beats the geometric baseline under 0.5 deg
+    descriptor errors (every pattern)."""
     if reference is None:
         return ()
     out = []
@@ -163,13 +168,9 @@ def acceptance_checks(
         ok &= ours < best
     out.append(Check(name=f"learned beats every baseline at {', '.join(f'{e:g}' for e in far_bins_nm)} NM",
                      passed=ok if parts else None, detail="; ".join(parts)))
-    measured = [c for c in checks if c.ours_at_or_below_paper is not None]
-    out.append(Check(
-        name="learned at or below the paper's Table II (Euclidean mean) in every bin",
-        passed=all(c.ours_at_or_below_paper for c in measured) if measured else None,
-        detail="; ".join(f"{c.bin_nm:g} NM: {c.ours_euclidean_mean_m:.1f} vs {c.paper_euclidean_mean_m:g} m"
-                         for c in measured),
-    ))
+    out.append(_table_ii_check("learned at or below the paper's Table II (Euclidean mean) in every bin", checks))
+    if tracked:
+        out.append(_table_ii_check("learned + track filter at or below the paper's Table II in every bin", tracked))
     runs = [c for c in robustness if c.kind == "miscalibration" and c.condition.startswith("miscalibration 0.5 deg")]
     parts, ok = [], True
     for c in runs:
@@ -183,6 +184,16 @@ def acceptance_checks(
     out.append(Check(name="learned beats the geometric baseline under 0.5 deg descriptor errors",
                      passed=ok if parts else None, detail="; ".join(parts)))
     return tuple(out)
+
+
+def _table_ii_check(name: str, checks: tuple[PaperCheck, ...]) -> Check:
+    measured = [c for c in checks if c.ours_at_or_below_paper is not None]
+    return Check(
+        name=name,
+        passed=all(c.ours_at_or_below_paper for c in measured) if measured else None,
+        detail="; ".join(f"{c.bin_nm:g} NM: {c.ours_euclidean_mean_m:.1f} vs {c.paper_euclidean_mean_m:g} m"
+                         for c in measured),
+    )
 
 
 def paper_table() -> list[dict[str, Any]]:

@@ -38,7 +38,8 @@ class EvalSet:
     """S frames over N camera slots (`camera_ids`, sorted).
 
     Per frame (S,): scenario_id, frame, time_of_day ('HH:MM'), lat_deg, lon_deg, h_ell_m, runway_m (S, 3: along,
-    cross, up), dtt_nm (true distance to touchdown), track_deg, pitch_deg, bank_deg.
+    cross, up), dtt_nm (true distance to touchdown), track_deg, pitch_deg, bank_deg, and t_s (seconds since the
+    scenario's start; None when the source has no times: methods that filter over time then cannot run).
     Per frame and camera: true_boxes_px (S, N, 4) and visible (S, N); boxes_px (S, N, 4, NaN where missed) and
     detected (S, N). Arrays are read-only; the `with_*` methods return new sets.
     """
@@ -59,6 +60,7 @@ class EvalSet:
     visible: np.ndarray
     boxes_px: np.ndarray
     detected: np.ndarray
+    t_s: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = self.frame.shape[0]
@@ -82,7 +84,8 @@ class EvalSet:
 
     def take(self, index: np.ndarray) -> "EvalSet":
         """Frames by integer index or boolean mask."""
-        arrays = {f.name: getattr(self, f.name)[index] for f in fields(self) if f.name != "camera_ids"}
+        arrays = {f.name: None if getattr(self, f.name) is None else getattr(self, f.name)[index]
+                  for f in fields(self) if f.name != "camera_ids"}
         return EvalSet(camera_ids=self.camera_ids, **arrays)
 
     def with_any_detection(self) -> "EvalSet":
@@ -172,6 +175,7 @@ def eval_set_from_tables(
         visible=visible,
         boxes_px=observed,
         detected=detected,
+        t_s=rows["t_s"].to_numpy(np.float64) if "t_s" in rows.columns else None,
     )
 
 

@@ -23,9 +23,11 @@ from towerkit.evaluate.projection import Attitude, BoxProjector
 from towerkit.evaluate.result import ConditionResult, EvaluationReport, acceptance_checks, paper_checks
 from towerkit.evaluate.robustness import PATTERNS, miscalibrated, miscalibration_offsets, redraw_detections
 from towerkit.evaluate.samples import EvalSet
+from towerkit.evaluate.tracking import TRACKED, tracked_result
 from towerkit.geo import RunwayFrame
 from towerkit.sim.aircraft import AircraftType
 from towerkit.sim.noise import NoiseConfig
+from towerkit.track import TrackerConfig
 
 GEOMETRIC = "geometric multi-view"
 GEOMETRIC_PRIOR = "geometric + profile prior"
@@ -59,6 +61,13 @@ class SuiteOptions(BaseModel):
     #: The simulated approaches stay within ~1 m RMS of the nominal profile inside 8 NM (wander); only the first
     #: ~2 km, where the random start altitude (+-60 m) is being captured, violate a 3 m prior.
     profile_prior_sigma_m: Annotated[float, Field(gt=0.0)] | None = 3.0
+    #: Also score the reference model through the causal track filter (method "learned + track filter"); it runs
+    #: when `tracker.measurement` is set (the pipeline fills it from the model's validation metrics).
+    track: bool = True
+    tracker: TrackerConfig = TrackerConfig()
+
+    def tracks(self) -> bool:
+        return self.track and self.tracker.measurement is not None
 
 
 @dataclass(frozen=True)
@@ -150,8 +159,9 @@ def bound_tables(bound: FrameBound, samples: EvalSet) -> dict[str, tuple[BoundBi
     return tables
 
 
-def _steps(options: SuiteOptions, predictors: Mapping[str, Predictor], samples: EvalSet, with_prior: bool) -> list[str]:
-    steps = [f"learned: {name}" for name in predictors]
+def _steps(options: SuiteOptions, predictors: Mapping[str, Predictor], samples: EvalSet, with_prior: bool,
+           tracked: bool = False) -> list[str]:
+    steps = [f"learned: {name}" for name in predictors] + ([TRACKED] if tracked else [])
     if options.baselines:
         steps += [GEOMETRIC] + [f"monocular {c}" for c in samples.camera_ids]
         if with_prior:
@@ -186,7 +196,8 @@ def run_suite(
     samples = samples.with_any_detection()
     reference = reference or next(iter(predictors), None)
     with_prior = options.profile_prior_sigma_m is not None and geometry.profile_up_m is not None
-    steps = _steps(options, predictors, samples, with_prior)
+    track = options.tracks() and reference in predictors and samples.t_s is not None
+    steps = _steps(options, predictors, samples, with_prior, track)
     timings: dict[str, float] = {}
     done = 0
 
@@ -206,6 +217,10 @@ def run_suite(
     nominal: dict[str, MethodResult] = {}
     for name, predictor in predictors.items():
         nominal[name] = timed(f"learned: {name}", lambda p=predictor, n=name: learned_result(n, p, geometry, samples))
+    extra: dict[str, Any] = {}
+    if track and reference is not None:
+        nominal[TRACKED], extra["track_status"] = timed(
+            TRACKED, lambda: tracked_result(geometry.frame, samples, nominal[reference], options.tracker))
     ls = options.least_squares
     if options.baselines:
         nominal[GEOMETRIC] = timed(GEOMETRIC, lambda: geometric_result(
@@ -228,7 +243,9 @@ def run_suite(
     verdict_bound = () if bounds is None else bounds.get(best_count, bounds["all frames"])
     ref_metrics = nominal[reference].metrics if reference in nominal else None
     comparison = paper_checks(ref_metrics, verdict_bound)
-    baselines = tuple(r.metrics for name, r in nominal.items() if name not in predictors)
+    tracked_metrics = nominal[TRACKED].metrics if TRACKED in nominal else None
+    tracked_comparison = paper_checks(tracked_metrics, verdict_bound) if tracked_metrics is not None else ()
+    baselines = tuple(r.metrics for name, r in nominal.items() if name not in predictors and name != TRACKED)
     report = EvaluationReport(
         dataset=dict(dataset_info or {}),
         model=dict(model_info or {}),
@@ -239,12 +256,14 @@ def run_suite(
         bound_by_camera_count={} if bounds is None else {k: v for k, v in bounds.items() if k != "all frames"},
         robustness=tuple(conditions),
         paper_checks=comparison,
-        checks=acceptance_checks(ref_metrics, baselines, tuple(conditions), comparison),
+        tracked_method=TRACKED if tracked_metrics is not None else None,
+        tracked_paper_checks=tracked_comparison,
+        checks=acceptance_checks(ref_metrics, baselines, tuple(conditions), comparison, tracked=tracked_comparison),
         timings_s=timings,
     )
     if progress is not None:
         progress("done", len(steps), len(steps))
-    return SuiteOutput(report, samples, nominal, bound)
+    return SuiteOutput(report, samples, nominal, bound, extra)
 
 
 def _robustness(

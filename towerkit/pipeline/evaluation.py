@@ -5,6 +5,7 @@ write the report directory (`towerkit evaluate`)."""
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,7 @@ from towerkit.sim.aircraft import aircraft_type
 from towerkit.sim.noise import NoiseConfig
 from towerkit.sim.profile import vertical_profile
 from towerkit.sim.trajectory import ApproachConfig
+from towerkit.track import DEFAULT_MEASUREMENT, TrackerConfig, measurement_noise_from_metrics
 
 REFERENCE = "learned"
 
@@ -96,6 +98,21 @@ def load_positioner(run_dir: Path, geometry: Geometry) -> Any:
     return Positioner.load(run_dir, cameras=[by_id[c] for c in config.camera_ids], airport=geometry.airport)
 
 
+def tracker_for_run(run_dir: Path, base: TrackerConfig = TrackerConfig()) -> tuple[TrackerConfig, str]:
+    """The track filter for a run: `base` with the sigma table from the run's validation metrics (config.json), or
+    the default table when the run has none; plus a report note saying which."""
+    from towerkit.train import read_config
+
+    config = read_config(run_dir)
+    noise = measurement_noise_from_metrics(config.metrics, with_height=config.with_height)
+    if noise is None:
+        return base.with_measurement(DEFAULT_MEASUREMENT), (
+            f"track filter: {run_dir} has no per-bin validation metrics; the default sigma table is used")
+    along = ", ".join(f"{a:.0f}" for a in noise.along_sigma_m)
+    return base.with_measurement(noise), (
+        f"track filter: measurement sigma from {run_dir}/config.json {noise.source}: along {along} m per bin")
+
+
 def read_history(run_dir: Path) -> Any:
     path = Path(run_dir) / "history.csv"
     if not path.is_file():
@@ -131,10 +148,14 @@ def evaluate_runs(
     seeds = {str(s): int(v) for s, v in zip(dataset.scenarios["scenario_id"], dataset.scenarios["seed"])}
     reference = next(iter(models), None)
     model_info = {} if reference is None else {"reference run": str(models[reference])}
+    if reference is not None and options.track and options.tracker.measurement is None:
+        tracker, source = tracker_for_run(Path(models[reference]), options.tracker)
+        options = options.model_copy(update={"tracker": tracker})
+        notes = (*notes, source)
     output = run_suite(geometry, samples, predictors, options, reference, seeds, dataset_info(dataset, samples),
                        model_info, progress)
     report = output.report.model_copy(update={"title": title, "notes": tuple(notes)})
-    output = SuiteOutput(report, output.samples, output.nominal, output.frame_bound)
+    output = replace(output, report=report)
     if out_dir is not None:
         history = read_history(Path(models[reference])) if reference is not None else None
         write_report_dir(out_dir, output, geometry.frame, history)

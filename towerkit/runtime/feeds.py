@@ -157,7 +157,7 @@ class FeedSet:
         """Stop reading `camera_id` (its feed ended, stalled or errored, or its detector failed) and say so."""
         if camera_id not in self.feeds:
             return
-        self.feeds.pop(camera_id).close()
+        self.feeds.pop(camera_id).close(join_timeout_s=0.5)  # a stalled reader may never return: don't wait on it
         self.dropped[camera_id] = f"frame {frame}: {reason}"
         self.notify(f"camera {camera_id} dropped at frame {frame}: {reason}; continuing with "
                     f"{', '.join(sorted(self.feeds)) or 'no camera'}")

@@ -1,7 +1,8 @@
 """The live runtime: frame-sets in, one WGS84 position per frame-set out. onnxruntime + OpenCV; never torch.
 
     feeds (threads, in step) -> detection per camera (threads; tiling, then ROI) -> one box per camera
-        -> calibration graphs + estimator (onnxruntime) -> runway frame -> WGS84 (pyproj) -> sinks (+ annotation)
+        -> calibration graphs + estimator (onnxruntime) -> runway frame -> track filter (towerkit.track; on by
+        default, the per-frame position kept in raw_*) -> WGS84 (pyproj) -> sinks (+ annotation)
 
 `run_video` reads camera videos (files or stream URLs); `run_detections` replays a detections CSV through the
 same locator, so both give the same rows. latency_ms of a row is the time from the frame-set being complete
@@ -22,7 +23,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -37,6 +38,8 @@ from towerkit.runtime.detection import BoxSelector, camera_detector
 from towerkit.runtime.feeds import FeedSet, FrameSource, ThreadedFeed, open_video, read_detections, video_properties
 from towerkit.runtime.outputs import PositionRow, Sink
 from towerkit.runtime.timing import StageTimes
+from towerkit.runtime.tracking import TrackStage
+from towerkit.track import TrackerConfig
 
 Notify = Callable[[str], None]
 
@@ -56,6 +59,10 @@ class RuntimeConfig(BaseModel):
     detector_settings: dict[str, Any] = {}
     #: Run with this detector stage instead of the bundle's (e.g. the oracle on a clip's truth, another plugin).
     detector: DetectorSpec | None = None
+    #: Filter the positions over time (causal Kalman filter, towerkit.track); the per-frame estimate stays in raw_*.
+    track: bool = True
+    #: The filter; its sigma table defaults to the bundle manifest's validation metrics per distance bin.
+    tracker: TrackerConfig = TrackerConfig()
 
     def detector_spec(self, bundle: Bundle) -> DetectorSpec:
         """The detector stage to run: the override or the bundle's, with `detector_settings` applied on top."""
@@ -117,6 +124,17 @@ class Locator:
         )
 
 
+def _tracked(track: TrackStage | None, row: PositionRow, times: StageTimes) -> PositionRow:
+    """The row through the track stage (when on), timed; latency_ms then includes the filter."""
+    if track is None:
+        return row
+    started = time.perf_counter()
+    out = track.apply(row)
+    seconds = time.perf_counter() - started
+    times.add("track", seconds)
+    return replace(out, latency_ms=out.latency_ms + seconds * 1000.0)
+
+
 def _ms_since(start_s: float) -> float:
     return (time.perf_counter() - start_s) * 1000.0
 
@@ -173,6 +191,7 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
         spec = config.detector_spec(bundle)
         detectors = {camera_id: camera_detector(spec, camera_id, config.gate_px) for camera_id in sorted(sources)}
         locator = Locator(bundle, config.onnx_threads)
+        track = TrackStage(bundle, config.tracker, notify) if config.track else None
         annotator = None
         if annotate is not None:
             from towerkit.runtime.annotate import Annotator
@@ -218,6 +237,7 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
                 if box is not None:
                     chosen[camera_id] = box
             row = locator.locate(frameset.frame, frameset.t_s, chosen, frameset.ready_s, times)
+            row = _tracked(track, row, times)
             written = time.perf_counter()
             for sink in sinks:
                 sink.write(row)
@@ -291,6 +311,7 @@ def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], conf
         check_cameras(bundle, list(rows.camera_ids))
         fps = _camera_fps(bundle, list(rows.camera_ids))
         locator = Locator(bundle, config.onnx_threads)
+        track = TrackStage(bundle, config.tracker, notify) if config.track else None
     except BaseException:
         _abort_all(sinks)
         raise
@@ -306,7 +327,7 @@ def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], conf
                 box = selectors[camera_id].choose(boxes, scores)
                 if box is not None:
                     chosen[camera_id] = box
-            row = locator.locate(frame, t_s, chosen, ready, times)
+            row = _tracked(track, locator.locate(frame, t_s, chosen, ready, times), times)
             for sink in sinks:
                 sink.write(row)
             summary.frames += 1

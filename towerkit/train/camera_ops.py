@@ -20,7 +20,7 @@ from towerkit.model import CameraShape, PositionModel, with_cameras
 from towerkit.train.checkpoint import RunConfig, camera_record, load_run, save_run
 from towerkit.train.config import AddCameraConfig
 from towerkit.train.data import Dataset, FrameSets, dataset_from_tables, load_dataset
-from towerkit.train.evaluation import error_summary, head_row
+from towerkit.train.evaluation import error_summary, head_row, validate_aux
 from towerkit.train.history import read_history, write_history
 from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed
 from towerkit.train.losses import calibration_loss, estimator_loss
@@ -41,8 +41,9 @@ class AddCameraResult:
     with_camera: dict[str, Any]
     with_camera_all_frames: dict[str, Any]
     camera_alone: dict[str, Any]
-    phase: PhaseOutcome
+    phase: PhaseOutcome  # stage 2: aligned to the frozen estimator
     seconds: float
+    calibration_phase: PhaseOutcome | None = None  # stage 1: Eq. 1 only
 
 
 def _check_new_camera(config: RunConfig, camera: Camera) -> None:
@@ -124,8 +125,10 @@ def add_camera(
 
     `observations` is a dataset directory (holding boxes for the new camera, or else they are simulated from its
     truth with towerkit.sim's observe_new_camera) or an observations CSV (towerkit.train.observations).
-    Loss: Eq. 1 for the new camera with the frozen cameras' aux outputs as the consistency target, plus the frozen
-    estimator's loss with the new camera's vector fed with a random subset of the others (all, some, or none).
+    Two stages, like the original cameras' training: (1) Eq. 1 alone for the new camera, the frozen cameras' aux
+    outputs as the consistency target (cheap, no LSTM pass); (2) Eq. 1 plus the frozen estimator's loss with the new
+    camera's vector fed with a random subset of the others (all, some, or none), which aligns the new features to
+    what the frozen estimator reads.
     """
     started = time.perf_counter()
     reporter = reporter or SilentReporter()
@@ -188,7 +191,21 @@ def add_camera(
         scores = [row.get("val_mean_error_m", float("inf")) for row in rows]
         return 0.5 * (scores[0] + scores[1]), rows
 
+    def calibration_step(index: torch.Tensor) -> torch.Tensor:
+        boxes, mask, target = train_set.boxes[index], train_set.mask[index], train_set.target[index]
+        aux = model.aux_predictions(model.features(boxes, mask))
+        return calibration_loss(aux, target, mask, kind, beta, config.consistency_weight, cameras=[slot])[0]
+
+    def validate_calibration() -> tuple[float, list[dict[str, Any]]]:
+        return validate_aux(model, val_set, frame, kind, beta, config.eval_batch_size, cameras=[slot])
+
     deadline = None if config.max_minutes is None else started + config.max_minutes * 60.0
+    stage_one_deadline = None if deadline is None else started + 0.4 * config.max_minutes * 60.0
+    calibration_outcome = run_phase(
+        f"calibrate {camera.id}", model, trainable, calibration_step, validate_calibration, config.calibration,
+        len(train_set), config.batch_size, config.calibration_samples_per_epoch,
+        np.random.default_rng(config.seed + 2), reporter, deadline=stage_one_deadline, grad_clip=config.grad_clip,
+    )
     outcome = run_phase(
         f"add {camera.id}", model, trainable, step, validate, config.phase, len(train_set), config.batch_size,
         config.samples_per_epoch, np.random.default_rng(config.seed), reporter, deadline=deadline,
@@ -207,10 +224,11 @@ def add_camera(
         "lineage": (*old_config.lineage, f"added camera {camera.id} from {observations}"),
     })
     saved = save_run(out_run_dir, model, new_config)
-    _write_lineage_history(Path(run_dir), Path(out_run_dir), outcome.history)
+    _write_lineage_history(Path(run_dir), Path(out_run_dir), [*calibration_outcome.history, *outcome.history])
     return AddCameraResult(
         Path(out_run_dir), camera.id, saved, reports["without_camera"], reports["with_camera"],
         reports["with_camera_all_frames"], reports["camera_alone"], outcome, time.perf_counter() - started,
+        calibration_outcome,
     )
 
 

@@ -24,9 +24,9 @@ class PhaseConfig(BaseModel):
     patience: Annotated[int, Field(ge=1)] = 8
 
 
-class TrainConfig(BaseModel):
-    """The full schedule: calibration nets + aux heads (Eq. 1), then the estimator with camera dropout, then an
-    optional joint fine-tune of everything at a lower learning rate."""
+class RunSettings(BaseModel):
+    """What every training run shares: seeds and threads, batch sizes, the held-out split, the loss, clipping and
+    the wall-clock budget."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
@@ -35,6 +35,20 @@ class TrainConfig(BaseModel):
     batch_size: PositiveInt = 512
     eval_batch_size: PositiveInt = 8192
     val_scenarios: Annotated[int, Field(ge=0)] = 3
+    loss: LossKind = "huber"
+    #: Huber threshold in normalised target units (about 0.01 std = tens of metres along track).
+    huber_beta: Annotated[float, Field(gt=0.0)] = 0.01
+    #: Weight of Eq. 1's cross-view consistency term.
+    consistency_weight: Annotated[float, Field(ge=0.0)] = 1.0
+    grad_clip: Annotated[float, Field(gt=0.0)] = 5.0
+    #: Wall-clock budget for the whole schedule (None = no limit). Runs that hit it are no longer bit-reproducible.
+    max_minutes: Annotated[float, Field(gt=0.0)] | None = None
+
+
+class TrainConfig(RunSettings):
+    """The full schedule: calibration nets + aux heads (Eq. 1), then the estimator with camera dropout, then an
+    optional joint fine-tune of everything at a lower learning rate."""
+
     #: Frames drawn (without replacement) per epoch; None = every training frame-set. At 30 fps neighbouring
     #: frames are near-duplicates, so shorter epochs mostly buy more frequent validation and early stopping.
     samples_per_epoch: PositiveInt | None = 50_000
@@ -44,10 +58,6 @@ class TrainConfig(BaseModel):
     calibration: PhaseConfig = PhaseConfig(epochs=20, lr=2e-3, patience=6)
     estimator: PhaseConfig = PhaseConfig(epochs=80, lr=1e-3, patience=16)
     finetune: PhaseConfig = PhaseConfig(epochs=0, lr=3e-4, warmup_epochs=0.0, patience=4)
-    loss: LossKind = "huber"
-    #: Huber threshold in normalised target units (about 0.01 std = tens of metres along track).
-    huber_beta: Annotated[float, Field(gt=0.0)] = 0.01
-    consistency_weight: Annotated[float, Field(ge=0.0)] = 1.0
     #: Aux-head loss weight during the joint fine-tune (keeps the features camera-independent for add-camera).
     finetune_aux_weight: Annotated[float, Field(ge=0.0)] = 0.1
     camera_dropout: Annotated[float, Field(ge=0.0, le=1.0)] = 0.5
@@ -56,35 +66,26 @@ class TrainConfig(BaseModel):
     #: (towerkit.train.augment): the estimator then handles more cameras than it was trained with (add-camera).
     virtual_camera: Annotated[float, Field(ge=0.0, le=1.0)] = 0.3
     weight_decay: Annotated[float, Field(ge=0.0)] = 0.0
-    grad_clip: Annotated[float, Field(gt=0.0)] = 5.0
-    #: Wall-clock budget for the whole schedule (None = no limit). Runs that hit it are no longer bit-reproducible.
-    max_minutes: Annotated[float, Field(gt=0.0)] | None = None
 
 
 #: The optional joint fine-tune phase (`towerkit train --finetune`).
 FINETUNE = PhaseConfig(epochs=10, lr=3e-4, warmup_epochs=0.0, patience=4)
 
 
-class AddCameraConfig(BaseModel):
+class AddCameraConfig(RunSettings):
     """Training of one new camera's calibration net + aux head against the frozen rest."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-    seed: int = 0
-    threads: Annotated[int, Field(ge=1, le=256)] = 2
-    batch_size: PositiveInt = 512
-    eval_batch_size: PositiveInt = 8192
-    val_scenarios: Annotated[int, Field(ge=0)] = 3
     samples_per_epoch: PositiveInt | None = 40_000
+    #: Stage 1, Eq. 1 only (aux truth + consistency with the frozen cameras' aux heads), as the original cameras
+    #: were trained before the estimator saw them: cheap (no LSTM pass), and it gives the new camera features of
+    #: the kind the frozen estimator learned to read. 0 epochs skips it.
+    calibration: PhaseConfig = PhaseConfig(epochs=20, lr=2e-3, patience=6)
+    calibration_samples_per_epoch: PositiveInt | None = 50_000
+    #: Stage 2: Eq. 1 plus the frozen estimator's loss (below), a short alignment to the estimator.
     phase: PhaseConfig = PhaseConfig(epochs=7, lr=2e-3, patience=3)
-    loss: LossKind = "huber"
-    huber_beta: Annotated[float, Field(gt=0.0)] = 0.01
-    consistency_weight: Annotated[float, Field(ge=0.0)] = 1.0
     #: Weight of the frozen estimator's loss (fed the new camera with a random subset of the others).
     estimator_weight: Annotated[float, Field(ge=0.0)] = 2.0
     #: Probability that each other camera is in that subset (0: the new camera alone only; 1: always with all).
     others_keep: Annotated[float, Field(ge=0.0, le=1.0)] = 0.7
-    grad_clip: Annotated[float, Field(gt=0.0)] = 5.0
-    max_minutes: Annotated[float, Field(gt=0.0)] | None = None
     #: Start the new calibration net + aux head from this existing camera's weights instead of a fresh init.
     init_from: str | None = None

@@ -1,0 +1,52 @@
+"""The "learned + track filter" method: the reference model's per-frame positions run through the causal track filter
+(towerkit.track), one test approach at a time in time order, scored on the same frames.
+
+The paper's Table II is per frame (each frame-set alone); a tower system tracks, so this method is reported beside
+it, labelled as what it is. Each frame's filtered position uses only that frame and earlier ones of its approach.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from towerkit.evaluate.metrics import MethodResult, score_runway
+from towerkit.evaluate.samples import EvalSet
+from towerkit.geo import RunwayFrame
+from towerkit.track import TrackerConfig, track_positions
+
+TRACKED = "learned + track filter"
+
+
+def tracked_positions(
+    frame: RunwayFrame, samples: EvalSet, learned: MethodResult, config: TrackerConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """(S, D) filtered runway-frame positions (D = 3 when the model predicts height) and (S,) track status.
+
+    Measurements are the learned predictions in the runway frame (NaN: none that frame); the filter restarts per
+    scenario, and frames are ordered by time within each."""
+    if samples.t_s is None:
+        raise ValueError("the track filter needs frame times (EvalSet.t_s); the dataset's truth.csv has t_s")
+    with_height = learned.pred_h_ell_m is not None
+    height = learned.pred_h_ell_m if with_height else samples.h_ell_m
+    along, cross, up = frame.geodetic_to_runway(learned.pred_lat_deg, learned.pred_lon_deg, height)
+    z = np.stack([along, cross, up] if with_height else [along, cross], axis=1)
+    z[~np.isfinite(learned.pred_lat_deg) | ~np.isfinite(learned.pred_lon_deg)] = np.nan
+    out = np.full(z.shape, np.nan)
+    status = np.full(len(samples), "lost", dtype=object)
+    for scenario in dict.fromkeys(samples.scenario_id.tolist()):
+        rows = np.flatnonzero(samples.scenario_id == scenario)
+        rows = rows[np.argsort(samples.t_s[rows], kind="stable")]
+        result = track_positions(samples.t_s[rows], z[rows], config, frame.touchdown_along_m)
+        out[rows], status[rows] = result.position_m, result.status
+    return out, status.astype(str)
+
+
+def tracked_result(
+    frame: RunwayFrame, samples: EvalSet, learned: MethodResult, config: TrackerConfig, name: str = TRACKED
+) -> tuple[MethodResult, np.ndarray]:
+    """Score the filtered positions of `learned` on `samples`; also returns the per-frame track status."""
+    positions, status = tracked_positions(frame, samples, learned, config)
+    noise = config.measurement.source if config.measurement is not None else ""
+    description = (f"causal {config.motion.replace('_', ' ')} Kalman filter over each approach "
+                   f"(gate {config.gate_probability:g}, coast {config.max_coast_s:g} s, sigma table {noise})")
+    return score_runway(name, frame, samples, positions, description), status

@@ -1,0 +1,171 @@
+"""The track filter's configuration: motion model, process noise, gate, coasting, and the measurement-noise table.
+
+The measurement noise is not a hand-tuned constant: a learned estimator's error grows steeply with range (metres at
+2 NM, a hundred at 10 NM), so the filter takes a per-distance-bin sigma table, by default derived from the model's
+own validation metrics (config.json `metrics.val.bins`, copied into a bundle's manifest). A new model therefore
+brings its own noise model and nobody retunes the filter per model.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+PositiveFloat = Annotated[float, Field(gt=0.0)]
+
+#: Gaussian consistency factor: for e ~ N(0, s^2), E|e| = s * sqrt(2 / pi), so s = E|e| * sqrt(pi / 2).
+MEAN_ABS_TO_SIGMA = math.sqrt(math.pi / 2.0)
+
+
+class MeasurementNoise(BaseModel):
+    """One-sigma per-frame error of the position estimator per distance bin (upper edges `bins_nm`, NM to touchdown).
+
+    Sigmas are interpolated linearly between bin centres and held constant beyond the first and last centre, so the
+    noise grows smoothly along the approach instead of jumping at bin edges.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    bins_nm: tuple[PositiveFloat, ...]
+    along_sigma_m: tuple[PositiveFloat, ...]
+    cross_sigma_m: tuple[PositiveFloat, ...]
+    #: Height sigma per bin (only used when the estimator regresses height).
+    up_sigma_m: tuple[PositiveFloat, ...] | None = None
+    #: Where the numbers come from (e.g. "config.json metrics.val, rms"), for reports.
+    source: str = ""
+
+    @model_validator(mode="after")
+    def _parallel(self) -> "MeasurementNoise":
+        n = len(self.bins_nm)
+        lengths = {len(self.along_sigma_m), len(self.cross_sigma_m)} | ({len(self.up_sigma_m)} if self.up_sigma_m else set())
+        if n == 0 or lengths != {n}:
+            raise ValueError(f"bins_nm and the sigma tuples must be parallel and non-empty (got {n} bins, lengths {lengths})")
+        if list(self.bins_nm) != sorted(set(self.bins_nm)):
+            raise ValueError(f"bins_nm must be strictly increasing (got {self.bins_nm})")
+        return self
+
+    def centres_nm(self) -> np.ndarray:
+        edges = np.concatenate([[0.0], np.asarray(self.bins_nm, np.float64)])
+        return (edges[:-1] + edges[1:]) / 2.0
+
+    def sigma_m(self, dtt_nm: float, dims: int) -> np.ndarray:
+        """(dims,) sigma of (along, cross[, up]) at `dtt_nm` NM to touchdown."""
+        centres = self.centres_nm()
+        columns = [self.along_sigma_m, self.cross_sigma_m]
+        if dims > 2:
+            if self.up_sigma_m is None:
+                raise ValueError("this measurement-noise table has no up_sigma_m; the estimator predicts height")
+            columns.append(self.up_sigma_m)
+        return np.array([np.interp(dtt_nm, centres, np.asarray(c, np.float64)) for c in columns[:dims]])
+
+
+class TrackerConfig(BaseModel):
+    """How one aircraft's per-frame positions (runway frame: along, cross[, up]) are filtered.
+
+    Defaults describe a transport aircraft on final approach: it flies down the landing course (+along) at
+    ~150 kt, decelerates gently, and turns at most a few metres per second squared while intercepting the centreline.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    #: constant velocity (white acceleration) or constant acceleration (white jerk).
+    motion: Literal["constant_velocity", "constant_acceleration"] = "constant_velocity"
+    #: Spectral density of the white noise driving the highest state derivative, per axis (along, cross, up):
+    #: acceleration in m^2/s^3 for constant velocity, jerk in m^2/s^5 for constant acceleration. Larger follows
+    #: faster, smaller smooths more. The along value is far above what an aircraft does: the learned estimator's
+    #: error is mostly a bias that drifts over seconds to tens of seconds (WSSS validation: frame-to-frame part
+    #: 3/9/22/75/41 m RMS of 8/18/31/114/131 m at 2..10 NM), and a filter that smooths through that drift lags
+    #: it; this value follows it within ~1-2 s and averages the white part (measured: 0.05 made 10 NM worse than
+    #: raw, 250 gave the best validation errors; above that the gain is flat).
+    process_psd: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (250.0, 2.0, 1.0)
+    #: Per-frame measurement sigma table; None: take it from the model's metrics (`measurement_noise_from_metrics`).
+    measurement: MeasurementNoise | None = None
+    #: Chi-square gate on the innovation (probability mass kept): measurements outside are rejected as outliers.
+    gate_probability: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.999
+    #: Without an accepted measurement for longer than this the track is dropped; the next measurement starts anew.
+    max_coast_s: PositiveFloat = 2.0
+    #: Velocity prior of a new track (along, cross, up) and its one-sigma: aircraft on final fly down the course.
+    initial_velocity_mps: tuple[float, float, float] = (75.0, 0.0, -3.5)
+    initial_velocity_sigma_mps: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (25.0, 10.0, 5.0)
+    #: One-sigma of the initial acceleration (constant-acceleration model only).
+    initial_accel_sigma_mps2: PositiveFloat = 1.0
+
+    def with_measurement(self, noise: MeasurementNoise) -> "TrackerConfig":
+        return self.model_copy(update={"measurement": noise})
+
+
+SigmaStatistic = Literal["rms", "mean_abs"]
+
+
+def _bin_sigma(row: Mapping[str, Any], name: str, statistic: SigmaStatistic) -> float:
+    """Sigma of one error component from a bin's mean and std of |e| (towerkit.train.metrics.summarise).
+
+    'rms': sqrt(mean^2 + std^2) = sqrt(E e^2), exact but inflated by the heavy tail the gate removes anyway;
+    'mean_abs': E|e| * sqrt(pi/2), the Gaussian sigma with the same mean absolute error (robust to the tail)."""
+    mean, std = float(row.get(f"{name}_mean", math.nan)), float(row.get(f"{name}_std", math.nan))
+    if statistic == "rms":
+        return math.sqrt(mean**2 + std**2)
+    return mean * MEAN_ABS_TO_SIGMA
+
+
+#: R is the frame-to-frame (white) part of the estimator's error, about half of its per-frame RMS (see
+#: `TrackerConfig.process_psd`); the drifting rest is followed by the process noise, not averaged.
+WHITE_FRACTION = 0.5
+
+
+def measurement_noise_from_metrics(
+    metrics: Mapping[str, Any], statistic: SigmaStatistic = "rms", scale: float = WHITE_FRACTION,
+    with_height: bool = False,
+) -> MeasurementNoise | None:
+    """The sigma table from a run's `metrics` (config.json, or a bundle manifest's `metrics`): the validation split
+    (`val`) when present, else `test`; None when neither has per-bin rows. Each sigma is `scale` x the statistic.
+
+    Bins without samples take the nearest bin's values. The up sigma (models with height) follows from the
+    Euclidean error: E e_euclid^2 = E e_along^2 + E e_cross^2 + E e_up^2.
+    """
+    for split in ("val", "test"):
+        bins = (metrics.get(split) or {}).get("bins") if isinstance(metrics.get(split), Mapping) else None
+        if not bins:
+            continue
+        rows = sorted((r for r in bins if "bin_nm" in r), key=lambda r: float(r["bin_nm"]))
+        edges = [float(r["bin_nm"]) for r in rows]
+        table = {name: [_bin_sigma(r, name, statistic) * scale for r in rows] for name in ("along_m", "cross_m", "euclidean_m")}
+        if with_height:
+            table["up_m"] = [math.sqrt(max(e * e - a * a - c * c, 0.0)) if all(map(math.isfinite, (a, c, e))) else math.nan
+                             for a, c, e in zip(table["along_m"], table["cross_m"], table["euclidean_m"])]
+        names = ("along_m", "cross_m", "up_m") if with_height else ("along_m", "cross_m")
+        filled = {name: _fill_nearest(edges, table[name]) for name in names}
+        if any(v is None for v in filled.values()):
+            continue
+        up = filled.get("up_m")
+        if up is not None:  # a bin whose Euclidean error is all horizontal still has some height noise
+            up = [max(u, 0.1 * a) for u, a in zip(up, filled["along_m"])]
+        return MeasurementNoise(
+            bins_nm=tuple(edges), along_sigma_m=tuple(filled["along_m"]), cross_sigma_m=tuple(filled["cross_m"]),
+            up_sigma_m=None if up is None else tuple(up),
+            source=f"metrics.{split} ({statistic}{'' if scale == 1.0 else f' x{scale:g}'})",
+        )
+    return None
+
+
+def _fill_nearest(edges: list[float], values: list[float]) -> list[float] | None:
+    """Replace non-finite or non-positive entries by the nearest good bin's value (None: no good bin)."""
+    good = [i for i, v in enumerate(values) if math.isfinite(v) and v > 0.0]
+    if not good:
+        return None
+    return [values[i] if i in good else values[min(good, key=lambda g: abs(edges[g] - edges[i]))] for i in range(len(values))]
+
+
+#: For bundles that carry no per-bin metrics: WHITE_FRACTION x the validation RMS of a two-camera learned estimator
+#: at WSSS (rounded up). Better than no filter, but a model's own table is always preferred.
+DEFAULT_MEASUREMENT = MeasurementNoise(
+    bins_nm=(2.0, 4.0, 6.0, 8.0, 10.0),
+    along_sigma_m=(5.0, 10.0, 16.0, 60.0, 70.0),
+    cross_sigma_m=(1.0, 1.0, 1.0, 2.5, 4.0),
+    up_sigma_m=(1.5, 2.5, 4.0, 8.0, 10.0),
+    source="towerkit.track.DEFAULT_MEASUREMENT",
+)

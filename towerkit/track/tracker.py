@@ -1,0 +1,155 @@
+"""A causal track filter for one aircraft: per-frame runway-frame positions in time order -> filtered positions.
+
+Why: the learned estimator sees one frame-set at a time, and the detector noise behind its error is independent
+from frame to frame (30 fps), so a filter over time removes much of the scatter; the error's heavy tail (isolated
+frames hundreds of metres off) is cut by the innovation gate instead of being averaged in. Each step uses only
+that frame and earlier ones, so the same filter runs live (`Tracker.step`) and in evaluation (`track_positions`).
+
+Per step: predict to the frame's time; drop the track when no measurement was accepted for `max_coast_s`; then
+- no track, a measurement: start one at it ("init");
+- no measurement: report the prediction ("coast"); no track and no measurement: no position ("lost");
+- a measurement outside the chi-square gate: ignore it, report the prediction ("rejected");
+- otherwise the Kalman update ("tracking").
+Measurement noise comes from the sigma table at the predicted distance to touchdown.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from towerkit.geo import METRES_PER_NM
+from towerkit.track.config import TrackerConfig
+from towerkit.track.kalman import chi2_quantile, innovation, measurement_matrix, motion_model, predict, update
+
+TrackStatus = Literal["init", "tracking", "coast", "rejected", "lost"]
+STATUSES: tuple[str, ...] = ("init", "tracking", "coast", "rejected", "lost")
+
+
+@dataclass(frozen=True)
+class TrackEstimate:
+    """The filter's output at one time: position (D,) m, velocity (D,) m/s, one-sigma of the position (D,) m
+    (all NaN when `status` is "lost")."""
+
+    t_s: float
+    position_m: np.ndarray
+    velocity_mps: np.ndarray
+    sigma_m: np.ndarray
+    status: TrackStatus
+
+    @property
+    def has_position(self) -> bool:
+        return self.status != "lost"
+
+
+@dataclass(frozen=True)
+class _State:
+    x: np.ndarray
+    p: np.ndarray
+    t_s: float
+    accepted_t_s: float
+
+
+class Tracker:
+    """Streaming filter over (t_s, along, cross[, up]) measurements of one aircraft (`dims` = 2 or 3)."""
+
+    def __init__(self, config: TrackerConfig, touchdown_along_m: float, dims: int = 2) -> None:
+        if config.measurement is None:
+            raise ValueError("TrackerConfig.measurement is None: resolve it first (measurement_noise_from_metrics)")
+        if dims not in (2, 3):
+            raise ValueError(f"dims must be 2 (along, cross) or 3 (with up), got {dims}")
+        self.config = config
+        self.dims = dims
+        self.touchdown_along_m = float(touchdown_along_m)
+        self.order = 2 if config.motion == "constant_velocity" else 3
+        self._h = measurement_matrix(dims, self.order)
+        self._gate = chi2_quantile(config.gate_probability, dims)
+        self._psd = config.process_psd[:dims]
+        self._state: _State | None = None
+
+    def reset(self) -> None:
+        self._state = None
+
+    def _r(self, along_m: float) -> np.ndarray:
+        dtt = abs(self.touchdown_along_m - along_m) / METRES_PER_NM
+        assert self.config.measurement is not None
+        return np.diag(self.config.measurement.sigma_m(dtt, self.dims) ** 2)
+
+    def _start(self, t_s: float, z: np.ndarray) -> _State:
+        c, d = self.config, self.dims
+        x = np.zeros(d * self.order)
+        x[:d] = z
+        x[d : 2 * d] = c.initial_velocity_mps[:d]
+        variances = [np.diag(self._r(float(z[0]))), np.square(c.initial_velocity_sigma_mps[:d])]
+        if self.order == 3:
+            variances.append(np.full(d, c.initial_accel_sigma_mps2**2))
+        return _State(x, np.diag(np.concatenate(variances)), t_s, t_s)
+
+    def _estimate(self, t_s: float, state: _State | None, status: TrackStatus) -> TrackEstimate:
+        d = self.dims
+        if state is None:
+            nan = np.full(d, np.nan)
+            return TrackEstimate(t_s, nan, nan.copy(), nan.copy(), status)
+        return TrackEstimate(t_s, state.x[:d].copy(), state.x[d : 2 * d].copy(), np.sqrt(np.diag(state.p)[:d]), status)
+
+    def step(self, t_s: float, z: np.ndarray | None) -> TrackEstimate:
+        """Advance to `t_s` (>= the last step's time) with measurement `z` (D,) or None / non-finite (none)."""
+        t_s = float(t_s)
+        measured = None if z is None else np.asarray(z, np.float64).reshape(-1)[: self.dims]
+        if measured is not None and (measured.shape != (self.dims,) or not np.isfinite(measured).all()):
+            measured = None
+        state = self._state
+        if state is not None:
+            f, q = motion_model(t_s - state.t_s, self.order, self._psd)
+            x, p = predict(state.x, state.p, f, q)
+            state = _State(x, p, t_s, state.accepted_t_s)
+            if t_s - state.accepted_t_s > self.config.max_coast_s:
+                state = None
+        status: TrackStatus
+        if state is None:
+            if measured is None:
+                self._state = None
+                return self._estimate(t_s, None, "lost")
+            state, status = self._start(t_s, measured), "init"
+        elif measured is None:
+            status = "coast"
+        else:
+            r = self._r(float(state.x[0]))
+            y, s, distance2 = innovation(state.x, state.p, self._h, measured, r)
+            if distance2 > self._gate:
+                status = "rejected"
+            else:
+                x, p = update(state.x, state.p, self._h, y, s, r)
+                state, status = _State(x, p, t_s, t_s), "tracking"
+        self._state = state
+        return self._estimate(t_s, state, status)
+
+
+@dataclass(frozen=True)
+class TrackedPositions:
+    """`track_positions` output: (S, D) filtered positions (NaN where "lost"), (S,) status strings."""
+
+    position_m: np.ndarray
+    status: np.ndarray
+
+    def counts(self) -> dict[str, int]:
+        return {s: int((self.status == s).sum()) for s in STATUSES}
+
+
+def track_positions(t_s: np.ndarray, positions_m: np.ndarray, config: TrackerConfig, touchdown_along_m: float) -> TrackedPositions:
+    """Filter one aircraft's measurements (S,) times, (S, D) runway-frame positions (NaN rows: none) in time order."""
+    times = np.asarray(t_s, np.float64)
+    z = np.asarray(positions_m, np.float64)
+    if z.ndim != 2 or z.shape[0] != times.shape[0]:
+        raise ValueError(f"positions {z.shape} must be (S, D) for {times.shape[0]} times")
+    if np.any(np.diff(times) < 0):
+        raise ValueError("times must be non-decreasing (one aircraft's frames in time order)")
+    tracker = Tracker(config, touchdown_along_m, z.shape[1])
+    out = np.full(z.shape, np.nan)
+    status = np.empty(len(times), dtype=object)
+    for i, (t, row) in enumerate(zip(times, z)):
+        estimate = tracker.step(t, row)
+        out[i], status[i] = estimate.position_m, estimate.status
+    return TrackedPositions(out, status.astype(str))
