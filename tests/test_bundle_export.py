@@ -129,3 +129,32 @@ def test_external_data_is_refused():
     entry.key, entry.value = "location", "../../etc/passwd"
     with pytest.raises(BundleError, match=r"external data \('../../etc/passwd'\)"):
         make_session(proto.SerializeToString(), "models/calibration-cam-a.onnx")
+
+
+def test_usable_range_gates_the_same_views_in_torch_and_onnx():
+    """A camera's minimum box width (add-camera's usable range) leaves its small boxes out when another camera saw
+    the aircraft, and keeps them when it is alone: the torch model and the ONNX positioner agree to 1e-5."""
+    from towerkit.camera.usable import usable_views
+
+    model = _model(["cam-a", "cam-b", "cam-c"], SMALL_NETWORK, seed=7)
+    model.set_min_box_width("cam-c", 12.0)
+    exported = export_model(model)
+    gates = [c.min_box_width_px for c in model.cameras]
+    positioner = OnnxPositioner(model.camera_ids, exported.calibration, exported.estimator, OUTPUT,
+                                min_box_width_px=gates)
+    boxes, mask = _random_inputs(3, 64, seed=3)
+    boxes[:, 2, 2] = np.where(np.arange(64) % 2 == 0, 8.0, 20.0)  # cam-c: half small, half large
+    use = usable_views(boxes, mask, gates)
+    small_c = mask[:, 2] & (boxes[:, 2, 2] < 12.0)
+    assert not use[small_c & mask[:, :2].any(axis=1), 2].any()  # small and not alone: left out
+    assert use[small_c & ~mask[:, :2].any(axis=1), 2].all()  # small but alone: used
+    assert np.array_equal(use[~small_c], mask[~small_c])
+    with torch.no_grad():
+        gated = model.estimator(model.features(torch.from_numpy(boxes), torch.from_numpy(use)), torch.from_numpy(use))
+        direct = model(torch.from_numpy(boxes), torch.from_numpy(mask)).estimate
+    assert torch.equal(model.usable(torch.from_numpy(boxes), torch.from_numpy(mask)), torch.from_numpy(use))
+    assert torch.allclose(gated, direct, atol=1e-6)
+    onnx_out = positioner.estimate_normalised(boxes, mask)
+    assert np.abs(onnx_out - direct.numpy()).max() <= PARITY_ATOL
+    ungated = OnnxPositioner(model.camera_ids, exported.calibration, exported.estimator, OUTPUT)
+    assert np.abs(ungated.estimate_normalised(boxes, mask) - onnx_out).max() > 1e-4  # the gate changed something

@@ -18,7 +18,8 @@ from towerkit.train import AddCameraConfig, PhaseConfig, Positioner, add_camera,
 
 NEW_ID = "wsss-cam0"
 QUICK_ADD = AddCameraConfig(threads=1, batch_size=32, val_scenarios=1, samples_per_epoch=None,
-                            phase=PhaseConfig(epochs=4, lr=3e-3, warmup_epochs=0.0, patience=4))
+                            phase=PhaseConfig(epochs=4, lr=3e-3, warmup_epochs=0.0, patience=4),
+                            calibration=PhaseConfig(epochs=2, lr=3e-3, warmup_epochs=0.0, patience=2))
 
 
 @pytest.fixture(scope="module")
@@ -82,10 +83,15 @@ def test_add_camera_trains_the_new_camera(added, base_run: Path, data_dir: Path)
     assert [c["id"] for c in config["cameras"]] == [NEW_ID, "wsss-cam1", "wsss-cam2"]
     assert config["lineage"][-1].startswith(f"added camera {NEW_ID}")
     assert set(config["metrics"]["add_camera"][NEW_ID]) == {
-        "without_camera", "with_camera", "with_camera_all_frames", "camera_alone"
+        "without_camera", "with_camera", "with_camera_all_frames", "camera_alone", "min_box_width_px"
     }
     positioner = Positioner.load(added.run_dir)
     assert positioner.camera_ids == (NEW_ID, "wsss-cam1", "wsss-cam2")
+    # The usable range chosen on validation frames is one of the candidates and travels with the checkpoint.
+    assert added.min_box_width_px in QUICK_ADD.min_box_width_candidates_px
+    record = next(c for c in config["cameras"] if c["id"] == NEW_ID)
+    assert record["min_box_width_px"] == added.min_box_width_px
+    assert positioner.model.cameras[0].min_box_width_px == added.min_box_width_px
 
 
 def test_add_camera_from_observations_csv(base_run: Path, data_dir: Path, new_camera, tmp_path: Path):

@@ -125,7 +125,9 @@ def build_bundle(
     exported = export_model(model)
     target = config.normalisation["target"]
     output = OutputSpec(names=config.network.target_names, mean_m=tuple(target["mean_m"]), std_m=tuple(target["std_m"]))
-    positioner = OnnxPositioner(config.camera_ids, exported.calibration, exported.estimator, output, threads=1)
+    gates = {c.id: c.min_box_width_px for c in config.cameras}
+    positioner = OnnxPositioner(config.camera_ids, exported.calibration, exported.estimator, output, threads=1,
+                                min_box_width_px=[gates[c] for c in config.camera_ids])
     boxes, mask = smoke_inputs(cameras, airport, runway)
     gap = parity(model, positioner, boxes, mask)
     if not gap.ok:
@@ -152,6 +154,7 @@ def build_bundle(
             width_px=camera.intrinsics.width_px, height_px=camera.intrinsics.height_px, fps=camera.fps,
             calibration=_model_entry(calibration_file(camera.id), exported.calibration[camera.id],
                                      sessions[f"calibration:{camera.id}"]),
+            min_box_width_px=gates[camera.id],
         ))
     manifest = Manifest(
         towerkit_version=__version__,

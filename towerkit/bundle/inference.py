@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from towerkit.camera.usable import usable_views
 from towerkit.bundle.manifest import OutputSpec
 from towerkit.bundle.sessions import make_session
 from towerkit.errors import DataError
@@ -29,8 +30,11 @@ class OnnxPositioner:
         estimator_model: bytes,
         output: OutputSpec,
         threads: int = 1,
+        min_box_width_px: Sequence[float] | None = None,
     ) -> None:
         self.camera_ids = tuple(camera_ids)
+        #: Each camera's usable range (towerkit.camera.usable), from the manifest; zeros = every view used.
+        self.min_box_width_px = tuple(min_box_width_px) if min_box_width_px is not None else (0.0,) * len(self.camera_ids)
         self.output = output
         self._calibration = [make_session(calibration_models[c], f"calibration model of {c}", threads) for c in self.camera_ids]
         self._estimator = make_session(estimator_model, "estimator model", threads)
@@ -56,7 +60,7 @@ class OnnxPositioner:
                 f"positioner input must be boxes (B, {n}, 4) and mask (B, {n}) for cameras {list(self.camera_ids)}; "
                 f"received {boxes.shape} and {present.shape}"
             )
-        return boxes, present
+        return boxes, usable_views(boxes, present, self.min_box_width_px)
 
     def features(self, boxes_px: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """(B, N, 4) pixel boxes, (B, N) mask -> (B, N, F) float32 features (zeros where the mask is False)."""

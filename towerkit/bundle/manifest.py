@@ -100,6 +100,9 @@ class CameraEntry(_Frozen):
     height_px: Annotated[int, Field(gt=0)]
     fps: Annotated[float, Field(gt=0)]
     calibration: ModelEntry
+    #: Usable range (towerkit.camera.usable): the view is left out below this box width when another camera saw
+    #: the aircraft (chosen by add-camera); 0 = always used.
+    min_box_width_px: Annotated[float, Field(ge=0)] = 0.0
 
 
 class OutputSpec(_Frozen):

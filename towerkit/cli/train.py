@@ -120,6 +120,9 @@ def camera_add(
     console.print(_bins_table(f"held-out frames without {camera.id}", result.without_camera))
     console.print(_bins_table(f"same frames with {camera.id}", result.with_camera))
     console.print(_bins_table(f"{camera.id} alone", result.camera_alone))
+    if result.min_box_width_px > 0.0:
+        console.print(f"{camera.id} usable range (chosen on validation frames): boxes >= {result.min_box_width_px:g} px "
+                      "wide, or whenever no other camera saw the aircraft")
     console.print(f"wrote {out} in {result.seconds:.0f} s")
 
 

@@ -27,6 +27,9 @@ class CameraShape:
     camera_id: str
     width_px: int
     height_px: int
+    #: The camera's view is left out when its box is narrower than this and another camera saw the aircraft
+    #: (towerkit.camera.usable; chosen by add-camera; 0 = always used).
+    min_box_width_px: float = 0.0
 
 
 @dataclass
@@ -79,6 +82,24 @@ class PositionModel(nn.Module):
         self.aux = nn.ModuleDict({c.camera_id: AuxHead(config) for c in ordered})
         self.estimator = CoordinateEstimator(config)
         self.target_scaler = TargetScaler(config.n_outputs)
+        self._min_width_px = torch.tensor([c.min_box_width_px for c in ordered], dtype=torch.float32)
+
+    def set_min_box_width(self, camera_id: str, width_px: float) -> None:
+        """Set one camera's usable range (towerkit.camera.usable); recorded in the run's config.json."""
+        self.cameras = tuple(
+            CameraShape(c.camera_id, c.width_px, c.height_px, float(width_px)) if c.camera_id == camera_id else c
+            for c in self.cameras
+        )
+        self._min_width_px = torch.tensor([c.min_box_width_px for c in self.cameras], dtype=torch.float32)
+
+    def usable(self, boxes_px: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """The views the estimator reads: `mask` minus boxes below their camera's minimum width when another
+        camera saw the aircraft (the torch twin of towerkit.camera.usable.usable_views)."""
+        if not bool((self._min_width_px > 0.0).any()):
+            return mask
+        small = mask & (boxes_px[..., 2] < self._min_width_px.to(boxes_px.dtype))
+        others = (mask & ~small).any(dim=1, keepdim=True)
+        return mask & ~(small & others)
 
     @property
     def camera_ids(self) -> tuple[str, ...]:
@@ -97,12 +118,15 @@ class PositionModel(nn.Module):
         return torch.stack([self.aux[camera_id](features[:, i]) for i, camera_id in enumerate(self.camera_ids)], dim=1)
 
     def forward(self, boxes_px: torch.Tensor, mask: torch.Tensor) -> Outputs:
+        """Features and aux predictions of every detected view; the estimate from the usable ones."""
         features = self.features(boxes_px, mask)
-        return Outputs(features=features, aux=self.aux_predictions(features), estimate=self.estimator(features, mask))
+        estimate = self.estimator(features, self.usable(boxes_px, mask))
+        return Outputs(features=features, aux=self.aux_predictions(features), estimate=estimate)
 
     def estimate_m(self, boxes_px: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """(B, N, 4), (B, N) -> (B, O) float64 runway-frame metres from the estimator (no aux heads evaluated)."""
-        return self.target_scaler.to_metres(self.estimator(self.features(boxes_px, mask), mask))
+        use = self.usable(boxes_px, mask)
+        return self.target_scaler.to_metres(self.estimator(self.features(boxes_px, use), use))
 
     def standardisation(self) -> dict[str, dict[str, list[float]]]:
         """The normalisation constants, as plain lists for config.json."""

@@ -44,6 +44,7 @@ class AddCameraResult:
     phase: PhaseOutcome  # stage 2: aligned to the frozen estimator
     seconds: float
     calibration_phase: PhaseOutcome | None = None  # stage 1: Eq. 1 only
+    min_box_width_px: float = 0.0  # the usable range chosen on validation frames (towerkit.camera.usable)
 
 
 def _check_new_camera(config: RunConfig, camera: Camera) -> None:
@@ -214,8 +215,11 @@ def add_camera(
     for parameter in model.parameters():
         parameter.requires_grad_(True)
     model.eval()
+    gate = _choose_min_box_width(model, camera.id, val_set, config) if config.usable_range else 0.0
+    model.set_min_box_width(camera.id, gate)
     reports = _compare(old_model, model, data, roles, slot, config.eval_batch_size)
-    record = camera_record(camera)
+    reports["min_box_width_px"] = gate
+    record = camera_record(camera).model_copy(update={"min_box_width_px": gate})
     new_config = old_config.model_copy(update={
         "cameras": tuple(sorted([*old_config.cameras, record], key=lambda c: c.id)),
         "training": {**old_config.training, "add_camera": {
@@ -228,8 +232,21 @@ def add_camera(
     return AddCameraResult(
         Path(out_run_dir), camera.id, saved, reports["without_camera"], reports["with_camera"],
         reports["with_camera_all_frames"], reports["camera_alone"], outcome, time.perf_counter() - started,
-        calibration_outcome,
+        calibration_outcome, gate,
     )
+
+
+def _choose_min_box_width(model: PositionModel, camera_id: str, val_set: TensorSet, config: AddCameraConfig) -> float:
+    """The candidate minimum box width (towerkit.camera.usable) with the lowest mean validation error of the
+    estimate from every camera; ties go to the smaller width (the camera used more often)."""
+    best_width, best_error = 0.0, float("inf")
+    for width in sorted(config.min_box_width_candidates_px):
+        model.set_min_box_width(camera_id, width)
+        error = error_summary(model, val_set, config.eval_batch_size).get("mean_error_m", float("inf"))
+        if error < best_error - 1e-9:
+            best_width, best_error = float(width), error
+    model.set_min_box_width(camera_id, 0.0)
+    return best_width
 
 
 def _write_lineage_history(parent: Path, out: Path, rows: list[dict[str, Any]]) -> None:

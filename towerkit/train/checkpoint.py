@@ -15,10 +15,10 @@ import os
 import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import torch
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from safetensors import SafetensorError
 from safetensors.torch import load as load_safetensors_bytes
 from safetensors.torch import save as save_safetensors_bytes
@@ -42,6 +42,9 @@ class CameraRecord(BaseModel):
     sha256: str
     width_px: int
     height_px: int
+    #: Usable range (towerkit.camera.usable): the view is left out below this box width when another camera saw
+    #: the aircraft; chosen on validation frames by add-camera, 0 = always used.
+    min_box_width_px: Annotated[float, Field(ge=0.0)] = 0.0
 
 
 class AirportRecord(BaseModel):
@@ -149,7 +152,7 @@ def read_config(run_dir: Path | str) -> RunConfig:
 
 def build_model(config: RunConfig) -> PositionModel:
     """An untrained PositionModel with the shapes config.json describes."""
-    shapes = [CameraShape(c.id, c.width_px, c.height_px) for c in config.cameras]
+    shapes = [CameraShape(c.id, c.width_px, c.height_px, c.min_box_width_px) for c in config.cameras]
     return PositionModel(config.network, shapes)
 
 

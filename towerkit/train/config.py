@@ -89,3 +89,7 @@ class AddCameraConfig(RunSettings):
     others_keep: Annotated[float, Field(ge=0.0, le=1.0)] = 0.7
     #: Start the new calibration net + aux head from this existing camera's weights instead of a fresh init.
     init_from: str | None = None
+    #: Choose the new camera's usable range (towerkit.camera.usable) on validation frames: with the estimator
+    #: frozen, a camera whose far-range view disagrees with the original cameras is better left out there.
+    usable_range: bool = True
+    min_box_width_candidates_px: tuple[Annotated[float, Field(ge=0.0)], ...] = (0.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 20.0)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from towerkit.camera.usable import usable_views
 from towerkit.descriptors import Airport, Camera
 from towerkit.errors import DataError, ModelMismatchError
 from towerkit.geo import RunwayFrame
@@ -94,9 +95,13 @@ class Positioner:
         if not mask.any():
             raise DataError(f"no camera detected the aircraft in this frame-set (got {dict(boxes_by_camera)})")
         batch = self.predict_batch(boxes, mask)
-        used = tuple(c for c, m in zip(self.camera_ids, mask[0]) if m)
+        used = tuple(c for c, m in zip(self.camera_ids, self.usable(boxes, mask)[0]) if m)
         h_ell = None if batch.h_ell_m is None else float(batch.h_ell_m[0])
         return Position(float(batch.lat_deg[0]), float(batch.lon_deg[0]), h_ell, used)
+
+    def usable(self, boxes_px: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """The detected views the estimator reads (each camera's usable range, towerkit.camera.usable)."""
+        return usable_views(boxes_px, mask, [c.min_box_width_px for c in self.model.cameras])
 
     def predict_batch(self, boxes_px: np.ndarray, mask: np.ndarray, batch_size: int = 8192) -> PositionBatch:
         """(B, N, 4) pixel boxes in `camera_ids` order and (B, N) detected mask -> PositionBatch."""
@@ -111,6 +116,7 @@ class Positioner:
         boxes = np.where(present[..., None], boxes, 0.0).astype(np.float32)
         if not np.isfinite(boxes).all():
             raise DataError("detected boxes must be finite")
+        present = self.usable(boxes, present)
         out = []
         with torch.inference_mode():
             for start in range(0, len(boxes), batch_size):
