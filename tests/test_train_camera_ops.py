@@ -147,3 +147,27 @@ def test_remove_camera_keeps_the_rest(added, tmp_path: Path):
     remove_camera(tmp_path / "removed", NEW_ID, tmp_path / "one")
     with pytest.raises(ModelMismatchError, match="only camera"):
         remove_camera(tmp_path / "one", "wsss-cam1", tmp_path / "none")
+
+
+def test_chosen_usable_range_leaves_no_validation_bin_worse(added, base_run: Path, data_dir: Path):
+    """The acceptance rule of add-camera's usable range, re-checked from the saved runs: on the validation frames
+    the old cameras saw, the new model (with its chosen minimum box width) is no worse in any distance bin."""
+    from towerkit.train.camera_ops import _subset
+    from towerkit.train.evaluation import error_summary
+    from towerkit.train.split import split_scenarios
+    from towerkit.train.tensors import to_tensors
+
+    old_model, _ = load_run(base_run)
+    new_model, new_config = load_run(added.run_dir)
+    dataset = load_dataset(data_dir)
+    split = split_scenarios(dataset.scenarios, QUICK_ADD.val_scenarios, QUICK_ADD.seed)
+    frames = dataset.frames.select_cameras(new_model.camera_ids)
+    rows = np.isin(frames.scenario_id, list(split.val)) & frames.detected[:, 1:].any(axis=1)
+    data = to_tensors(frames, new_model)
+    common = _subset(data, rows)
+    before = error_summary(old_model, to_tensors(common.frames.select_cameras(old_model.camera_ids), old_model), 4096)
+    after = error_summary(new_model, common, 4096)
+    assert new_model.cameras[0].min_box_width_px == added.min_box_width_px
+    for old_bin, new_bin in zip(before["bins"], after["bins"]):
+        if old_bin["n"]:
+            assert new_bin["euclidean_m_mean"] <= old_bin["euclidean_m_mean"] + 1e-6, (old_bin, new_bin)

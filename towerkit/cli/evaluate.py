@@ -105,13 +105,15 @@ def paper(
     one_view: bool = typer.Option(True, "--one-view/--no-one-view", help="Also train the one-camera model"),
     reuse: bool = typer.Option(False, "--reuse", help="Reuse OUT/data and OUT/runs/* of an earlier run (re-score only)"),
     root: Path = typer.Option(None, "--root", help="Descriptor tree (default: the embedded one)"),
+    threads: int = typer.Option(2, "--threads", min=1, max=64,
+                                help="torch CPU threads (1 trains faster when other jobs share the cores)"),
 ) -> None:
     """Run the paper protocol (DESIGN.md section 6): simulate, train, evaluate, baselines, bound, robustness."""
     from towerkit.descriptors import Registry
     from towerkit.pipeline.benchmark import BenchmarkConfig, run_paper_benchmark
     from towerkit.train import RichReporter
 
-    overrides: dict[str, Any] = {"data_dir": data, "model_dir": model, "reuse": reuse}
+    overrides: dict[str, Any] = {"data_dir": data, "model_dir": model, "reuse": reuse, "threads": threads}
     if not one_view:
         overrides["one_view_cameras"] = ()
     config = BenchmarkConfig.quick_config(**overrides) if quick else BenchmarkConfig.paper(**overrides)

@@ -215,7 +215,7 @@ def add_camera(
     for parameter in model.parameters():
         parameter.requires_grad_(True)
     model.eval()
-    gate = _choose_min_box_width(model, camera.id, val_set, config) if config.usable_range else 0.0
+    gate = _choose_min_box_width(old_model, model, camera.id, data, roles, config) if config.usable_range else 0.0
     model.set_min_box_width(camera.id, gate)
     reports = _compare(old_model, model, data, roles, slot, config.eval_batch_size)
     reports["min_box_width_px"] = gate
@@ -236,15 +236,30 @@ def add_camera(
     )
 
 
-def _choose_min_box_width(model: PositionModel, camera_id: str, val_set: TensorSet, config: AddCameraConfig) -> float:
-    """The candidate minimum box width (towerkit.camera.usable) with the lowest mean validation error of the
-    estimate from every camera; ties go to the smaller width (the camera used more often)."""
-    best_width, best_error = 0.0, float("inf")
+def _choose_min_box_width(
+    old_model: PositionModel, model: PositionModel, camera_id: str, data: TensorSet, roles: np.ndarray,
+    config: AddCameraConfig,
+) -> float:
+    """The new camera's usable range (towerkit.camera.usable), chosen on validation frames the old cameras saw:
+    among the candidate minimum widths that leave no distance bin worse than the model without the camera, the one
+    with the lowest mean error (ties: the smaller width, so the camera is used more). The largest candidate (the
+    camera used only when alone) changes nothing on these frames, so some candidate always qualifies."""
+    slot = model.camera_ids.index(camera_id)
+    old_slots = [i for i in range(len(model.camera_ids)) if i != slot]
+    rows = (roles == "val") & data.mask[:, old_slots].any(dim=1).numpy()
+    if not rows.any():
+        return 0.0
+    common = _subset(data, rows)
+    before = error_summary(old_model, to_tensors(common.frames.select_cameras(old_model.camera_ids), old_model),
+                           config.eval_batch_size)
+    limit = {b["bin_nm"]: b["euclidean_m_mean"] for b in before["bins"]}
+    best_width, best_error = max(config.min_box_width_candidates_px), float("inf")
     for width in sorted(config.min_box_width_candidates_px):
         model.set_min_box_width(camera_id, width)
-        error = error_summary(model, val_set, config.eval_batch_size).get("mean_error_m", float("inf"))
-        if error < best_error - 1e-9:
-            best_width, best_error = float(width), error
+        summary = error_summary(model, common, config.eval_batch_size)
+        no_bin_worse = all(b["euclidean_m_mean"] <= limit[b["bin_nm"]] + 1e-6 for b in summary["bins"] if b["n"])
+        if no_bin_worse and summary["mean_error_m"] < best_error - 1e-9:
+            best_width, best_error = float(width), summary["mean_error_m"]
     model.set_min_box_width(camera_id, 0.0)
     return best_width
 

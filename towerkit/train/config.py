@@ -90,6 +90,8 @@ class AddCameraConfig(RunSettings):
     #: Start the new calibration net + aux head from this existing camera's weights instead of a fresh init.
     init_from: str | None = None
     #: Choose the new camera's usable range (towerkit.camera.usable) on validation frames: with the estimator
-    #: frozen, a camera whose far-range view disagrees with the original cameras is better left out there.
+    #: frozen, a camera whose far-range view disagrees with the original cameras is better left out there. The
+    #: chosen width leaves no distance bin worse than without the camera; the last candidate = "only when alone".
     usable_range: bool = True
-    min_box_width_candidates_px: tuple[Annotated[float, Field(ge=0.0)], ...] = (0.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 20.0)
+    min_box_width_candidates_px: tuple[Annotated[float, Field(ge=0.0)], ...] = (
+        0.0, 6.0, 8.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0, 16.0, 18.0, 20.0, 25.0, 30.0, 1.0e6)
