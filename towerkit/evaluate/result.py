@@ -187,13 +187,23 @@ def acceptance_checks(
 
 
 def _table_ii_check(name: str, checks: tuple[PaperCheck, ...]) -> Check:
+    """Pass when every bin is at or below the paper; a bin above it says whether the paper's figure is beyond the
+    per-frame bound of this geometry and noise model (the escape the issue allows: the report must show it)."""
     measured = [c for c in checks if c.ours_at_or_below_paper is not None]
     return Check(
         name=name,
         passed=all(c.ours_at_or_below_paper for c in measured) if measured else None,
         detail="; ".join(f"{c.bin_nm:g} NM: {c.ours_euclidean_mean_m:.1f} vs {c.paper_euclidean_mean_m:g} m"
-                         for c in measured),
+                         + ("" if c.ours_at_or_below_paper else _beyond_bound(c)) for c in measured),
     )
+
+
+def _beyond_bound(check: PaperCheck) -> str:
+    if check.paper_below_bound:
+        return " (paper's RMS below the per-frame no-prior bound here)"
+    if check.paper_below_bound is False:
+        return " (reachable per frame: the bound is below the paper)"
+    return ""
 
 
 def paper_table() -> list[dict[str, Any]]:
