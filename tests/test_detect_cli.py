@@ -64,8 +64,11 @@ def test_oracle_through_the_cli_reproduces_the_truth_and_scores_perfectly(clip, 
 
 def test_contrast_detector_on_the_compressed_clip(clip, tmp_path):
     video, truth = clip
-    run_info = detect_video(video, "cam", "contrast", {}, tmp_path / "det.csv", mode="tiled")
+    # the synthetic aircraft moves 10 px a frame (far faster than one on final), so no running mean here
+    run_info = detect_video(video, "cam", "contrast", {}, tmp_path / "det.csv", mode="tiled", temporal_frames=1)
     assert (run_info.frames, run_info.mode) == (FRAMES, "tiled")
+    default = detect_video(video, "cam", "contrast", {}, tmp_path / "d4.csv", max_frames=2)
+    assert default.mode == "tiled, mean of 6 frames"  # contrast's own defaults: tiles and a mean of 6 frames
     dets = pd.read_csv(tmp_path / "det.csv")
     expected = pd.read_csv(truth)
     merged = dets.merge(expected, on="frame")

@@ -28,7 +28,10 @@ def nearest(dets, xy):
 
 
 @pytest.mark.parametrize("level", [140.0, 250.0], ids=["dark", "bright"])
-def test_finds_small_aircraft_of_either_polarity_with_subpixel_centres(contrast, level):
+def test_finds_small_aircraft_of_either_polarity_with_subpixel_centres(level):
+    # the raw edges: the default size_offset_px adds the width the rendered aircraft's faded wing tips lose,
+    # which these uniformly drawn silhouettes do not
+    contrast = DetectorRegistry().create("contrast", size_offset_px=(0.0, 0.0))
     rng = np.random.default_rng(7)
     errors = []
     for seed in range(6):
@@ -110,3 +113,53 @@ def test_sky_rows_follow_the_line_band_by_band():
     rows = horizon_rows((500.0, 0.1), 256, 64, 1080)
     np.testing.assert_array_equal(rows, [500, 506, 512, 519])  # the higher end of the line in each band
 
+
+
+def _wing_frame(seed: int, faint: float = -3.0, sigma: float = 1.0) -> np.ndarray:
+    """Grey sky (200) with a head-on airliner reduced to lines: a clear 10 x 2 px body and 1-px wings of 10 px on
+    each side, `faint` grey levels (below the detection threshold on their own). True extent: columns 290..319."""
+    rng = np.random.default_rng(seed)
+    gray = np.full((400, 640), 200.0) + rng.normal(0, sigma, (400, 640))
+    gray[200:202, 300:310] -= 12.0
+    gray[201, 290:300] += faint
+    gray[201, 310:320] += faint
+    return np.repeat(np.clip(np.round(gray), 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+
+
+def test_growth_brings_in_faint_wing_tips(contrast):
+    # the body alone is ~10-17 px wide; hysteresis growth follows the faint wings out to the 30-px span
+    no_growth = DetectorRegistry().create("contrast", grow_k_sigma=1000.0)
+    grown = [contrast(_wing_frame(seed)).xywh for seed in range(8)]
+    plain = [no_growth(_wing_frame(seed)).xywh for seed in range(8)]
+    assert all(len(b) == 1 for b in grown + plain)
+    assert abs(np.median([b[0, 2] for b in grown]) - 30.0) < 3.0
+    assert np.median([b[0, 2] for b in plain]) < 25.0
+    # growth moves the side edges only: centres stay on the body's
+    assert max(abs(b[0, 1] - 201.0) for b in grown) < 1.0
+
+
+def _lights_frame(sky: float, seed: int = 3) -> np.ndarray:
+    """Dark (dawn) or bright sky with two pairs of saturated 2 x 2 landing lights centred on (400, 300)."""
+    rng = np.random.default_rng(seed)
+    gray = np.full((600, 800), sky) + rng.normal(0, 2.0, (600, 800))
+    for x in (392, 396, 403, 407):
+        gray[300:302, x:x + 2] = 250.0
+    return np.repeat(np.clip(np.round(gray), 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+
+
+def test_lights_alone_give_the_aircraft_box_above_them(contrast):
+    unlifted = DetectorRegistry().create("contrast", lights_lift=0.0)
+    dawn = contrast(_lights_frame(60.0))
+    plain = unlifted(_lights_frame(60.0))
+    assert len(dawn) == len(plain) == 1
+    assert abs(plain.xywh[0, 1] - 300.5) < 0.3  # the lights' own centre
+    lift = 0.1 * (dawn.xywh[0, 2] - 2.0)  # lights_lift x the width before size_offset_px
+    np.testing.assert_allclose(dawn.xywh[0, 1], plain.xywh[0, 1] - lift, atol=1e-6)
+    # a bright blob against a bright (day) sky is sunlit skin, not lights: no lift
+    day, day_plain = contrast(_lights_frame(200.0)), unlifted(_lights_frame(200.0))
+    np.testing.assert_allclose(day.xywh, day_plain.xywh)
+
+
+def test_contrast_asks_for_tiles_and_a_running_mean(contrast):
+    assert contrast.info.wants_tiling and contrast.info.temporal_frames == 6
+    assert DetectorRegistry().create("contrast", temporal_frames=1).info.temporal_frames == 1

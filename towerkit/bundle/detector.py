@@ -4,6 +4,9 @@ The backend is named, never imported by path: the runtime asks the entry-point r
 with a plugin needs that plugin installed at the tower (`towerkit bundle verify` says so). `camera_settings`
 override `settings` per camera (an oracle's truth file, a per-camera threshold).
 
+`temporal_frames` (None by default) is the running mean of frames the backend sees (`towerkit.detect.temporal`);
+None means the backend's own `DetectorInfo.temporal_frames`, as `towerkit detect` uses.
+
 Modes (the names `towerkit detect --mode` uses): `roi` (the paper: tiled passes until the aircraft is found,
 then small tiles around where it will be), `tiled` (a full tiled pass on every frame), `direct` (the backend
 sees whole frames), `auto` (`tiled` when the backend's info asks for tiles, else `direct`).
@@ -30,6 +33,8 @@ class DetectorSpec(BaseModel):
     settings: dict[str, Any] = {}
     camera_settings: dict[str, dict[str, Any]] = {}
     mode: Literal["roi", "tiled", "direct", "auto"] = "roi"
+    temporal_frames: int | None = Field(None, ge=1, le=64)  # running mean fed to the backend; None: the number
+    # the backend's info asks for (6 for contrast, 1 for the oracle), the same default as `towerkit detect`
     tiling: TilingConfig = TilingConfig()
     roi: RoiTrackerConfig = RoiTrackerConfig()
 

@@ -32,8 +32,9 @@ def detect(
     out: Path = typer.Option(..., "--out", help="Detections CSV to write"),
     mode: str = typer.Option("auto", "--mode", help="auto | direct | tiled | roi"),
     max_frames: int = typer.Option(None, "--max-frames", min=1, help="Stop after this many frames"),
-    temporal: int = typer.Option(1, "--temporal", min=1, max=64,
-                                 help="Detect on a running mean of ~N frames (fixed camera; 1 = off)"),
+    temporal: int = typer.Option(None, "--temporal", min=1, max=64,
+                                 help="Detect on a running mean of ~N frames (fixed camera; 1 = off; "
+                                      "default: the backend's own, 6 for contrast, as bundles and the runtime)"),
 ) -> None:
     """Detect aircraft in every frame of VIDEO and write one CSV row per box."""
     from towerkit.detect.run import detect_video

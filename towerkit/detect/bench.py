@@ -16,19 +16,34 @@ source frame in `src_frame`). `score` runs a detector over every clip and prints
 centre error and false detections per time of day and camera; `speed` times the full tiled pass, the ROI pass and
 the whole-frame pass on rendered frames.
 
-Measured (contrast defaults, both WSSS cameras pooled, 2 shared cores; recall / median centre error px / false
-detections per 100 frames; `live --every 50 --temporal 4`, and `--every 25` for single frames):
+Measured 2026-12-13 (contrast defaults: tiles, running mean of 6 frames, growth, lights lift, size offset; both
+WSSS cameras pooled, 2 shared cores). recall 10-2 NM / median centre error px / false detections per 100 frames /
+median width error px (detected - true):
 
-    frames                        06:00            08:00            12:00            17:00            18:00
-    raw, running mean of 4   1.000/1.27/0     0.991/0.79/0     0.945/0.70/0     1.000/0.76/0     1.000/0.73/0
-    raw, single frame        1.000/1.32/0     0.937/0.87/0     0.899/0.76/0.5   0.995/0.80/0     0.995/0.75/0
-    jpeg95, single frame     1.000/1.33/2.7   0.925/0.97/0.7   0.779/1.09/0     0.991/0.88/0     0.993/0.81/0.5
-    mp4v clips, single       1.000/1.3/~1     0.55/1.9/~1.6    0.45/2.1/~0.5    0.72/1.8/~1.4    0.77/1.7/~5
+    python -m towerkit.detect.bench live --every 50 --mode roi      # the runtime's configuration
+    frames            06:00              08:00              12:00              17:00              18:00
+    roi, mean of 6    1.000/0.42/0/-2.2  0.991/0.79/0/-0.4  0.963/0.70/0/-1.0  1.000/0.79/0/+0.7  1.000/0.73/0/+1.3
+    tiled, mean of 6  1.000/0.46/0/-1.9  0.991/0.80/0/-0.7  0.959/0.70/0/-1.0  1.000/0.79/0/+0.6  1.000/0.73/0/+1.0
+    before: HEAD,     1.000/1.27/0/-4.8  0.991/0.79/0/-3.1  0.950/0.70/0/-3.4  1.000/0.77/0/-2.0  1.000/0.73/0/-0.8
+     tiled, mean of 4
 
-Misses are at 8-10 NM (noon (8,10]: 0.79 with the running mean, 0.63 without), where the aircraft is a few grey
-levels against the sky; mp4v (OpenCV's fixed quantiser) erases most of that. At 06:00 only the lights show, so
-the box centre sits ~1 px below the true box's. Speed, one OpenCV thread, 1920 x 1080: whole frame 7-9 ms, full
-tiled pass (six tiles + second pass) 13-15 ms, ROI pass 0.8 ms, running mean +3.6 ms.
+(`--mode tiled` for the second row; the third is the previous detector with `--temporal 4`.) Width error per
+bin (2-4 / 4-6 / 6-8 / 8-10 NM), roi: 06:00 -6.4/-4.2/-1.2/+0.5, 08:00 +3.1/-0.1/-2.6/-0.7, 12:00 -2.1/-2.2/-0.7/-0.6,
+17:00 +3.4/+0.5/-0.5/+0.7, 18:00 +3.8/+2.4/0.0/+0.4; height error -0.7..+0.1 px per time (+0.5..+1.3 at 8-10 NM,
+-0.4..-2.4 at 2-4 NM). Per camera, noon: cam1 0.982, cam2 0.945 (cam2's (8,10] 0.81): the misses are at 8-10 NM,
+where the aircraft is a few grey levels against the sky (k_sigma 6 or a mean of 8 frames do not find more). At
+06:00 only the landing lights show; `lights_lift` moves such boxes up to where the aircraft's box has its centre
+(1.27 -> 0.42 px), but the lights span less than the wings (-4..-6 px at 2-6 NM). Speed (`speed --times 06:00
+12:00 18:00`, one OpenCV thread, 1920 x 1080, cores shared with a training job): full tiled pass 14-18 ms, ROI
+pass 1.0-1.5 ms, running mean 2.2-3.7 ms (one reading of 6.2 ms under load), so ROI + mean 3.4-4.9 ms per
+camera; whole frame 8-12 ms.
+
+MJPG clips (`render --out DIR --video mjpg --every 50`, then `score --clips DIR --mode tiled --setting
+temporal_frames=1`: every 50th frame, so single frames, no running mean), recall / centre px / false per 100 /
+width px, cam1 and cam2: 06:00 1.00/0.54/7.7/-4.6, 1.00/0.44/3.8/-1.6; 08:00 0.96/0.96/0.9/-1.2, 0.80/0.98/0/-1.4;
+12:00 0.90/1.11/0.9/-1.1, 0.65/1.09/0/-1.2; 17:00 1.00/1.03/0/+0.4, 0.96/0.87/0/-0.1; 18:00 0.99/0.92/0/+0.3,
+0.99/0.83/0/+0.6. The previous detector on the same files: the same recall and false detections (the dawn ones
+are JPEG blocks in the high-gain noise), centre 1.41 / 1.22 px at 06:00, widths -6.6 .. -1.5 px.
 """
 
 from __future__ import annotations
@@ -141,18 +156,19 @@ def _transcode(frame: np.ndarray, codec: str) -> np.ndarray:
 
 
 def score_live(times: Sequence[str] | None = None, every: int = 15, codec: str = "raw", detector: str = "contrast",
-               settings: dict[str, Any] | None = None, mode: str = "auto", temporal: int = 1
+               settings: dict[str, Any] | None = None, mode: str = "auto", temporal: int | None = None
                ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Render, (optionally) JPEG-compress and detect every benchmark stream without files; with `temporal` > 1
-    the detector runs on the running mean (`TemporalMean`) over each scored frame and the 2 x temporal - 1
-    consecutive frames before it. Returns one row per (time, camera) and the per-bin table of every stream
-    pooled per time of day."""
+    (None: what the backend's info asks for, as the CLI and the runtime do) the detector runs on the running
+    mean (`TemporalMean`) over each scored frame and the 2 x temporal - 1 consecutive frames before it. Returns
+    one row per (time, camera) and the per-bin table of every stream pooled per time of day."""
     from towerkit.detect.io import detections_frame
     from towerkit.detect.metrics import score_detections
     from towerkit.detect.registry import create_detector
-    from towerkit.detect.run import wrap_detector
+    from towerkit.detect.run import backend_temporal_frames, wrap_detector
 
     rows, pooled = [], {}
+    temporal = backend_temporal_frames(create_detector(detector, **(settings or {})), temporal)
     burst = 1 if temporal <= 1 else 2 * temporal  # long enough for the running mean to settle
     for stream in benchmark_streams(times, every=every, burst=burst):
         backend = create_detector(detector, **(settings or {}))
@@ -212,13 +228,18 @@ def score_clips(clip_dir: Path, detector: str = "contrast", settings: dict[str, 
 
 def time_passes(frame: np.ndarray, detector: str = "contrast", settings: dict[str, Any] | None = None,
                 rounds: int = 3, repeats: int = 20) -> dict[str, float]:
-    """Median ms per frame of the full tiled pass, the ROI pass (after acquisition) and the whole-frame pass,
-    each the median over `rounds` of the mean of `repeats` calls, after a warm-up."""
+    """Median ms per frame of the full tiled pass, the ROI pass (after acquisition), the whole-frame pass and
+    the running mean of frames the backend asks for (`temporal_ms`, 0 when none; the runtime adds it to every
+    pass), each the median over `rounds` of the mean of `repeats` calls, after a warm-up."""
     from towerkit.detect.registry import create_detector
     from towerkit.detect.roi import RoiTracker
+    from towerkit.detect.run import backend_temporal_frames
+    from towerkit.detect.temporal import TemporalMean
     from towerkit.detect.tiling import TiledDetector
 
     backend = create_detector(detector, **(settings or {}))
+    frames = backend_temporal_frames(backend, None)
+    mean = TemporalMean(backend, frames).mean_frame if frames > 1 else None
     tiled = TiledDetector(backend)
     tracker = RoiTracker(TiledDetector(backend))
     tracker(frame)
@@ -233,7 +254,8 @@ def time_passes(frame: np.ndarray, detector: str = "contrast", settings: dict[st
             means.append(1000 * (time.perf_counter() - start) / repeats)
         return float(np.median(means))
 
-    result = {"full_tiled_ms": median_ms(tiled), "roi_ms": median_ms(tracker), "whole_frame_ms": median_ms(backend)}
+    result = {"full_tiled_ms": median_ms(tiled), "roi_ms": median_ms(tracker), "whole_frame_ms": median_ms(backend),
+              "temporal_ms": median_ms(mean) if mean is not None else 0.0}
     result["roi_pass"] = float(tracker.last_pass == "roi")
     return result
 
@@ -248,7 +270,8 @@ def _main(argv: Sequence[str] | None = None) -> None:
     render.add_argument("--video", default="mp4v", help="mp4v (the renderer's default), mjpg or ffv1")
     live = sub.add_parser("live", help="render and detect without files (codec raw or jpegQ)")
     live.add_argument("--codec", default="raw")
-    live.add_argument("--temporal", type=int, default=1, help="detect on the mean of N consecutive frames")
+    live.add_argument("--temporal", type=int, default=None,
+                      help="detect on the mean of N consecutive frames (default: the backend's, 6 for contrast)")
     score = sub.add_parser("score", help="detect on the clips written by render")
     score.add_argument("--clips", type=Path, required=True)
     speed = sub.add_parser("speed", help="time the full tiled pass, the ROI pass and the whole-frame pass")

@@ -29,6 +29,8 @@ class DetectorInfo(BaseModel):
     version: str = "0"
     input_size_px: tuple[int, int] | None = None  # (width, height) the backend wants, None = any size
     wants_tiling: bool = False  # True when the backend should see 640-px tiles, not whole frames
+    temporal_frames: int = Field(1, ge=1, le=64)  # the running mean (frames) the backend is tuned on: the CLI,
+    # the bundle and the runtime feed it that mean unless told otherwise (`towerkit.detect.temporal`); 1 = none
 
 
 @runtime_checkable

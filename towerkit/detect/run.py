@@ -7,7 +7,8 @@ tiles) or as `mode` says:
 - "tiled":  `TiledDetector` (paper's six tiles + second pass) on every frame;
 - "roi":    `RoiTracker` over `TiledDetector`: full tiling to acquire, then ROI tiles around the predictions;
 - "auto":   "tiled" if the backend's info says wants_tiling, else "direct".
-Any mode can detect on the running mean of the last N frames (`temporal_frames`, see `towerkit.detect.temporal`).
+Any mode can detect on the running mean of the last N frames (`temporal_frames`, see `towerkit.detect.temporal`);
+by default the N the backend's info asks for (`DetectorInfo.temporal_frames`: 6 for `contrast`), as the runtime does.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from towerkit.detect.temporal import TemporalMean
 from towerkit.detect.tiling import TiledDetector, TilingConfig
 from towerkit.errors import DataError, DetectorError
 
-__all__ = ["DetectRun", "Mode", "detect_video", "wrap_detector"]
+__all__ = ["DetectRun", "Mode", "backend_temporal_frames", "detect_video", "wrap_detector"]
 
 Mode = Literal["auto", "direct", "tiled", "roi"]
 Progress = Callable[[int, int], None]  # (frames done, frames in the video or 0 when unknown)
@@ -52,10 +53,11 @@ class DetectRun:
         return 1000.0 * self.seconds / max(self.frames, 1)
 
 
-def wrap_detector(detector: Detector, mode: Mode, tiling: TilingConfig | None = None, temporal_frames: int = 1
-                  ) -> tuple[Detector, str]:
-    """`detector` wrapped for `mode` (and, with temporal_frames > 1, fed the mean of that many frames), and the
-    mode actually used ("auto" resolved)."""
+def wrap_detector(detector: Detector, mode: Mode, tiling: TilingConfig | None = None,
+                  temporal_frames: int | None = None) -> tuple[Detector, str]:
+    """`detector` wrapped for `mode` (and, with temporal_frames > 1, fed the mean of that many frames; None: the
+    number its info asks for), and the mode actually used ("auto" resolved)."""
+    temporal_frames = backend_temporal_frames(detector, temporal_frames)
     if mode == "auto":
         mode = "tiled" if detector.info.wants_tiling else "direct"
     if mode == "direct":
@@ -71,11 +73,20 @@ def wrap_detector(detector: Detector, mode: Mode, tiling: TilingConfig | None = 
     return wrapped, mode
 
 
+def backend_temporal_frames(detector: Detector, requested: int | None) -> int:
+    """The running-mean length to feed `detector`: `requested`, or when None what its info asks for (1 if its
+    info says nothing, as a plugin's may not)."""
+    if requested is not None:
+        return int(requested)
+    return int(getattr(getattr(detector, "info", None), "temporal_frames", 1) or 1)
+
+
 def detect_video(video: Path, camera_id: str, detector_name: str, settings: dict[str, Any], out: Path,
                  mode: Mode = "auto", tiling: TilingConfig | None = None, max_frames: int | None = None,
-                 progress: Progress | None = None, temporal_frames: int = 1) -> DetectRun:
+                 progress: Progress | None = None, temporal_frames: int | None = None) -> DetectRun:
     """Detect aircraft in every frame of `video` (one camera) and write the detections CSV to `out`;
-    `temporal_frames` > 1 detects on the running mean of that many frames (`towerkit.detect.temporal`)."""
+    `temporal_frames` > 1 detects on the running mean of that many frames (`towerkit.detect.temporal`; None:
+    the backend's own choice)."""
     import cv2
 
     video = Path(video)

@@ -5,7 +5,9 @@ The runtime follows one aircraft, so ROI mode looks only around where *that* air
 the previous frame moved by its last displacement. Every other blob (a bird, a cloud edge, sensor noise) is
 ignored, so false detections never keep a camera in slow full-frame passes; a miss costs one full tiled pass
 (the paper's six tiles plus the second pass) in the same call, never a dropped frame. The backend comes from the
-entry-point registry by name, exactly as `detector.json` names it; each camera gets its own instance.
+entry-point registry by name, exactly as `detector.json` names it; each camera gets its own instance, and its
+own running mean of frames when the spec or the backend asks for one (`temporal_frames`: 6 for `contrast`, the
+same default `towerkit detect` uses).
 """
 
 from __future__ import annotations
@@ -63,6 +65,8 @@ class CameraDetector:
     """One camera's detection stage: frame -> (all detections, the chosen aircraft box or None)."""
 
     def __init__(self, backend: Any, spec: DetectorSpec, gate_px: float = 60.0) -> None:
+        from towerkit.detect.run import backend_temporal_frames
+        from towerkit.detect.temporal import TemporalMean
         from towerkit.detect.tiling import TiledDetector
 
         mode = spec.mode
@@ -75,8 +79,12 @@ class CameraDetector:
         self.selector = BoxSelector(gate_px)
         self.last_pass = "none"
         self._frames = 0
+        frames = backend_temporal_frames(backend, spec.temporal_frames)
+        self.temporal = TemporalMean(backend, frames) if frames > 1 else None  # its running mean only
 
     def __call__(self, frame: np.ndarray) -> tuple[Detections, np.ndarray | None]:
+        if self.temporal is not None:
+            frame = self.temporal.mean_frame(frame)
         if self.tiled is None:
             found, self.last_pass = self.backend(frame), "direct"
         else:

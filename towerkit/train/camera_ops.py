@@ -20,10 +20,10 @@ from towerkit.model import CameraShape, PositionModel, with_cameras
 from towerkit.train.checkpoint import RunConfig, camera_record, load_run, save_run
 from towerkit.train.config import AddCameraConfig
 from towerkit.train.data import Dataset, FrameSets, dataset_from_tables, load_dataset
-from towerkit.train.evaluation import error_summary, head_row, validate_aux
+from towerkit.train.evaluation import error_summary, head_row
 from towerkit.train.history import read_history, write_history
 from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed
-from towerkit.train.losses import calibration_loss, estimator_loss
+from towerkit.train.losses import calibration_loss, elementwise_loss, estimator_loss, masked_mean
 from towerkit.train.observations import block_roles, load_observations
 from towerkit.train.progress import Reporter, SilentReporter
 from towerkit.train.split import split_scenarios
@@ -192,13 +192,36 @@ def add_camera(
         scores = [row.get("val_mean_error_m", float("inf")) for row in rows]
         return 0.5 * (scores[0] + scores[1]), rows
 
+    # Stage 1 runs only the new camera's net: the frozen cameras' aux outputs (the consistency targets) are
+    # computed once, and validation scores the new aux head alone (no estimator pass).
+    dummy_box = torch.tensor([0.0, 0.0, 8.0, 8.0])
+
+    def new_aux(boxes: torch.Tensor, seen: torch.Tensor) -> torch.Tensor:
+        safe = torch.where(seen.unsqueeze(-1), boxes[:, slot], dummy_box.to(boxes.dtype))
+        return model.aux[camera.id](model.calibration[camera.id](safe))
+
+    frozen_aux = torch.zeros(0)
+    if config.calibration.epochs > 0:
+        with torch.no_grad():
+            frozen_aux = torch.cat([
+                model.aux_predictions(model.features(train_set.boxes[i:i + config.eval_batch_size],
+                                                     train_set.mask[i:i + config.eval_batch_size]))
+                for i in range(0, len(train_set), config.eval_batch_size)
+            ])
+
     def calibration_step(index: torch.Tensor) -> torch.Tensor:
         boxes, mask, target = train_set.boxes[index], train_set.mask[index], train_set.target[index]
-        aux = model.aux_predictions(model.features(boxes, mask))
+        frozen = frozen_aux[index]
+        aux = torch.cat([frozen[:, :slot], new_aux(boxes, mask[:, slot]).unsqueeze(1), frozen[:, slot + 1:]], dim=1)
         return calibration_loss(aux, target, mask, kind, beta, config.consistency_weight, cameras=[slot])[0]
 
     def validate_calibration() -> tuple[float, list[dict[str, Any]]]:
-        return validate_aux(model, val_set, frame, kind, beta, config.eval_batch_size, cameras=[slot])
+        seen = val_set.mask[:, slot]
+        with torch.no_grad():
+            own = new_aux(val_set.boxes, seen)
+        loss = float(masked_mean(elementwise_loss(own, val_set.target, kind, beta), seen))
+        pred_m = model.target_scaler.to_metres(own).numpy()
+        return loss, [head_row(f"aux:{camera.id}", pred_m, val_set, seen.numpy(), frame, loss)]
 
     deadline = None if config.max_minutes is None else started + config.max_minutes * 60.0
     stage_one_deadline = None if deadline is None else started + 0.4 * config.max_minutes * 60.0
@@ -240,10 +263,13 @@ def _choose_min_box_width(
     old_model: PositionModel, model: PositionModel, camera_id: str, data: TensorSet, roles: np.ndarray,
     config: AddCameraConfig,
 ) -> float:
-    """The new camera's usable range (towerkit.camera.usable), chosen on validation frames the old cameras saw:
-    among the candidate minimum widths that leave no distance bin worse than the model without the camera, the one
-    with the lowest mean error (ties: the smaller width, so the camera is used more). The largest candidate (the
-    camera used only when alone) changes nothing on these frames, so some candidate always qualifies."""
+    """The new camera's usable range (towerkit.camera.usable), chosen on validation frames the old cameras saw.
+
+    Admissible: candidate minimum widths that leave no distance bin worse than the model without the camera (beyond
+    max(usable_bin_tolerance_m, usable_bin_tolerance_frac x that bin's error): the validation noise of a bin mean).
+    Among those within usable_prefer_within_frac of the best mean error, the widest (the camera used least): when
+    the evidence for using it more is marginal, keep the configuration the estimator was proven on. The largest
+    candidate (used only when alone) changes nothing on these frames, so it is always admissible."""
     slot = model.camera_ids.index(camera_id)
     old_slots = [i for i in range(len(model.camera_ids)) if i != slot]
     rows = (roles == "val") & data.mask[:, old_slots].any(dim=1).numpy()
@@ -252,16 +278,21 @@ def _choose_min_box_width(
     common = _subset(data, rows)
     before = error_summary(old_model, to_tensors(common.frames.select_cameras(old_model.camera_ids), old_model),
                            config.eval_batch_size)
-    limit = {b["bin_nm"]: b["euclidean_m_mean"] for b in before["bins"]}
-    best_width, best_error = max(config.min_box_width_candidates_px), float("inf")
+    limit = {b["bin_nm"]: b["euclidean_m_mean"] + max(config.usable_bin_tolerance_m,
+                                                         config.usable_bin_tolerance_frac * b["euclidean_m_mean"])
+             for b in before["bins"]}
+    admissible: dict[float, float] = {}
     for width in sorted(config.min_box_width_candidates_px):
         model.set_min_box_width(camera_id, width)
         summary = error_summary(model, common, config.eval_batch_size)
-        no_bin_worse = all(b["euclidean_m_mean"] <= limit[b["bin_nm"]] + 1e-6 for b in summary["bins"] if b["n"])
-        if no_bin_worse and summary["mean_error_m"] < best_error - 1e-9:
-            best_width, best_error = float(width), summary["mean_error_m"]
+        if all(b["euclidean_m_mean"] <= limit[b["bin_nm"]] for b in summary["bins"] if b["n"]):
+            admissible[float(width)] = summary["mean_error_m"]
     model.set_min_box_width(camera_id, 0.0)
-    return best_width
+    if not admissible:
+        return float(max(config.min_box_width_candidates_px))
+    best = min(admissible.values())
+    # Conservative among near-equals: the widest (least-used) range whose mean is within usable_prefer_within_frac.
+    return max(w for w, error in admissible.items() if error <= best * (1.0 + config.usable_prefer_within_frac))
 
 
 def _write_lineage_history(parent: Path, out: Path, rows: list[dict[str, Any]]) -> None:

@@ -77,8 +77,9 @@ class AddCameraConfig(RunSettings):
 
     samples_per_epoch: PositiveInt | None = 40_000
     #: Stage 1, Eq. 1 only (aux truth + consistency with the frozen cameras' aux heads), as the original cameras
-    #: were trained before the estimator saw them: cheap (no LSTM pass), and it gives the new camera features of
-    #: the kind the frozen estimator learned to read. 0 epochs skips it.
+    #: were trained before the estimator saw them: cheap (only the new net runs), and it gives the new camera
+    #: features of the kind the frozen estimator learned to read (measured: without it the usable range chosen for
+    #: wsss-cam3 was "only when alone"; docs/TRAINING.md). 0 epochs skips it.
     calibration: PhaseConfig = PhaseConfig(epochs=20, lr=2e-3, patience=6)
     calibration_samples_per_epoch: PositiveInt | None = 50_000
     #: Stage 2: Eq. 1 plus the frozen estimator's loss (below), a short alignment to the estimator.
@@ -95,3 +96,6 @@ class AddCameraConfig(RunSettings):
     usable_range: bool = True
     min_box_width_candidates_px: tuple[Annotated[float, Field(ge=0.0)], ...] = (
         0.0, 6.0, 8.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0, 16.0, 18.0, 20.0, 25.0, 30.0, 1.0e6)
+    usable_bin_tolerance_m: Annotated[float, Field(ge=0.0)] = 1.0
+    usable_bin_tolerance_frac: Annotated[float, Field(ge=0.0)] = 0.02
+    usable_prefer_within_frac: Annotated[float, Field(ge=0.0)] = 0.03

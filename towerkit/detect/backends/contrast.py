@@ -12,11 +12,19 @@ Pipeline per image (a whole frame or a 640-px tile):
    its 99th percentile (the tail decides false alarms), never below `min_contrast` grey levels;
 5. `cv2.findContours` on the (slightly dilated) binary image; side-by-side parts of one aircraft (landing
    lights, wing-tip lights at dusk) are joined;
-6. per blob, sub-pixel box edges where the contrast falls to `edge_fraction` of its local plateau (linear
-   interpolation between pixel centres); score from contrast over spread; size and aspect filters.
+6. per blob, hysteresis growth over connected pixels above a low level (`grow_k_sigma`), eroded by the widest
+   response filter: the faint wing tips the threshold cut off (box width is the position model's range cue);
+   sub-pixel box edges where the contrast falls to `edge_fraction` of its local plateau (linear interpolation
+   between pixel centres): the width from the grown blob, the centre and the height from the core; score from
+   contrast over spread; size and aspect filters;
+7. lights: a blob far brighter than a dark sky with nothing above it is the landing lights alone (at dawn the
+   fin and body are lost in the noise), so the box centre moves up `lights_lift` x its width, where the
+   aircraft's tight box has its centre (measured on rendered B737-800s).
 
 Tuned on rendered WSSS clips (`python -m towerkit.detect.bench`); the defaults hold < 1 false detection per 100
-frames there. The contrast of an airliner at 8-10 NM at noon is a few grey levels, so that is where it misses.
+frames there. The contrast of an airliner at 8-10 NM at noon is a few grey levels, so that is where it misses;
+the detector's info asks for tiles and a running mean of `temporal_frames` (6) frames, which the CLI, bundles
+and the runtime apply (`towerkit.detect.temporal`).
 """
 
 from __future__ import annotations
@@ -50,6 +58,15 @@ class ContrastSettings(BaseModel):
     merge_gap_px: int = Field(1, ge=0)  # blobs this close join (wing fragments)
     edge_fraction: tuple[float, float] = (0.2, 0.4)  # (x, y): box edge where contrast falls to this part of
     # its local plateau (low along x: wing tips fade out)
+    grow_k_sigma: float = Field(3.0, gt=0)  # hysteresis: a blob's side edges grow over connected pixels above
+    # median + grow_k_sigma x spread (the faint wing tips the threshold cuts off)
+    grow_px: int = Field(24, ge=0)  # the growth looks at most this far beyond the blob's rectangle
+    size_offset_px: tuple[float, float] = (2.0, 0.0)  # added to every box's (w, h): the wing tips still lost
+    # in the noise; the median width bias on rendered B737-800 clips (-2.2 px, WSSS test scenarios of master
+    # seed 1, not the benchmark's seed 0), height bias -0.3 px left alone
+    lights_ratio: float = Field(0.5, gt=0)  # a blob whose peak is this x the sky's grey level above it is lights
+    lights_lift: float = Field(0.1, ge=0)  # lights only (dawn, night): the aircraft's box centre lies this x the
+    # box width above theirs (the fin and body are too dark to see; measured on rendered B737-800s); 0 = off
     min_area_px: int = Field(2, ge=1)  # pixels above threshold
     min_size_px: float = Field(2.0, ge=0)  # longer box side at least
     max_size_px: float = Field(400.0, gt=0)
@@ -61,6 +78,8 @@ class ContrastSettings(BaseModel):
     horizon_min_step: float = Field(8.0, gt=0)
     max_candidates: int = Field(64, ge=1)  # strongest blobs refined per image
     class_id: int = 4  # COCO airplane, the same id the YOLO backends report
+    temporal_frames: int = Field(6, ge=1, le=64)  # the running mean it is tuned on (its info says so, and the
+    # CLI, bundles and the runtime apply it): at 8-10 NM by day the aircraft is a few grey levels above the noise
 
 
 class ContrastDetector:
@@ -70,7 +89,8 @@ class ContrastDetector:
         import cv2
 
         self.settings = settings
-        self.info = DetectorInfo(name="contrast", version=VERSION, input_size_px=None, wants_tiling=False)
+        self.info = DetectorInfo(name="contrast", version=VERSION, input_size_px=None, wants_tiling=True,
+                                 temporal_frames=settings.temporal_frames)
         self._kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (settings.kernel_px, settings.kernel_px))
         # box filters as separable kernels: sepFilter2D (uint8 -> float32) is the fastest OpenCV path for them
         self._smoothing = [(np.full(w, 1.0 / w, np.float32), np.full(h, 1.0 / h, np.float32))
@@ -118,7 +138,8 @@ class ContrastDetector:
 
     def _patch(self, g: np.ndarray, response: np.ndarray, rect: np.ndarray, threshold: float
                ) -> tuple[np.ndarray, int, int]:
-        """The response around one blob (2 px beyond its rectangle) and the patch's origin, for measuring its box.
+        """The response around one blob (2 px beyond its rectangle, plus room for the growth) and the patch's
+        origin, for measuring its box.
 
         With the box-mean background the response is recomputed there with the blob itself left out of the
         mean (a normalised box filter over the other pixels): a strongly dark or bright target pulls the mean
@@ -128,7 +149,8 @@ class ContrastDetector:
         s = self.settings
         x, y, w, h = (int(v) for v in rect)
         rows, width = response.shape
-        x0, y0, x1, y1 = max(x - 2, 0), max(y - 2, 0), min(x + w + 2, width), min(y + h + 2, rows)
+        m = 2 + min(s.grow_px, max(w, h) // 2 + 4)
+        x0, y0, x1, y1 = max(x - m, 0), max(y - m, 0), min(x + w + m, width), min(y + h + m, rows)
         if s.background != "mean":
             return np.asarray(response[y0:y1, x0:x1], dtype=np.float32), x0, y0
         kw, kh = 2 * s.kernel_px + 1, s.kernel_px
@@ -215,19 +237,27 @@ class ContrastDetector:
             core = patch > (threshold - centre)
             if core.sum() < s.min_area_px:
                 continue
-            box = _subpixel_box(patch, core, s.edge_fraction)
-            if box is not None:
-                boxes.append((box[0] + x0, box[1] + y0, box[2], box[3]))
-                snrs.append((peaks[i] - centre) / spread)
+            low = min(s.grow_k_sigma * spread, threshold - centre)
+            blob = _grown(core, patch > low, max((w for w, _ in s.response_smooth_px), default=1))
+            box = _subpixel_box(patch, core, s.edge_fraction, blob)
+            if box is None:
+                continue
+            bx, by, bw, bh = box
+            if s.lights_lift > 0 and _lights_only(g[y0:y0 + patch.shape[0], x0:x0 + patch.shape[1]], core, blob,
+                                                  s.lights_ratio):
+                by, bh = by - s.lights_lift * bw, bh + s.lights_lift * bw
+            boxes.append((bx + x0, by + y0, bw, bh))
+            snrs.append((peaks[i] - centre) / spread)
         out, scores = [], []
+        dw, dh = s.size_offset_px
         for (bx, by, bw, bh), snr in zip(*_merge_wing_parts(boxes, snrs, s.wing_gap_fraction, s.merge_gap_px)):
-            longer, shorter = max(bw, bh), min(bw, bh)
+            longer, shorter = max(bw, bh), min(bw, bh)  # the filters judge what was seen, before the offset
             if longer < s.min_size_px or longer > s.max_size_px or longer > s.max_aspect * max(shorter, 0.5):
                 continue
             band = min(max(int((bx + 0.5) // s.band_px), 0), len(sky_end) - 1)
             if by + bh / 2 > sky_end[band] + s.merge_gap_px:  # reaches into the ground
                 continue
-            out.append((bx, by, bw, bh))
+            out.append((bx, by, max(bw + dw, 0.5), max(bh + dh, 0.5)))
             scores.append(snr / (snr + s.k_sigma))
         if not out:
             return Detections.empty()
@@ -262,9 +292,35 @@ def _merge_wing_parts(boxes: list[tuple[float, float, float, float]], snrs: list
     return boxes, snrs
 
 
+def _lights_only(gray: np.ndarray, core: np.ndarray, blob: np.ndarray, ratio: float) -> bool:
+    """True when a blob is an aircraft's lights and nothing above them: its brightest pixel stands at least
+    `ratio` x the sky's grey level above the sky (emissive lights against a dark sky, never a sunlit skin), and
+    the core's top is lights too (within the response filters' 2-row spread) with nothing faint grown above it
+    (a dark fin or body above the lights, when the camera sees one, makes the box right as it is)."""
+    sky = float(np.median(gray))
+    bright = ratio * max(sky, 1.0)
+    top = int(np.argmax(core.any(axis=1)))
+    if float(gray[core].max()) - sky < bright or float(gray[top:top + 3][core[top:top + 3]].max()) - sky < bright:
+        return False
+    return bool(np.argmax(blob.any(axis=1)) >= top - 2)
+
+
+def _grown(core: np.ndarray, low: np.ndarray, spread_px: int = 5) -> np.ndarray:
+    """`core` (bool) plus every 8-connected component of `low` (bool) that touches it (hysteresis growth),
+    eroded along rows by the widest response filter (`spread_px`: the response of a target reaches that far
+    past it) and joined with `core` again."""
+    import cv2
+
+    count, labels = cv2.connectedComponents((low | core).astype(np.uint8), connectivity=8)
+    touched = np.unique(labels[core])
+    grown = low | core if count <= 2 else np.isin(labels, touched[touched > 0])
+    eroded = cv2.erode(grown.astype(np.uint8), np.ones((1, spread_px), np.uint8), borderType=cv2.BORDER_REPLICATE)
+    return eroded.astype(bool) | core
+
+
 def _edge(profile: np.ndarray, first: int, direction: int, fraction: float) -> float:
     """Sub-pixel position (pixel-centre coordinates of `profile`) of the outer edge starting at index `first`
-    (the outermost core pixel) going outwards in `direction` (-1 left/up, +1 right/down): where the profile falls
+    (the outermost blob pixel) going outwards in `direction` (-1 left/up, +1 right/down): where the profile falls
     to `fraction` of its local plateau (the max of the three pixels inside the edge), by linear interpolation."""
     n = len(profile)
     inner = [first - direction * k for k in range(3) if 0 <= first - direction * k < n]
@@ -281,20 +337,31 @@ def _edge(profile: np.ndarray, first: int, direction: int, fraction: float) -> f
     return i + direction * min(max(t, 0.0), 1.0)
 
 
-def _subpixel_box(contrast: np.ndarray, core: np.ndarray, fraction: tuple[float, float]
-                  ) -> tuple[float, float, float, float] | None:
+def _subpixel_box(contrast: np.ndarray, core: np.ndarray, fraction: tuple[float, float],
+                  grown: np.ndarray | None = None) -> tuple[float, float, float, float] | None:
     """(x, y, w, h) in patch pixels of the blob `core` (bool), edges sub-pixel from the per-column and per-row
-    maxima of `contrast` over the blob and a 2-px rim around it."""
+    maxima of `contrast` over the blob and a 2-px rim around it. The width comes from `grown` (the blob after
+    hysteresis growth, default `core`: wing tips fade into the sky), the centre from the core: a head-on
+    airliner's wings are symmetric, while growth reaching into noise or compression artefacts is not. Top and
+    bottom stay with the core: growing there picks up the vertical filters' spread and ringing below the body."""
+    grown = core if grown is None else grown | core
     cols, rows = np.flatnonzero(core.any(axis=0)), np.flatnonzero(core.any(axis=1))
     if cols.size == 0:
         return None
-    weights = np.where(_grow(_grow(core)), np.maximum(contrast, 0.0), 0.0)
-    col_profile, row_profile = weights.max(axis=0), weights.max(axis=1)
+    positive = np.maximum(contrast, 0.0)
+    core_weights = np.where(_grow(_grow(core)), positive, 0.0)
+    col_profile, row_profile = core_weights.max(axis=0), core_weights.max(axis=1)
     left = _edge(col_profile, int(cols[0]), -1, fraction[0])
     right = _edge(col_profile, int(cols[-1]), +1, fraction[0])
+    width = right - left
+    if grown is not core:
+        wide = np.flatnonzero(grown.any(axis=0))
+        wide_profile = np.where(_grow(_grow(grown)), positive, 0.0).max(axis=0)
+        width = max(width, _edge(wide_profile, int(wide[-1]), +1, fraction[0])
+                    - _edge(wide_profile, int(wide[0]), -1, fraction[0]))
     top = _edge(row_profile, int(rows[0]), -1, fraction[1])
     bottom = _edge(row_profile, int(rows[-1]), +1, fraction[1])
-    width, height = right - left, bottom - top
+    height = bottom - top
     if width <= 0 or height <= 0:
         return None
     return (left + right) / 2, (top + bottom) / 2, width, height
