@@ -13,6 +13,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
+#: A minimum width no box reaches: the camera is used only when no other camera saw the aircraft.
+ONLY_WHEN_ALONE_PX = 1.0e6
+
 
 def usable_views(boxes_px: np.ndarray, detected: np.ndarray, min_width_px: Sequence[float]) -> np.ndarray:
     """(B, N, 4) px boxes, (B, N) detected mask, (N,) minimum widths -> (B, N) mask of the views to use."""

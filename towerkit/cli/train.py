@@ -12,6 +12,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from towerkit.camera.usable import ONLY_WHEN_ALONE_PX
+
 console = Console()
 
 
@@ -120,7 +122,10 @@ def camera_add(
     console.print(_bins_table(f"held-out frames without {camera.id}", result.without_camera))
     console.print(_bins_table(f"same frames with {camera.id}", result.with_camera))
     console.print(_bins_table(f"{camera.id} alone", result.camera_alone))
-    if result.min_box_width_px > 0.0:
+    if result.min_box_width_px >= ONLY_WHEN_ALONE_PX:
+        console.print(f"{camera.id} usable range (chosen on validation frames): only when no other camera saw the "
+                      "aircraft (with the others it made some distance bin worse)")
+    elif result.min_box_width_px > 0.0:
         console.print(f"{camera.id} usable range (chosen on validation frames): boxes >= {result.min_box_width_px:g} px "
                       "wide, or whenever no other camera saw the aircraft")
     console.print(f"wrote {out} in {result.seconds:.0f} s")

@@ -129,7 +129,8 @@ def add_camera(
     Two stages, like the original cameras' training: (1) Eq. 1 alone for the new camera, the frozen cameras' aux
     outputs as the consistency target (cheap, no LSTM pass); (2) Eq. 1 plus the frozen estimator's loss with the new
     camera's vector fed with a random subset of the others (all, some, or none), which aligns the new features to
-    what the frozen estimator reads.
+    what the frozen estimator reads. Then the camera's usable range (towerkit.camera.usable) is chosen on
+    validation frames (`_choose_min_box_width`) and stored with its camera record.
     """
     started = time.perf_counter()
     reporter = reporter or SilentReporter()

@@ -6,6 +6,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from towerkit.camera.usable import ONLY_WHEN_ALONE_PX
 from towerkit.train.losses import LossKind
 
 PositiveInt = Annotated[int, Field(gt=0)]
@@ -95,7 +96,7 @@ class AddCameraConfig(RunSettings):
     #: chosen width leaves no distance bin worse than without the camera; the last candidate = "only when alone".
     usable_range: bool = True
     min_box_width_candidates_px: tuple[Annotated[float, Field(ge=0.0)], ...] = (
-        0.0, 6.0, 8.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0, 16.0, 18.0, 20.0, 25.0, 30.0, 1.0e6)
+        0.0, 6.0, 8.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0, 16.0, 18.0, 20.0, 25.0, 30.0, ONLY_WHEN_ALONE_PX)
     usable_bin_tolerance_m: Annotated[float, Field(ge=0.0)] = 1.0
     usable_bin_tolerance_frac: Annotated[float, Field(ge=0.0)] = 0.02
     usable_prefer_within_frac: Annotated[float, Field(ge=0.0)] = 0.03
