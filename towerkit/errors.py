@@ -5,6 +5,8 @@ Each subclass also subclasses the matching builtin so callers can catch either.
 
 from __future__ import annotations
 
+from typing import Any
+
 
 class TowerkitError(Exception):
     """Base of every error towerkit raises on purpose (bad input, mismatched files)."""
@@ -32,3 +34,11 @@ class BundleError(TowerkitError, ValueError):
 
 class DetectorError(TowerkitError, LookupError):
     """A detector backend is unknown, broken or misconfigured."""
+
+
+def first_validation_problem(exc: Any) -> str:
+    """'field.path: message' for the first problem of a pydantic ValidationError: the one line a user sees
+    (duck-typed, so this module stays free of pydantic)."""
+    first = exc.errors()[0]
+    field = ".".join(str(p) for p in first["loc"]) or "(document)"
+    return f"{field}: {str(first['msg']).removeprefix('Value error, ')}"

@@ -21,7 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from towerkit.detect.roi import RoiTrackerConfig
 from towerkit.detect.tiling import TilingConfig
-from towerkit.errors import BundleError
+from towerkit.errors import BundleError, first_validation_problem
 
 
 class DetectorSpec(BaseModel):
@@ -73,6 +73,4 @@ def parse_detector_spec(data: bytes, where: str) -> DetectorSpec:
     try:
         return DetectorSpec.model_validate_json(data)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        field = ".".join(str(p) for p in first["loc"]) or "(document)"
-        raise BundleError(f"{where}: {field}: {first['msg'].removeprefix('Value error, ')}") from None
+        raise BundleError(f"{where}: {first_validation_problem(exc)}") from None

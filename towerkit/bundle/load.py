@@ -28,7 +28,7 @@ from towerkit.bundle.detector import DetectorSpec, parse_detector_spec
 from towerkit.bundle.inference import OnnxPositioner
 from towerkit.bundle.manifest import MANIFEST_FILE, Manifest, parse_manifest, sha256_bytes
 from towerkit.descriptors import Airport, Camera, descriptor_sha256
-from towerkit.errors import BundleError
+from towerkit.errors import BundleError, first_validation_problem
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -101,9 +101,7 @@ def parse_descriptor(data: bytes, model: type[M], where: str) -> M:
     try:
         return model.model_validate(raw)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        field_name = ".".join(str(p) for p in first["loc"]) or "(document)"
-        raise BundleError(f"{where}: {field_name}: {first['msg'].removeprefix('Value error, ')}") from None
+        raise BundleError(f"{where}: {first_validation_problem(exc)}") from None
 
 
 def open_bundle(location: Path | str) -> Bundle:

@@ -16,7 +16,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from towerkit.errors import BundleError
+from towerkit.errors import BundleError, first_validation_problem
 
 SCHEMA_VERSION = 1
 BUNDLE_FORMAT = "towerkit-bundle"
@@ -223,7 +223,4 @@ def parse_manifest(data: bytes, where: str = MANIFEST_FILE) -> Manifest:
     try:
         return Manifest.model_validate(raw)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        field = ".".join(str(p) for p in first["loc"]) or "(document)"
-        message = first["msg"].removeprefix("Value error, ")
-        raise BundleError(f"{where}: {field}: {message} ({exc.error_count()} problem(s))") from None
+        raise BundleError(f"{where}: {first_validation_problem(exc)} ({exc.error_count()} problem(s))") from None

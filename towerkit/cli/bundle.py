@@ -11,7 +11,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from towerkit.errors import BundleError
+from towerkit.errors import BundleError, first_validation_problem
 
 app = typer.Typer(no_args_is_help=True, help="Per-airport deployment bundles (ONNX models, descriptors, manifest).")
 console = Console()
@@ -54,8 +54,7 @@ def build(
         spec = DetectorSpec(backend=detector, settings=parse_settings(setting), camera_settings=_camera_settings(camera_setting),
                             mode=mode, tiling=parse_settings(tiling))
     except ValidationError as exc:
-        first = exc.errors()[0]
-        raise BundleError(f"detector options: {'.'.join(map(str, first['loc']))}: {first['msg']}") from None
+        raise BundleError(f"detector options: {first_validation_problem(exc)}") from None
     from towerkit.detect.registry import default_registry
 
     default_registry().entry(spec.backend)  # unknown names fail here, listing the installed backends

@@ -25,7 +25,7 @@ from safetensors.torch import save as save_safetensors_bytes
 
 from towerkit import __version__
 from towerkit.descriptors import Airport, Camera, descriptor_sha256
-from towerkit.errors import ModelMismatchError
+from towerkit.errors import ModelMismatchError, first_validation_problem
 from towerkit.model import CameraShape, NetworkConfig, PositionModel
 
 SCHEMA_VERSION = 1
@@ -138,9 +138,7 @@ def read_config(run_dir: Path | str) -> RunConfig:
     try:
         config = RunConfig.model_validate_json(path.read_text(encoding="utf-8"))
     except ValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"])
-        raise ModelMismatchError(f"{path}: {where}: {first['msg']} ({exc.error_count()} problem(s))") from None
+        raise ModelMismatchError(f"{path}: {first_validation_problem(exc)} ({exc.error_count()} problem(s))") from None
     if config.schema_version != SCHEMA_VERSION:
         raise ModelMismatchError(
             f"{path}: schema_version {config.schema_version} is not supported (this towerkit reads {SCHEMA_VERSION})"
