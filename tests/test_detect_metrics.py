@@ -90,7 +90,7 @@ def test_csv_round_trip_and_file_checks(tmp_path):
     [
         ("frame,camera_id,visible\n0,c,1\n", "lacks column"),
         ("frame,camera_id,dtt_nm,visible,true_x_px,true_y_px,true_w_px,true_h_px\n0,c,9,1,abc,1,1,1\n",
-         "column true_x_px row 2 is 'abc', not a number"),
+         "row 2: true_x_px is 'abc', not a number"),
     ],
 )
 def test_bad_truth_files_name_the_problem(tmp_path, text, message):

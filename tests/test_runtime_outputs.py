@@ -111,5 +111,5 @@ def test_read_detections_groups_by_frame_and_reports_bad_rows(tmp_path):
         read_detections(bad)
     missing = tmp_path / "missing.csv"
     missing.write_text("frame,camera_id,x_px\n0,a,1\n")
-    with pytest.raises(DataError, match="missing column"):
+    with pytest.raises(DataError, match="lacks column"):
         read_detections(missing)

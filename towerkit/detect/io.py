@@ -62,14 +62,16 @@ def write_csv_atomic(table: pd.DataFrame, path: Path, float_format: str = "%.4f"
         raise
 
 
-def _read(path: Path, required: tuple[str, ...], what: str) -> pd.DataFrame:
+def read_csv_columns(path: Path | str, required: tuple[str, ...], what: str) -> pd.DataFrame:
+    """A CSV that must have the `required` columns (DataError naming the file and what is missing); camera_id as
+    text. Shared by every reader of towerkit's CSV formats (detections, truth, the runtime's boxes)."""
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{what} file {path} does not exist; pass the CSV written by the previous step")
     try:
         table = pd.read_csv(path, dtype={"camera_id": str})
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: not a readable CSV ({exc})") from exc
+        raise DataError(f"{path}: not a readable CSV ({exc})") from None
     missing = [c for c in required if c not in table.columns]
     if missing:
         raise DataError(f"{path}: {what} CSV lacks column(s) {', '.join(missing)}; "
@@ -77,20 +79,26 @@ def _read(path: Path, required: tuple[str, ...], what: str) -> pd.DataFrame:
     return table
 
 
-def _numeric(table: pd.DataFrame, path: Path, columns: Iterable[str], allow_nan: bool) -> None:
+def require_numbers(table: pd.DataFrame, path: Path | str, columns: Iterable[str], allow_nan: bool = False,
+                    finite: bool = False) -> None:
+    """Convert `columns` in place to numbers; the first bad cell is a DataError naming file, row and column
+    (empty cells pass when `allow_nan`; with `finite`, infinities are bad too)."""
     for column in columns:
         values = pd.to_numeric(table[column], errors="coerce")
         bad = values.isna() & (table[column].notna() | (not allow_nan))
+        if finite:
+            bad |= np.isinf(values.to_numpy(dtype=float))
         if bad.any():
             row = int(np.flatnonzero(bad.to_numpy())[0])
-            raise DataError(f"{path}: column {column} row {row + 2} is {table[column].iloc[row]!r}, not a number")
+            kind = "a finite number" if finite else "a number"
+            raise DataError(f"{path}: row {row + 2}: {column} is {table[column].iloc[row]!r}, not {kind}")
         table[column] = values
 
 
 def read_detections_csv(path: Path) -> pd.DataFrame:
     """A detections CSV (DETECTION_COLUMNS), type-checked."""
-    table = _read(path, DETECTION_COLUMNS, "detections")
-    _numeric(table, Path(path), ("frame", "t_s", "x_px", "y_px", "w_px", "h_px", "score", "class_id"), False)
+    table = read_csv_columns(path, DETECTION_COLUMNS, "detections")
+    require_numbers(table, Path(path), ("frame", "t_s", "x_px", "y_px", "w_px", "h_px", "score", "class_id"), False)
     table["frame"] = table["frame"].astype(np.int64)
     return table
 
@@ -100,7 +108,7 @@ def read_truth_csv(path: Path, camera_id: str | None = None, scenario_id: str | 
     """A truth CSV (TRUTH_COLUMNS), optionally narrowed to one camera and one scenario; invisible rows may have
     empty box columns."""
     path = Path(path)
-    table = _read(path, TRUTH_COLUMNS, "truth")
+    table = read_csv_columns(path, TRUTH_COLUMNS, "truth")
     if scenario_id is not None:
         if "scenario_id" not in table.columns:
             raise DataError(f"{path}: scenario_id {scenario_id!r} asked for, but the file has no scenario_id column")
@@ -114,8 +122,8 @@ def read_truth_csv(path: Path, camera_id: str | None = None, scenario_id: str | 
             raise DataError(f"{path}: no rows for camera {camera_id!r}; cameras in the file: {have}")
         table = table[table["camera_id"] == camera_id]
     table = table.copy()
-    _numeric(table, path, ("frame", "visible", "dtt_nm"), False)
-    _numeric(table, path, ("true_x_px", "true_y_px", "true_w_px", "true_h_px"), True)
+    require_numbers(table, path, ("frame", "visible", "dtt_nm"), False)
+    require_numbers(table, path, ("true_x_px", "true_y_px", "true_w_px", "true_h_px"), True)
     table["frame"] = table["frame"].astype(np.int64)
     table["visible"] = table["visible"].astype(bool)
     return table.reset_index(drop=True)

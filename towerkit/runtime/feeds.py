@@ -231,25 +231,10 @@ class DetectionRows:
 
 def read_detections(path: Path | str) -> DetectionRows:
     """Read and check a detections CSV (DataError naming the file, column and row)."""
-    import pandas as pd
+    from towerkit.detect.io import read_csv_columns, require_numbers
 
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(f"detections file {path} does not exist")
-    try:
-        table = pd.read_csv(path, dtype={"camera_id": str})
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: not a readable CSV ({exc})") from None
-    missing = [c for c in DETECTIONS_COLUMNS if c not in table.columns]
-    if missing:
-        raise DataError(f"{path}: missing column(s) {', '.join(missing)}; expected {', '.join(DETECTIONS_COLUMNS)}")
-    for column in ("frame", "t_s", "x_px", "y_px", "w_px", "h_px", "score"):
-        values = pd.to_numeric(table[column], errors="coerce")
-        bad = ~np.isfinite(values.to_numpy(dtype=float))
-        if bad.any():
-            row = int(np.flatnonzero(bad)[0])
-            raise DataError(f"{path}: row {row + 2}: {column} is {table[column].iloc[row]!r}, not a finite number")
-        table[column] = values
+    table = read_csv_columns(path, DETECTIONS_COLUMNS, "detections")
+    require_numbers(table, path, ("frame", "t_s", "x_px", "y_px", "w_px", "h_px", "score"), finite=True)
     sizes = table[["w_px", "h_px"]].to_numpy(float)
     if (sizes <= 0).any():
         row = int(np.flatnonzero((sizes <= 0).any(axis=1))[0])
