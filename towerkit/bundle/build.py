@@ -125,9 +125,8 @@ def build_bundle(
     exported = export_model(model)
     target = config.normalisation["target"]
     output = OutputSpec(names=config.network.target_names, mean_m=tuple(target["mean_m"]), std_m=tuple(target["std_m"]))
-    gates = {c.id: c.min_box_width_px for c in config.cameras}
     positioner = OnnxPositioner(config.camera_ids, exported.calibration, exported.estimator, output, threads=1,
-                                min_box_width_px=[gates[c] for c in config.camera_ids])
+                                min_box_width_px=[c.min_box_width_px for c in config.cameras])
     boxes, mask = smoke_inputs(cameras, airport, runway)
     gap = parity(model, positioner, boxes, mask)
     if not gap.ok:
@@ -146,7 +145,7 @@ def build_bundle(
     }
     sessions = positioner.sessions
     camera_entries = []
-    for camera in cameras:
+    for camera, record in zip(cameras, config.cameras, strict=True):
         files[camera_file(camera.id)] = descriptor_yaml(camera)
         files[calibration_file(camera.id)] = exported.calibration[camera.id]
         camera_entries.append(CameraEntry(
@@ -154,7 +153,7 @@ def build_bundle(
             width_px=camera.intrinsics.width_px, height_px=camera.intrinsics.height_px, fps=camera.fps,
             calibration=_model_entry(calibration_file(camera.id), exported.calibration[camera.id],
                                      sessions[f"calibration:{camera.id}"]),
-            min_box_width_px=gates[camera.id],
+            min_box_width_px=record.min_box_width_px,
         ))
     manifest = Manifest(
         towerkit_version=__version__,

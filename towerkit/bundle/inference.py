@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from towerkit.camera.usable import usable_views
 from towerkit.bundle.manifest import OutputSpec
 from towerkit.bundle.sessions import make_session
+from towerkit.camera.usable import usable_views
 from towerkit.errors import DataError
 
 
@@ -60,7 +60,11 @@ class OnnxPositioner:
                 f"positioner input must be boxes (B, {n}, 4) and mask (B, {n}) for cameras {list(self.camera_ids)}; "
                 f"received {boxes.shape} and {present.shape}"
             )
-        return boxes, usable_views(boxes, present, self.min_box_width_px)
+        return boxes, self.usable(boxes, present)
+
+    def usable(self, boxes_px: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """The detected views the estimator reads (each camera's usable range, towerkit.camera.usable)."""
+        return usable_views(boxes_px, mask, self.min_box_width_px)
 
     def features(self, boxes_px: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """(B, N, 4) pixel boxes, (B, N) mask -> (B, N, F) float32 features (zeros where the mask is False)."""

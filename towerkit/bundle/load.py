@@ -71,9 +71,8 @@ class Bundle:
     def positioner(self, threads: int = 1) -> OnnxPositioner:
         """onnxruntime sessions of the bundle's models (`threads` intra-op threads each, no spinning)."""
         calibration, estimator = self.model_bytes()
-        gates = {c.id: c.min_box_width_px for c in self.manifest.cameras}
         return OnnxPositioner(self.camera_ids, calibration, estimator, self.manifest.output, threads,
-                              [gates[c] for c in self.camera_ids])
+                              [c.min_box_width_px for c in self.manifest.cameras])
 
 
 def check_checksums(files: BundleFiles, manifest: Manifest) -> None:

@@ -82,7 +82,6 @@ class PositionModel(nn.Module):
         self.aux = nn.ModuleDict({c.camera_id: AuxHead(config) for c in ordered})
         self.estimator = CoordinateEstimator(config)
         self.target_scaler = TargetScaler(config.n_outputs)
-        self._min_width_px = torch.tensor([c.min_box_width_px for c in ordered], dtype=torch.float32)
 
     def set_min_box_width(self, camera_id: str, width_px: float) -> None:
         """Set one camera's usable range (towerkit.camera.usable); recorded in the run's config.json."""
@@ -90,14 +89,14 @@ class PositionModel(nn.Module):
             CameraShape(c.camera_id, c.width_px, c.height_px, float(width_px)) if c.camera_id == camera_id else c
             for c in self.cameras
         )
-        self._min_width_px = torch.tensor([c.min_box_width_px for c in self.cameras], dtype=torch.float32)
 
     def usable(self, boxes_px: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """The views the estimator reads: `mask` minus boxes below their camera's minimum width when another
         camera saw the aircraft (the torch twin of towerkit.camera.usable.usable_views)."""
-        if not bool((self._min_width_px > 0.0).any()):
+        widths = [c.min_box_width_px for c in self.cameras]
+        if not any(w > 0.0 for w in widths):
             return mask
-        small = mask & (boxes_px[..., 2] < self._min_width_px.to(boxes_px.dtype))
+        small = mask & (boxes_px[..., 2] < torch.tensor(widths, dtype=boxes_px.dtype))
         others = (mask & ~small).any(dim=1, keepdim=True)
         return mask & ~(small & others)
 
@@ -107,11 +106,16 @@ class PositionModel(nn.Module):
 
     def features(self, boxes_px: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """(B, N, 4) px boxes, (B, N) mask -> (B, N, F) features; absent slots get the feature of a dummy box."""
-        dummy = torch.tensor([0.0, 0.0, 8.0, 8.0], dtype=boxes_px.dtype)
-        safe = torch.where(mask.unsqueeze(-1), boxes_px, dummy)
         return torch.stack(
-            [self.calibration[camera_id](safe[:, i]) for i, camera_id in enumerate(self.camera_ids)], dim=1
+            [self.camera_features(camera_id, boxes_px[:, i], mask[:, i]) for i, camera_id in enumerate(self.camera_ids)],
+            dim=1,
         )
+
+    def camera_features(self, camera_id: str, boxes_px: torch.Tensor, seen: torch.Tensor) -> torch.Tensor:
+        """(B, 4) px boxes of one camera, (B,) detected -> (B, F); missed rows get the feature of a dummy box
+        (finite, so a masked-out slot never turns a loss or a gradient into NaN)."""
+        dummy = torch.tensor([0.0, 0.0, 8.0, 8.0], dtype=boxes_px.dtype)
+        return self.calibration[camera_id](torch.where(seen.unsqueeze(-1), boxes_px, dummy))
 
     def aux_predictions(self, features: torch.Tensor) -> torch.Tensor:
         """(B, N, F) -> (B, N, O) each camera's aux-head prediction (normalised)."""

@@ -32,7 +32,6 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from towerkit.bundle.detector import DetectorSpec
 from towerkit.bundle.load import Bundle
-from towerkit.camera.usable import usable_views
 from towerkit.detect.detections import Detections
 from towerkit.errors import DataError
 from towerkit.runtime.detection import BoxSelector, camera_detector
@@ -111,7 +110,7 @@ class Locator:
             mask[0, self._slot[camera_id]] = True
         metres = self.positioner.estimate_m(batch, mask)[0]
         # The cameras the estimate really used: a camera's usable range (towerkit.camera.usable) may leave one out.
-        usable = usable_views(batch, mask, self.positioner.min_box_width_px)[0]
+        usable = self.positioner.usable(batch, mask)[0]
         used = tuple(c for c in used if usable[self._slot[c]])
         estimated = time.perf_counter()
         along, cross = float(metres[0]), float(metres[1])

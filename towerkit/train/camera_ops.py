@@ -195,11 +195,8 @@ def add_camera(
 
     # Stage 1 runs only the new camera's net: the frozen cameras' aux outputs (the consistency targets) are
     # computed once, and validation scores the new aux head alone (no estimator pass).
-    dummy_box = torch.tensor([0.0, 0.0, 8.0, 8.0])
-
     def new_aux(boxes: torch.Tensor, seen: torch.Tensor) -> torch.Tensor:
-        safe = torch.where(seen.unsqueeze(-1), boxes[:, slot], dummy_box.to(boxes.dtype))
-        return model.aux[camera.id](model.calibration[camera.id](safe))
+        return model.aux[camera.id](model.camera_features(camera.id, boxes[:, slot], seen))
 
     frozen_aux = torch.zeros(0)
     if config.calibration.epochs > 0:
