@@ -20,11 +20,11 @@ from towerkit.detect.nms import nms
 from towerkit.detect.protocol import Detector, DetectorFactory, DetectorInfo, check_frame
 from towerkit.detect.registry import DetectorEntry, DetectorRegistry, create_detector, list_detectors
 from towerkit.detect.roi import RoiTracker, RoiTrackerConfig
-from towerkit.detect.temporal import TemporalMean
+from towerkit.detect.temporal import RunningMean, TemporalMean
 from towerkit.detect.tiling import TiledDetector, TilingConfig
 
 __all__ = [
     "Detections", "Detector", "DetectorEntry", "DetectorFactory", "DetectorInfo", "DetectorRegistry", "RoiTracker",
-    "RoiTrackerConfig", "TemporalMean", "TiledDetector", "TilingConfig", "check_frame", "create_detector",
+    "RoiTrackerConfig", "RunningMean", "TemporalMean", "TiledDetector", "TilingConfig", "check_frame", "create_detector",
     "list_detectors", "nms",
 ]

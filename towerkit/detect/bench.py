@@ -234,12 +234,12 @@ def time_passes(frame: np.ndarray, detector: str = "contrast", settings: dict[st
     from towerkit.detect.registry import create_detector
     from towerkit.detect.roi import RoiTracker
     from towerkit.detect.run import backend_temporal_frames
-    from towerkit.detect.temporal import TemporalMean
+    from towerkit.detect.temporal import RunningMean
     from towerkit.detect.tiling import TiledDetector
 
     backend = create_detector(detector, **(settings or {}))
     frames = backend_temporal_frames(backend, None)
-    mean = TemporalMean(backend, frames).mean_frame if frames > 1 else None
+    mean = RunningMean(frames) if frames > 1 else None
     tiled = TiledDetector(backend)
     tracker = RoiTracker(TiledDetector(backend))
     tracker(frame)

@@ -66,7 +66,7 @@ class CameraDetector:
 
     def __init__(self, backend: Any, spec: DetectorSpec, gate_px: float = 60.0) -> None:
         from towerkit.detect.run import backend_temporal_frames
-        from towerkit.detect.temporal import TemporalMean
+        from towerkit.detect.temporal import RunningMean
         from towerkit.detect.tiling import TiledDetector
 
         mode = spec.mode
@@ -80,11 +80,11 @@ class CameraDetector:
         self.last_pass = "none"
         self._frames = 0
         frames = backend_temporal_frames(backend, spec.temporal_frames)
-        self.temporal = TemporalMean(backend, frames) if frames > 1 else None  # its running mean only
+        self.temporal = RunningMean(frames) if frames > 1 else None
 
     def __call__(self, frame: np.ndarray) -> tuple[Detections, np.ndarray | None]:
         if self.temporal is not None:
-            frame = self.temporal.mean_frame(frame)
+            frame = self.temporal(frame)
         if self.tiled is None:
             found, self.last_pass = self.backend(frame), "direct"
         else:
