@@ -29,7 +29,7 @@ sys.path.insert(0, str(REPO))
 
 
 def build_random_bundle(work: Path) -> Path:
-    from tests.bundle_helpers import make_run
+    from benchmarks.untrained_bundle import make_run
     from towerkit.bundle import build_bundle
     from towerkit.descriptors import Registry
 
@@ -41,7 +41,7 @@ def build_random_bundle(work: Path) -> Path:
 
 
 def clips(work: Path, frames: int) -> dict[str, Path]:
-    from tests.bundle_helpers import approach_boxes, write_clip
+    from benchmarks.untrained_bundle import approach_boxes, write_clip
     from towerkit.descriptors import Registry
 
     registry = Registry.from_root(REPO)

@@ -14,7 +14,7 @@ from towerkit.evaluate.samples import EvalSet
 from towerkit.evaluate.suite import Geometry
 from towerkit.geo import RunwayFrame
 from towerkit.sim.aircraft import aircraft_type
-from towerkit.sim.noise import DetectorNoise, NoiseConfig
+from towerkit.detect.noise import DetectorNoise, NoiseConfig
 from towerkit.sim.observe import observe_boxes
 from towerkit.sim.profile import vertical_profile
 from towerkit.sim.trajectory import ApproachConfig, Trajectory, simulate_approach

@@ -13,13 +13,13 @@ from pathlib import Path
 
 import pytest
 
-from .bundle_helpers import make_run
+from benchmarks.untrained_bundle import make_run
 from .conftest import REPO
 
 pytest.importorskip("torch")
 
 from towerkit.bundle import build_bundle, open_bundle, verify_bundle  # noqa: E402
-from towerkit.bundle.detector import DetectorSpec  # noqa: E402
+from towerkit.detect.spec import DetectorSpec  # noqa: E402
 from towerkit.errors import BundleError, ModelMismatchError  # noqa: E402
 
 TOWERKIT = Path(sys.executable).with_name("towerkit")

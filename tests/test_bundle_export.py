@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from .bundle_helpers import SMALL_NETWORK
+from benchmarks.untrained_bundle import SMALL_NETWORK
 
 torch = pytest.importorskip("torch")
 

@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 from towerkit.detect.run import detect_video
+from towerkit.detect.spec import DetectorSpec
 from towerkit.detect.synthetic import SyntheticAircraft, sky_frame
 from towerkit.errors import DataError
 
@@ -65,9 +66,9 @@ def test_oracle_through_the_cli_reproduces_the_truth_and_scores_perfectly(clip, 
 def test_contrast_detector_on_the_compressed_clip(clip, tmp_path):
     video, truth = clip
     # the synthetic aircraft moves 10 px a frame (far faster than one on final), so no running mean here
-    run_info = detect_video(video, "cam", "contrast", {}, tmp_path / "det.csv", mode="tiled", temporal_frames=1)
+    run_info = detect_video(video, "cam", DetectorSpec(mode="tiled", temporal_frames=1), tmp_path / "det.csv")
     assert (run_info.frames, run_info.mode) == (FRAMES, "tiled")
-    default = detect_video(video, "cam", "contrast", {}, tmp_path / "d4.csv", max_frames=2)
+    default = detect_video(video, "cam", DetectorSpec(mode="auto"), tmp_path / "d4.csv", max_frames=2)
     assert default.mode == "tiled, mean of 6 frames"  # contrast's own defaults: tiles and a mean of 6 frames
     dets = pd.read_csv(tmp_path / "det.csv")
     expected = pd.read_csv(truth)
@@ -109,4 +110,4 @@ def test_an_unreadable_video_is_a_data_error(tmp_path):
     bad = tmp_path / "bad.mp4"
     bad.write_bytes(b"not a video")
     with pytest.raises(DataError, match="bad.mp4"):
-        detect_video(bad, "c", "contrast", {}, tmp_path / "x.csv")
+        detect_video(bad, "c", DetectorSpec(), tmp_path / "x.csv")

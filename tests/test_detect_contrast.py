@@ -2,7 +2,7 @@
 
 Synthetic frames: sky gradient, textured ground below a horizon, Gaussian noise, head-on airliner silhouettes
 drawn by 8x supersampling with their exact tight boxes. The measured accuracy on rendered clips is in the
-benchmark (`python -m towerkit.detect.bench`), not here.
+benchmark (`python benchmarks/detector_bench.py`), not here.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The oracle test double: true boxes through the real towerkit.sim.noise.DetectorNoise, seeded per frame."""
+"""The oracle test double: true boxes through the real towerkit.detect.noise.DetectorNoise, seeded per frame."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 
 from towerkit.detect.registry import DetectorRegistry
 from towerkit.errors import DataError, DetectorError
-from towerkit.sim.noise import DetectorNoise, NoiseConfig
+from towerkit.detect.noise import DetectorNoise, NoiseConfig
 
 FRAME = np.zeros((1080, 1920, 3), np.uint8)
 

@@ -1,15 +1,16 @@
-"""Temporal integration (TemporalMean) and the detection-mode wrapping the CLI uses."""
+"""Temporal integration (the stage's running mean) and the detection modes of the one detection stage."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from towerkit.detect import Detections, DetectorInfo, RoiTracker, TiledDetector
+from towerkit.detect import Detections, DetectorInfo, TiledDetector
 from towerkit.detect.registry import DetectorRegistry
-from towerkit.detect.run import wrap_detector
+from towerkit.detect.spec import DetectorSpec
+from towerkit.detect.stage import DetectionStage, resolve_mode
 from towerkit.detect.synthetic import SyntheticAircraft, sky_frame
-from towerkit.detect.temporal import TemporalMean
+from towerkit.detect.temporal import RunningMean
 from towerkit.errors import DetectorError
 
 
@@ -26,7 +27,7 @@ class Recorder:
 
 def test_running_mean_weights_recent_frames_and_rounds():
     recorder = Recorder()
-    mean = TemporalMean(recorder, frames=3)  # alpha = 2 / (3 + 1) = 0.5
+    mean = DetectionStage(recorder, DetectorSpec(mode="direct", temporal_frames=3))  # alpha = 2 / (3 + 1) = 0.5
     buffer = np.zeros((2, 3, 3), np.uint8)
     for value in (10, 20, 31, 100):
         buffer[:] = value  # the same buffer refilled, as a video reader may do
@@ -34,9 +35,9 @@ def test_running_mean_weights_recent_frames_and_rounds():
     assert [int(f[0, 0, 0]) for f in recorder.seen] == [10, 15, 23, 62]  # 10, 15, 23, 61.5 (rounded to even)
     mean(np.full((4, 4, 3), 7, np.uint8))  # a new frame size starts over
     assert int(recorder.seen[-1][0, 0, 0]) == 7
-    assert mean.info.name == "mean3-recorder" and mean.info.wants_tiling
+    assert mean.description == "direct, mean of 3 frames"
     with pytest.raises(DetectorError, match="1 \\(off\\) to 64"):
-        TemporalMean(recorder, frames=0)
+        RunningMean(frames=0)
 
 
 def test_averaging_finds_a_faint_aircraft_one_frame_misses():
@@ -47,18 +48,21 @@ def test_averaging_finds_a_faint_aircraft_one_frame_misses():
     frames = [sky_frame(aircraft=planes, seed=s, noise_sigma=3.0, sky_top=200.0, sky_bottom=200.0)[0]
               for s in range(8)]
     single = [len(contrast(f)) for f in frames]
-    mean = TemporalMean(contrast, frames=8)
-    found = [mean(f) for f in frames][-1]
+    mean = DetectionStage(contrast, DetectorSpec(mode="direct", temporal_frames=8))
+    found = [mean(f).detections for f in frames][-1]
     assert sum(single) == 0
     assert len(found) == 1 and np.linalg.norm(found.xywh[0, :2] - [900.0, 400.0]) < 1.5  # faint fin: ~1 px low
 
 
-def test_wrap_detector_modes():
+def test_stage_modes():
     recorder = Recorder()
-    assert isinstance(wrap_detector(recorder, "auto")[0], TiledDetector)  # wants_tiling
-    assert wrap_detector(recorder, "direct")[0] is recorder
-    assert isinstance(wrap_detector(recorder, "roi")[0], RoiTracker)
-    wrapped, used = wrap_detector(recorder, "tiled", temporal_frames=4)
-    assert isinstance(wrapped, TemporalMean) and used == "tiled, mean of 4 frames"
+    auto = DetectionStage(recorder, DetectorSpec(mode="auto"))
+    assert auto.mode == "tiled" and isinstance(auto.tiled, TiledDetector)  # wants_tiling
+    direct = DetectionStage(recorder, DetectorSpec(mode="direct"))
+    assert direct.tiled is None and direct.temporal is None
+    direct(np.zeros((8, 8, 3), np.uint8))
+    assert direct.last_pass == "direct" and recorder.seen[-1].shape == (8, 8, 3)  # the backend saw the whole frame
+    assert DetectionStage(recorder, DetectorSpec(mode="roi")).mode == "roi"
+    assert DetectionStage(recorder, DetectorSpec(mode="tiled", temporal_frames=4)).description == "tiled, mean of 4 frames"
     with pytest.raises(DetectorError, match="unknown detection mode"):
-        wrap_detector(recorder, "sideways")  # type: ignore[arg-type]
+        resolve_mode(recorder, "sideways")

@@ -12,7 +12,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from towerkit.detect import Detections, RoiTracker, TiledDetector, TilingConfig
+from towerkit.detect import Detections, TiledDetector, TilingConfig
+from towerkit.detect.spec import DetectorSpec
+from towerkit.detect.stage import DetectionStage
 from towerkit.detect.tiling import centred_origin, crop_window, downsample, pad_to_multiple, tile_origins, tiles
 
 SKY = 200
@@ -193,21 +195,35 @@ def test_roi_mode_falls_back_to_full_tiling_after_a_miss():
     np.testing.assert_array_equal(found.xywh, [extent_box(700, 400, 12, 6)])
 
 
-def test_roi_tracker_follows_a_moving_aircraft_and_reacquires_after_a_jump():
-    tiled = TiledDetector(BlobDetector(), TilingConfig(roi_tile_px=96))
-    tracker = RoiTracker(tiled)
+def test_roi_stage_follows_a_moving_aircraft_and_reacquires_after_a_jump():
+    stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", tiling=TilingConfig(roi_tile_px=96)))
     passes, boxes = [], []
     for i in range(6):
         x = 500 + 9 * i  # 9 px per frame: the constant-velocity prediction keeps it centred
-        boxes.append(tracker(frame_with([(x, 400 - 2 * i, 10, 5)])).xywh)
-        passes.append(tracker.last_pass)
+        result = stage(frame_with([(x, 400 - 2 * i, 10, 5)]))
+        boxes.append(result.detections.xywh)
+        passes.append(stage.last_pass)
+        np.testing.assert_array_equal(result.chosen_xywh, extent_box(x, 400 - 2 * i, 10, 5))
     assert passes == ["full"] + ["roi"] * 5
     for i, got in enumerate(boxes):
         np.testing.assert_array_equal(got, [extent_box(500 + 9 * i, 400 - 2 * i, 10, 5)])
-    np.testing.assert_allclose(tracker.predict()[0, :2], extent_box(500 + 9 * 6, 400 - 12, 10, 5)[:2])
-    jumped = tracker(frame_with([(1500, 800, 10, 5)]))
-    assert tracker.last_pass == "full"
-    np.testing.assert_array_equal(jumped.xywh, [extent_box(1500, 800, 10, 5)])
+    np.testing.assert_allclose(stage.selector.predict()[:2], extent_box(500 + 9 * 6, 400 - 12, 10, 5)[:2])
+    jumped = stage(frame_with([(1500, 800, 10, 5)]))
+    assert stage.last_pass == "full"
+    np.testing.assert_array_equal(jumped.detections.xywh, [extent_box(1500, 800, 10, 5)])
+    np.testing.assert_array_equal(jumped.chosen_xywh, extent_box(1500, 800, 10, 5))  # nothing else: a new track
+
+
+def test_roi_stage_looks_only_around_the_aircraft_not_at_other_blobs():
+    """A second blob seen in the acquiring full pass is not followed: the ROI tile is the chosen aircraft's only."""
+    stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", tiling=TilingConfig(roi_tile_px=96)))
+    blobs = [(500, 400, 12, 6), (1500, 300, 10, 5)]  # equal scores: the first box is chosen
+    first = stage(frame_with(blobs))
+    assert stage.last_pass == "full" and len(first.detections) == 2
+    chosen = first.chosen_xywh
+    second = stage(frame_with(blobs))
+    assert stage.last_pass == "roi" and len(second.detections) == 1
+    np.testing.assert_array_equal(second.chosen_xywh, chosen)
 
 
 def test_contrast_detector_finds_a_seam_aircraft_once():

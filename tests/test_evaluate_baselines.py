@@ -11,7 +11,7 @@ from towerkit.evaluate.baselines import LeastSquaresConfig, assumed_attitude, le
 from towerkit.evaluate.bound import cramer_rao_bound
 from towerkit.evaluate.projection import Attitude, camera_to_pixel
 from towerkit.sim.aircraft import aircraft_type
-from towerkit.sim.noise import DetectorNoise, NoiseConfig
+from towerkit.detect.noise import DetectorNoise, NoiseConfig
 from towerkit.sim.observe import observe_boxes
 
 from .evaluate_helpers import camera_models, eval_set, projector, trajectory, true_attitude, wsss_geometry

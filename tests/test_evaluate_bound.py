@@ -8,7 +8,7 @@ import pytest
 
 from towerkit.evaluate.bound import cramer_rao_bound, expected_norm, fisher_information, measurement_sigmas, summarise_bound
 from towerkit.evaluate.projection import Attitude
-from towerkit.sim.noise import NoiseConfig
+from towerkit.detect.noise import NoiseConfig
 
 from .evaluate_helpers import projector, wsss_geometry
 

@@ -9,7 +9,7 @@ from towerkit.errors import DataError
 from towerkit.evaluate.robustness import miscalibrated, miscalibration_offsets, redraw_detections
 from towerkit.evaluate.suite import geometric_result
 from towerkit.evaluate.baselines import LeastSquaresConfig
-from towerkit.sim.noise import NoiseConfig
+from towerkit.detect.noise import NoiseConfig
 
 from .evaluate_helpers import CAMERAS, eval_set, registry, wsss_geometry
 

@@ -7,7 +7,7 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "towerkit"
-ORDER = ["errors", "descriptors", "geo", "camera", "track", "sim", "detect", "model", "train", "evaluate", "bundle", "runtime", "pipeline", "cli"]
+ORDER = ["errors", "descriptors", "geo", "camera", "track", "detect", "sim", "model", "train", "evaluate", "bundle", "runtime", "pipeline", "cli"]
 TORCH_ALLOWED = ("towerkit.model", "towerkit.train", "towerkit.bundle.export")
 
 
@@ -56,5 +56,14 @@ def test_only_model_train_and_export_import_torch():
     offenders = [
         name for name, tree in _modules().items()
         if any(i == "torch" or i.startswith("torch.") for i in _imports(tree)) and not name.startswith(TORCH_ALLOWED)
+    ]
+    assert not offenders, offenders
+
+
+def test_detect_imports_nothing_from_sim():
+    """Detection (the tower side) must not need the simulator: the detector error model lives in detect/."""
+    offenders = [
+        f"{name} imports {imported}" for name, tree in _modules().items() if _stage(name) == "detect"
+        for imported in _imports(tree) if _stage(imported) == "sim"
     ]
     assert not offenders, offenders

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from towerkit.errors import DataError
-from towerkit.runtime.detection import BoxSelector
+from towerkit.detect.roi import BoxSelector
 from towerkit.runtime.feeds import read_detections
 from towerkit.runtime.outputs import CsvSink, GeoJsonSink, JsonLinesSink, PositionRow, open_sink
 
@@ -86,15 +86,12 @@ def test_open_sink_by_suffix(tmp_path):
 def test_box_selector_keeps_the_tracked_aircraft():
     selector = BoxSelector(gate_px=20.0)
     assert selector.choose(np.zeros((0, 4)), np.zeros(0)) is None
-    first = selector.choose(np.array([[100, 100, 10, 4], [500, 300, 12, 5]]), np.array([0.9, 0.5]))
-    assert list(first[:2]) == [100, 100]
+    assert selector.choose(np.array([[100, 100, 10, 4], [500, 300, 12, 5]]), np.array([0.9, 0.5])) == 0
     # a stronger distractor far away does not steal the track; the nearby box continues it
-    nxt = selector.choose(np.array([[800, 50, 20, 8], [104, 101, 10, 4]]), np.array([0.99, 0.4]))
-    assert list(nxt[:2]) == [104, 101]
+    assert selector.choose(np.array([[800, 50, 20, 8], [104, 101, 10, 4]]), np.array([0.99, 0.4])) == 1
     assert list(selector.predict()[:2]) == [108, 102]  # constant velocity: where ROI mode looks next
     # lost for good (nothing within the gate): the strongest box wins
-    far = selector.choose(np.array([[900, 900, 9, 3], [700, 700, 9, 3]]), np.array([0.2, 0.6]))
-    assert list(far[:2]) == [700, 700]
+    assert selector.choose(np.array([[900, 900, 9, 3], [700, 700, 9, 3]]), np.array([0.2, 0.6])) == 1
     assert list(selector.predict()[:2]) == [700, 700]  # a new track starts without velocity
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from .bundle_helpers import approach_boxes, make_run, write_clip
+from benchmarks.untrained_bundle import approach_boxes, make_run, write_clip
 from .conftest import REPO
 
 LONG, SHORT = 24, 12  # frames of camera 1 and of camera 2 (whose feed ends half-way)
@@ -79,13 +79,14 @@ def test_detections_csv_gives_the_same_output_and_matches_torch(setup, tmp_path)
     exactly the same boxes)."""
     from towerkit.bundle import open_bundle
     from towerkit.detect.run import detect_video
+    from towerkit.detect.spec import DetectorSpec
     from towerkit.runtime import RuntimeConfig, open_sink, run_detections
     from towerkit.train import Positioner
 
     _, video_rows, _ = _run(setup, tmp_path / "video.csv", mode="tiled")
     parts = []
     for camera_id, clip in setup["clips"].items():
-        detect_video(clip, camera_id, "contrast", {}, tmp_path / f"{camera_id}.csv", mode="tiled")
+        detect_video(clip, camera_id, DetectorSpec(mode="tiled"), tmp_path / f"{camera_id}.csv")
         parts.append(pd.read_csv(tmp_path / f"{camera_id}.csv"))
     boxes = pd.concat(parts).sort_values(["frame", "camera_id"])
     boxes.to_csv(tmp_path / "boxes.csv", index=False)
@@ -118,6 +119,84 @@ def test_detections_csv_gives_the_same_output_and_matches_torch(setup, tmp_path)
     assert tracker.measurement.up_sigma_m is not None  # a height model: up sigma from the Euclidean error
     lines = (tmp_path / "replay.jsonl").read_text().splitlines()
     assert len(lines) == len(csv_rows) and json.loads(lines[0])["cameras"] == "wsss-cam1;wsss-cam2"
+
+
+@pytest.fixture(scope="module")
+def rendered(setup, registry):
+    """Half a second of the approach from 3 NM rendered for both cameras (12:00), with a bird drawn into cam1's
+    clip from frame 4 on: a darker blob 400 px from the aircraft that the contrast detector scores higher."""
+    import cv2
+
+    from towerkit.camera import CameraModel
+    from towerkit.sim.aircraft import aircraft_type
+    from towerkit.sim.render import render_scenario
+    from towerkit.sim.trajectory import ApproachConfig, simulate_approach
+
+    wsss = registry.airport("WSSS")
+    trajectory = simulate_approach(wsss, "02L", ApproachConfig(), np.random.default_rng(3))
+    approach = trajectory.slice(int(np.nonzero(trajectory.dtt_nm <= 3.0)[0][0]))
+    cameras = [CameraModel.from_descriptor(registry.camera(c), wsss) for c in ("wsss-cam1", "wsss-cam2")]
+    result = render_scenario(approach, cameras, aircraft_type("B738"), "12:00", setup["root"] / "rendered", max_seconds=0.5, seed=1)
+    table = pd.read_csv(result.truth_csv)
+    truth = {c: rows[["true_x_px", "true_y_px", "true_w_px", "true_h_px"]].to_numpy() for c, rows in table.groupby("camera_id")}
+    capture = cv2.VideoCapture(str(result.videos["wsss-cam1"]))
+    frames = [capture.read()[1] for _ in range(result.frames)]
+    capture.release()
+    clips = dict(result.videos)
+    clips["wsss-cam1"] = setup["root"] / "rendered" / "wsss-cam1-bird.mp4"
+    writer = cv2.VideoWriter(str(clips["wsss-cam1"]), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (1920, 1080))
+    for i, frame in enumerate(frames):
+        if i >= 4:
+            x, y = (int(v) for v in truth["wsss-cam1"][i, :2] + [400 + 3 * i, -150])
+            frame[y:y + 4, x:x + 10] = 20
+        writer.write(frame)
+    writer.release()
+    return {"clips": clips, "truth": truth, "frames": result.frames}
+
+
+@pytest.mark.parametrize("mode", [None, "tiled"])
+def test_detect_and_run_choose_the_same_boxes_on_a_rendered_clip(setup, rendered, tmp_path, mode):
+    """`towerkit detect --bundle B` and `towerkit run --bundle B` build the same detection stage from the bundle's
+    detector.json (its roi mode, or --mode tiled for both): the boxes detect chose (--chosen) replayed through the
+    runtime give exactly the video run's positions, and so do all of detect's boxes replayed; the chosen box is
+    the aircraft, never the bird that outscores it."""
+    from towerkit.bundle import open_bundle
+    from towerkit.runtime import RuntimeConfig, open_sink, run_detections, run_video
+
+    every, chosen = [], []
+    for camera_id, clip in rendered["clips"].items():
+        args = ["detect", str(clip), "--camera", camera_id, "--bundle", str(setup["bundle"]),
+                "--out", str(tmp_path / f"all-{camera_id}.csv"), "--chosen", str(tmp_path / f"chosen-{camera_id}.csv")]
+        result = subprocess.run([str(Path(sys.executable).with_name("towerkit")), *args, *(["--mode", mode] if mode else [])],
+                                capture_output=True, text=True)
+        assert result.returncode == 0, result.stderr
+        assert ("roi, mean of 6 frames" if mode is None else "tiled, mean of 6 frames") in result.stdout
+        every.append(pd.read_csv(tmp_path / f"all-{camera_id}.csv"))
+        chosen.append(pd.read_csv(tmp_path / f"chosen-{camera_id}.csv"))
+    for name, parts in (("all", every), ("chosen", chosen)):
+        pd.concat(parts).sort_values(["frame", "camera_id"], kind="stable").to_csv(tmp_path / f"{name}.csv", index=False)
+    picked = pd.concat(chosen)
+    assert picked.groupby("camera_id").size().to_dict() == {"wsss-cam1": rendered["frames"], "wsss-cam2": rendered["frames"]}
+    for row in picked.itertuples():  # the aircraft every frame (its box within a few px of the truth), not the bird
+        true = rendered["truth"][row.camera_id][row.frame]
+        assert np.hypot(row.x_px - true[0], row.y_px - true[1]) < 5.0, row
+    birds = every[0].groupby("frame").size()
+    assert (birds.loc[4:] == (2 if mode == "tiled" else 1)).all()  # a full pass each frame sees the bird; ROI does not
+
+    bundle = open_bundle(setup["bundle"])
+    config = RuntimeConfig(track=False, detector=bundle.detector.overridden(mode=mode) if mode else None)
+    video_rows, replays = [], {"all": [], "chosen": []}
+    run_video(bundle, rendered["clips"], [open_sink(tmp_path / "video.csv", True)], config, lambda m: None,
+              on_row=video_rows.append)
+    for name, rows in replays.items():
+        run_detections(bundle, tmp_path / f"{name}.csv", [open_sink(tmp_path / f"replay-{name}.csv", True)], config,
+                       on_row=rows.append)
+    assert len(video_rows) == rendered["frames"] and all(r.cameras == ("wsss-cam1", "wsss-cam2") for r in video_rows)
+    for name, rows in replays.items():
+        assert [(r.frame, r.cameras) for r in rows] == [(r.frame, r.cameras) for r in video_rows], name
+        for field in ("lat_deg", "lon_deg", "h_ell_m"):
+            gap = max(abs(getattr(a, field) - getattr(b, field)) for a, b in zip(rows, video_rows))
+            assert gap < (1e-3 if field == "h_ell_m" else 1e-7), (name, field, gap)  # the CSV keeps 1e-4 px
 
 
 class _Frames:
@@ -251,7 +330,7 @@ def test_detector_override_oracle_gives_exactly_the_torch_positions(setup, tmp_p
     """With the oracle (noise off) on the clips' true boxes, every runtime row equals the torch Positioner's
     prediction for those boxes: the ONNX bundle, the box choice and the geodesy add nothing."""
     from towerkit.bundle import open_bundle
-    from towerkit.bundle.detector import DetectorSpec
+    from towerkit.detect.spec import DetectorSpec
     from towerkit.runtime import RuntimeConfig, open_sink, run_video
     from towerkit.train import Positioner
 

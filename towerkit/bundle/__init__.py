@@ -21,18 +21,18 @@ __all__ = ["Bundle", "DetectorSpec", "Manifest", "OnnxPositioner", "build_bundle
 
 _WHERE = {
     "Bundle": "towerkit.bundle.load", "open_bundle": "towerkit.bundle.load",
-    "DetectorSpec": "towerkit.bundle.detector", "Manifest": "towerkit.bundle.manifest",
+    "DetectorSpec": "towerkit.detect.spec", "Manifest": "towerkit.bundle.manifest",
     "OnnxPositioner": "towerkit.bundle.inference", "verify_bundle": "towerkit.bundle.verify",
     "build_bundle": "towerkit.bundle.build",
 }
 
 if TYPE_CHECKING:
     from towerkit.bundle.build import build_bundle
-    from towerkit.bundle.detector import DetectorSpec
     from towerkit.bundle.inference import OnnxPositioner
     from towerkit.bundle.load import Bundle, open_bundle
     from towerkit.bundle.manifest import Manifest
     from towerkit.bundle.verify import verify_bundle
+    from towerkit.detect.spec import DetectorSpec
 
 
 def __getattr__(name: str) -> Any:

@@ -19,12 +19,12 @@ import numpy as np
 import yaml
 
 from towerkit import __version__
-from towerkit.bundle.detector import DetectorSpec
 from towerkit.bundle.manifest import (
     DETECTOR_FILE, ESTIMATOR_FILE, MANIFEST_FILE, AirportEntry, CameraEntry, FileEntry, Manifest, ModelEntry,
     OutputSpec, SmokeCase, airport_file, calibration_file, camera_file, sha256_bytes,
 )
 from towerkit.descriptors import Airport, Camera, Registry, descriptor_sha256
+from towerkit.detect.spec import DetectorSpec
 from towerkit.errors import BundleError, ModelMismatchError
 
 #: Distances (NM to touchdown) of the smoke batch's nominal-approach boxes.

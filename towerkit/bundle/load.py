@@ -24,10 +24,11 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from towerkit.bundle.archive import BundleFiles, read_bundle_files
-from towerkit.bundle.detector import DetectorSpec, parse_detector_spec
+from towerkit.bundle.detector import parse_detector_spec
 from towerkit.bundle.inference import OnnxPositioner
 from towerkit.bundle.manifest import MANIFEST_FILE, Manifest, parse_manifest, sha256_bytes
 from towerkit.descriptors import Airport, Camera, descriptor_sha256
+from towerkit.detect.spec import DetectorSpec
 from towerkit.errors import BundleError, first_validation_problem
 
 M = TypeVar("M", bound=BaseModel)

@@ -47,7 +47,7 @@ def build(
     from pydantic import ValidationError
 
     from towerkit.bundle.build import build_bundle
-    from towerkit.bundle.detector import DetectorSpec
+    from towerkit.detect.spec import DetectorSpec
     from towerkit.detect.settings import parse_settings
 
     try:

@@ -21,28 +21,39 @@ from towerkit.errors import DetectorError
 console = Console()
 detectors_app = typer.Typer(no_args_is_help=True, help="Detector backends (entry points towerkit.detectors).")
 
-MODES = ("auto", "direct", "tiled", "roi")
-
 
 def detect(
     video: Path = typer.Argument(..., help="Video file of one camera (mp4/avi)"),
     camera: str = typer.Option(..., "--camera", help="Camera id written into every row (e.g. wsss-cam1)"),
-    detector: str = typer.Option("contrast", "--detector", help="Backend name (see `towerkit detectors list`)"),
+    detector: str = typer.Option(None, "--detector",
+                                 help="Backend name (see `towerkit detectors list`; default contrast, or the bundle's)"),
     setting: list[str] = typer.Option([], "--setting", help="Backend setting key=value (repeatable)"),
     out: Path = typer.Option(..., "--out", help="Detections CSV to write"),
-    mode: str = typer.Option("auto", "--mode", help="auto | direct | tiled | roi"),
+    mode: str = typer.Option(None, "--mode", help="auto | direct | tiled | roi (default auto, or the bundle's)"),
     max_frames: int = typer.Option(None, "--max-frames", min=1, help="Stop after this many frames"),
     temporal: int = typer.Option(None, "--temporal", min=1, max=64,
                                  help="Detect on a running mean of ~N frames (fixed camera; 1 = off; "
                                       "default: the backend's own, 6 for contrast, as bundles and the runtime)"),
+    bundle: Path = typer.Option(None, "--bundle",
+                                help="Detect as this bundle's detector.json says (what `towerkit run` does); "
+                                     "--detector/--mode/--temporal/--setting override it"),
+    chosen: Path = typer.Option(None, "--chosen",
+                                help="Also write the box chosen as the aircraft per frame (what `towerkit run` positions)"),
 ) -> None:
     """Detect aircraft in every frame of VIDEO and write one CSV row per box."""
     from towerkit.detect.run import detect_video
     from towerkit.detect.settings import parse_settings
+    from towerkit.detect.spec import MODES, DetectorSpec
 
-    if mode not in MODES:
+    if mode is not None and mode not in MODES:
         raise DetectorError(f"--mode must be one of {', '.join(MODES)}; received {mode!r}")
-    settings = parse_settings(setting)
+    if bundle is not None:
+        from towerkit.bundle.load import open_bundle
+
+        base = open_bundle(bundle).detector
+    else:
+        base = DetectorSpec(backend="contrast", mode="auto")
+    spec = base.overridden(detector, mode, temporal).with_settings(parse_settings(setting))
     bar = Progress(TextColumn("detect"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), console=console,
                    transient=True)
     task = bar.add_task("frames", total=None, start=False)
@@ -55,8 +66,7 @@ def detect(
         bar.update(task, completed=done, total=total or None)
 
     try:
-        run = detect_video(video, camera, detector, settings, out, mode=mode,  # type: ignore[arg-type]
-                           max_frames=max_frames, progress=progress, temporal_frames=temporal)
+        run = detect_video(video, camera, spec, out, max_frames=max_frames, progress=progress, chosen_out=chosen)
     finally:
         if bar.live.is_started:
             bar.stop()

@@ -1,75 +1,81 @@
-"""ROI mode: detect only around where the aircraft will be, predicted from the previous frames.
+"""Which box is the aircraft, and where it will be next: the one association / ROI predictor of detection.
 
-An aircraft on final moves a few pixels per frame, so after one full tiled pass the next frames need only a small
-tile around each predicted position (`TilingConfig.roi_tile_px`, 256 px by default): a fraction of the full pass's
-cost. A constant-velocity prediction from the last two matched positions keeps the tile centred. Whenever a hint
-finds nothing the tiled detector falls back to a full pass in the same call, so a lost aircraft costs one slow frame,
-never a dropped track; `full_every_n_frames` adds a periodic full pass that picks up aircraft entering the view.
+towerkit positions one aircraft per camera, so every frame one box is chosen among the detections: the one nearest
+where the aircraft should be (the previous choice moved by its last displacement) when it lies within `gate_px`
+(growing with each frame the aircraft was missed), otherwise the highest score. That prediction is also ROI mode's
+hint: an aircraft on final moves a few pixels per frame, so after one full tiled pass the next frames need only a
+small tile around it (`TilingConfig.roi_tile_px`, 256 px by default). Every other blob (a bird, a cloud edge, sensor
+noise) is ignored, so false detections never keep a camera in slow full passes; when the hint finds nothing the
+tiled detector runs a full pass in the same call, so a lost aircraft costs one slow frame, never a dropped frame.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from towerkit.detect.detections import Detections
-from towerkit.detect.protocol import DetectorInfo
-from towerkit.detect.tiling import TiledDetector
-
-__all__ = ["RoiTracker", "RoiTrackerConfig"]
+__all__ = ["BoxSelector", "RoiConfig"]
 
 
-class RoiTrackerConfig(BaseModel):
-    """Prediction and re-acquisition settings of `RoiTracker`."""
+class RoiConfig(BaseModel):
+    """How the detection stage follows the aircraft (detector.json's `roi`)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    full_every_n_frames: int = Field(0, ge=0)  # 0: full passes only at start and after a miss
-    max_jump_px: float = Field(40.0, gt=0)  # a detection this close to a previous one continues it (velocity)
+    gate_px: float = Field(60.0, gt=0)  # a box this close to the prediction continues the aircraft (any mode)
+    full_every_n_frames: int = Field(0, ge=0)  # roi mode: a periodic full pass; 0: only at start and after a miss
+
+    @model_validator(mode="before")
+    @classmethod
+    def _drop_unread_jump(cls, data: Any) -> Any:
+        # bundles written before one stage served `towerkit detect` and the runtime carry max_jump_px, which the
+        # runtime never read; they keep loading (and keep running as they did)
+        if isinstance(data, dict) and "max_jump_px" in data:
+            data = {k: v for k, v in data.items() if k != "max_jump_px"}
+        return data
 
 
-class RoiTracker:
-    """A stateful `Detector`: wraps a `TiledDetector` and feeds it the predicted positions; one per video."""
+class BoxSelector:
+    """Chooses the aircraft among one camera's detections and predicts its next box (the ROI hint); one per
+    camera stream."""
 
-    def __init__(self, tiled: TiledDetector, config: RoiTrackerConfig | None = None) -> None:
-        self.tiled = tiled
-        self.config = config or RoiTrackerConfig()
-        self.info = DetectorInfo(name=f"roi-{tiled.info.name}", version=tiled.info.version)
+    def __init__(self, gate_px: float = 60.0) -> None:
+        self.gate_px = float(gate_px)
         self.reset()
 
     def reset(self) -> None:
-        """Forget the tracks (a new video, a camera jump): the next call runs a full pass."""
-        self._boxes = np.zeros((0, 4))
-        self._velocity = np.zeros((0, 2))
-        self._frames = 0
+        """Forget the aircraft (a new clip, a camera move): the next choice is the highest score."""
+        self._last: np.ndarray | None = None
+        self._velocity = np.zeros(2)
+        self._missed = 0
 
-    def predict(self) -> np.ndarray:
-        """Predicted (x, y, w, h) of every tracked aircraft in the next frame, (N, 4)."""
-        predicted = self._boxes.copy()
-        predicted[:, :2] += self._velocity
+    def predict(self) -> np.ndarray | None:
+        """Where the aircraft's box (x, y, w, h) should be in the next frame, or None without a track."""
+        if self._last is None:
+            return None
+        predicted = self._last.copy()
+        predicted[:2] += self._velocity * (1 + self._missed)
         return predicted
 
-    def __call__(self, frame: np.ndarray) -> Detections:
-        every = self.config.full_every_n_frames
-        periodic_full = every > 0 and self._frames % every == 0
-        hints = None if periodic_full or len(self._boxes) == 0 else [tuple(b) for b in self.predict()]
-        dets = self.tiled.detect(frame, hints=hints)
-        self._update(dets)
-        self._frames += 1
-        return dets
-
-    @property
-    def last_pass(self) -> str:
-        """"roi" or "full": what the latest call ran."""
-        return self.tiled.last_pass
-
-    def _update(self, dets: Detections) -> None:
-        new = dets.xywh.copy()
-        velocity = np.zeros((len(new), 2))
-        if len(self._boxes) and len(new):
-            predicted = self.predict()
-            dist = np.linalg.norm(new[:, None, :2] - predicted[None, :, :2], axis=2)
-            nearest = dist.argmin(axis=1)
-            matched = dist[np.arange(len(new)), nearest] <= self.config.max_jump_px
-            velocity[matched] = new[matched, :2] - self._boxes[nearest[matched], :2]
-        self._boxes, self._velocity = new, velocity
+    def choose(self, boxes_xywh: np.ndarray, scores: np.ndarray) -> int | None:
+        """(k, 4) boxes and (k,) scores -> the index of the aircraft's box, or None when k == 0."""
+        boxes = np.asarray(boxes_xywh, dtype=np.float64).reshape(-1, 4)
+        if len(boxes) == 0:
+            self._missed += 1
+            return None
+        choice, continued = int(np.argmax(np.asarray(scores))), False
+        predicted = self.predict()
+        if predicted is not None:
+            distance = np.linalg.norm(boxes[:, :2] - predicted[:2], axis=1)
+            nearest = int(np.argmin(distance))
+            if distance[nearest] <= self.gate_px * (1 + self._missed):
+                choice, continued = nearest, True
+        chosen = boxes[choice].copy()
+        if continued and self._last is not None:
+            self._velocity = (chosen[:2] - self._last[:2]) / (1 + self._missed)
+        else:
+            self._velocity = np.zeros(2)
+        self._last, self._missed = chosen, 0
+        return choice

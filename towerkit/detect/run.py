@@ -1,14 +1,11 @@
-"""Run a detector over a video file and write the detections CSV (`towerkit detect`).
+"""Run the detection stage over a video file and write the detections CSV (`towerkit detect`).
 
-The frame loop is here, not in the CLI, so scripts and the runtime get the same behaviour: frames are read with
-OpenCV, `t_s = frame / fps`, and the detector is wrapped as its `info` asks (tiled for backends that want 640-px
-tiles) or as `mode` says:
-- "direct": the backend sees whole frames;
-- "tiled":  `TiledDetector` (paper's six tiles + second pass) on every frame;
-- "roi":    `RoiTracker` over `TiledDetector`: full tiling to acquire, then ROI tiles around the predictions;
-- "auto":   "tiled" if the backend's info says wants_tiling, else "direct".
-Any mode can detect on the running mean of the last N frames (`temporal_frames`, see `towerkit.detect.temporal`);
-by default the N the backend's info asks for (`DetectorInfo.temporal_frames`: 6 for `contrast`), as the runtime does.
+The frame loop is here, not in the CLI, so scripts get the same behaviour: frames are read with OpenCV,
+`t_s = frame / fps`, and each frame goes through the one detection stage (`towerkit.detect.stage`) built from a
+`DetectorSpec`, exactly as the runtime runs a bundle's: the running mean the backend asks for (6 frames for
+`contrast`; `temporal_frames` overrides it), the mode ("auto": tiled for backends that want 640-px tiles, else
+direct; "roi": tiles to acquire, then a small tile around the aircraft), and the choice of the aircraft's box.
+Every detection goes into the CSV; the chosen boxes (what the runtime positions) optionally into a second one.
 """
 
 from __future__ import annotations
@@ -17,20 +14,15 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
 
 from towerkit.detect.detections import Detections
 from towerkit.detect.io import detections_frame, write_csv_atomic
-from towerkit.detect.protocol import Detector
-from towerkit.detect.registry import create_detector
-from towerkit.detect.roi import RoiTracker
-from towerkit.detect.temporal import TemporalMean
-from towerkit.detect.tiling import TiledDetector, TilingConfig
-from towerkit.errors import DataError, DetectorError
+from towerkit.detect.spec import DetectorSpec
+from towerkit.detect.stage import detection_stage
+from towerkit.errors import DataError
 
-__all__ = ["DetectRun", "Mode", "backend_temporal_frames", "detect_video", "wrap_detector"]
+__all__ = ["DetectRun", "detect_video"]
 
-Mode = Literal["auto", "direct", "tiled", "roi"]
 Progress = Callable[[int, int], None]  # (frames done, frames in the video or 0 when unknown)
 
 
@@ -53,46 +45,17 @@ class DetectRun:
         return 1000.0 * self.seconds / max(self.frames, 1)
 
 
-def wrap_detector(detector: Detector, mode: Mode, tiling: TilingConfig | None = None,
-                  temporal_frames: int | None = None) -> tuple[Detector, str]:
-    """`detector` wrapped for `mode` (and, with temporal_frames > 1, fed the mean of that many frames; None: the
-    number its info asks for), and the mode actually used ("auto" resolved)."""
-    temporal_frames = backend_temporal_frames(detector, temporal_frames)
-    if mode == "auto":
-        mode = "tiled" if detector.info.wants_tiling else "direct"
-    if mode == "direct":
-        wrapped: Detector = detector
-    elif mode == "tiled":
-        wrapped = TiledDetector(detector, tiling)
-    elif mode == "roi":
-        wrapped = RoiTracker(TiledDetector(detector, tiling))
-    else:
-        raise DetectorError(f"unknown detection mode {mode!r}; use auto, direct, tiled or roi")
-    if temporal_frames > 1:
-        return TemporalMean(wrapped, temporal_frames), f"{mode}, mean of {temporal_frames} frames"
-    return wrapped, mode
-
-
-def backend_temporal_frames(detector: Detector, requested: int | None) -> int:
-    """The running-mean length to feed `detector`: `requested`, or when None what its info asks for (1 if its
-    info says nothing, as a plugin's may not)."""
-    if requested is not None:
-        return int(requested)
-    return int(getattr(getattr(detector, "info", None), "temporal_frames", 1) or 1)
-
-
-def detect_video(video: Path, camera_id: str, detector_name: str, settings: dict[str, Any], out: Path,
-                 mode: Mode = "auto", tiling: TilingConfig | None = None, max_frames: int | None = None,
-                 progress: Progress | None = None, temporal_frames: int | None = None) -> DetectRun:
-    """Detect aircraft in every frame of `video` (one camera) and write the detections CSV to `out`;
-    `temporal_frames` > 1 detects on the running mean of that many frames (`towerkit.detect.temporal`; None:
-    the backend's own choice)."""
+def detect_video(video: Path, camera_id: str, spec: DetectorSpec, out: Path, max_frames: int | None = None,
+                 progress: Progress | None = None, chosen_out: Path | None = None) -> DetectRun:
+    """Detect aircraft in every frame of `video` (one camera, `spec` with that camera's settings) and write the
+    detections CSV to `out`; with `chosen_out`, also the box the stage chose as the aircraft in each frame (the
+    same columns, at most one row per frame)."""
     import cv2
 
     video = Path(video)
     if not video.is_file():
         raise DataError(f"video {video} does not exist")
-    detector, used = wrap_detector(create_detector(detector_name, **settings), mode, tiling, temporal_frames)
+    stage = detection_stage(spec, camera_id)
     capture = cv2.VideoCapture(str(video))
     if not capture.isOpened():
         raise DataError(f"{video}: OpenCV cannot open it as a video (is it an .mp4/.avi file?)")
@@ -104,6 +67,7 @@ def detect_video(video: Path, camera_id: str, detector_name: str, settings: dict
     if max_frames is not None:
         total = min(total, max_frames) if total else max_frames
     rows: list[tuple[int, float, str, Detections]] = []
+    chosen: list[tuple[int, float, str, Detections]] = []
     index, busy = 0, 0.0
     try:
         while max_frames is None or index < max_frames:
@@ -111,9 +75,11 @@ def detect_video(video: Path, camera_id: str, detector_name: str, settings: dict
             if not ok:
                 break
             start = time.perf_counter()
-            dets = detector(frame)
+            result = stage(frame)
             busy += time.perf_counter() - start
-            rows.append((index, index / fps, camera_id, dets))
+            rows.append((index, index / fps, camera_id, result.detections))
+            if result.chosen is not None:
+                chosen.append((index, index / fps, camera_id, result.detections.filter([result.chosen])))
             index += 1
             if progress is not None:
                 progress(index, total)
@@ -123,6 +89,8 @@ def detect_video(video: Path, camera_id: str, detector_name: str, settings: dict
         raise DataError(f"{video}: no frame could be read")
     table = detections_frame(rows)
     write_csv_atomic(table, Path(out))
-    return DetectRun(video=video, out=Path(out), camera_id=camera_id, detector=detector_name, mode=used,
+    if chosen_out is not None:
+        write_csv_atomic(detections_frame(chosen), Path(chosen_out))
+    return DetectRun(video=video, out=Path(out), camera_id=camera_id, detector=spec.backend, mode=stage.description,
                      frames=index, boxes=len(table), frames_with_boxes=sum(1 for r in rows if len(r[3])),
                      seconds=busy)

@@ -13,16 +13,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from towerkit.detect.detections import Detections
-from towerkit.detect.protocol import Detector, DetectorInfo, check_frame
+from towerkit.detect.protocol import check_frame
 from towerkit.errors import DetectorError
 
-__all__ = ["RunningMean", "TemporalMean"]
+__all__ = ["RunningMean"]
 
 
 class RunningMean:
-    """The running mean of about the last `frames` frames of one video stream (1 = the frame itself): used by
-    `TemporalMean` and by callers that run their own detector stack on the mean (the runtime, the bench)."""
+    """The running mean of about the last `frames` frames of one video stream (1 = the frame itself): applied by
+    the detection stage (`towerkit.detect.stage`) before its backend sees the frame."""
 
     def __init__(self, frames: int = 4) -> None:
         if not 1 <= int(frames) <= 64:
@@ -45,22 +44,3 @@ class RunningMean:
             cv2.accumulateWeighted(frame, self._mean, 2.0 / (self.frames + 1))
         return cv2.convertScaleAbs(self._mean)
 
-
-class TemporalMean:
-    """A stateful `Detector` (one per video stream): `detector` applied to the running mean of about the last
-    `frames` frames (1 = the frame itself)."""
-
-    def __init__(self, detector: Detector, frames: int = 4) -> None:
-        self.mean_frame = RunningMean(frames)
-        self.detector = detector
-        self.frames = self.mean_frame.frames
-        inner = detector.info
-        self.info = DetectorInfo(name=f"mean{self.frames}-{inner.name}", version=inner.version,
-                                 input_size_px=inner.input_size_px, wants_tiling=inner.wants_tiling)
-
-    def reset(self) -> None:
-        """Forget the past frames (a new clip, a camera move)."""
-        self.mean_frame.reset()
-
-    def __call__(self, frame: np.ndarray) -> Detections:
-        return self.detector(self.mean_frame(frame))

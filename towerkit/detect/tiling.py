@@ -10,7 +10,7 @@ the padding are dropped.
 
 ROI mode (`TiledDetector.detect(frame, hints=[(x, y), ...])`) runs the detector only on small tiles centred on
 the positions predicted from the previous frame and falls back to full tiling when any hint finds nothing;
-`towerkit.detect.roi.RoiTracker` makes the predictions.
+the detection stage (`towerkit.detect.stage`) makes the prediction (`towerkit.detect.roi.BoxSelector`).
 
 The geometry helpers are pure numpy functions; `TiledDetector` is the one wrapper, around any callable
 `frame -> Detections`. Neither ever writes to the caller's frame.

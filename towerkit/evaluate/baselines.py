@@ -31,7 +31,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from towerkit.evaluate.projection import Attitude, BoxProjector, ProjectedBoxes
 from towerkit.geo import enu_to_geodetic
-from towerkit.sim.noise import NoiseConfig
+from towerkit.detect.noise import NoiseConfig
 
 
 class LeastSquaresConfig(BaseModel):

@@ -36,7 +36,7 @@ from pydantic import BaseModel, ConfigDict
 
 from towerkit.evaluate.projection import Attitude, BoxProjector
 from towerkit.evaluate.stats import BIN_EDGES_NM, bin_labels, distance_bin_index
-from towerkit.sim.noise import NoiseConfig
+from towerkit.detect.noise import NoiseConfig
 
 
 def measurement_sigmas(true_boxes_px: np.ndarray, noise: NoiseConfig) -> np.ndarray:

@@ -26,7 +26,7 @@ from towerkit.evaluate.samples import EvalSet
 from towerkit.evaluate.tracking import TRACKED, tracked_result
 from towerkit.geo import RunwayFrame
 from towerkit.sim.aircraft import AircraftType
-from towerkit.sim.noise import NoiseConfig
+from towerkit.detect.noise import NoiseConfig
 from towerkit.track import TrackerConfig
 
 GEOMETRIC = "geometric multi-view"

@@ -153,7 +153,7 @@ def run_demo(
 
     started = begin(3)
     from towerkit.bundle import build_bundle, verify_bundle
-    from towerkit.bundle.detector import DetectorSpec
+    from towerkit.detect.spec import DetectorSpec
 
     bundle_path = build_bundle(run_dir, out / f"{airport.icao}-{config.runway}.tkb", DetectorSpec(backend=config.detector),
                                registry.root, overwrite=True).path
@@ -250,7 +250,7 @@ def _run_clip(bundle_path: Path, videos: dict[str, Path], truth_csv: Path, track
     import pandas as pd
 
     from towerkit.bundle import open_bundle
-    from towerkit.bundle.detector import DetectorSpec
+    from towerkit.detect.spec import DetectorSpec
     from towerkit.runtime import RuntimeConfig, open_sink, run_video
 
     bundle = open_bundle(bundle_path)

@@ -18,7 +18,7 @@ from towerkit.evaluate.samples import EvalSet, load_eval_set
 from towerkit.evaluate.suite import Geometry, Predictor, Progress, SuiteOptions, SuiteOutput, run_suite
 from towerkit.geo import RunwayFrame
 from towerkit.sim.aircraft import aircraft_type
-from towerkit.sim.noise import NoiseConfig
+from towerkit.detect.noise import NoiseConfig
 from towerkit.sim.profile import vertical_profile
 from towerkit.sim.trajectory import ApproachConfig
 from towerkit.track import DEFAULT_MEASUREMENT, TrackerConfig, measurement_noise_from_metrics

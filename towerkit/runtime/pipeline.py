@@ -1,6 +1,6 @@
 """The live runtime: frame-sets in, one WGS84 position per frame-set out. onnxruntime + OpenCV; never torch.
 
-    feeds (threads, in step) -> detection per camera (threads; tiling, then ROI) -> one box per camera
+    feeds (threads, in step) -> detection stage per camera (threads; towerkit.detect.stage) -> one box per camera
         -> calibration graphs + estimator (onnxruntime) -> runway frame -> track filter (towerkit.track; on by
         default, the per-frame position kept in raw_*) -> WGS84 (pyproj) -> sinks (+ annotation)
 
@@ -30,11 +30,12 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from towerkit.bundle.detector import DetectorSpec
 from towerkit.bundle.load import Bundle
 from towerkit.detect.detections import Detections
+from towerkit.detect.roi import BoxSelector
+from towerkit.detect.spec import DetectorSpec
+from towerkit.detect.stage import StageResult, detection_stage
 from towerkit.errors import DataError
-from towerkit.runtime.detection import BoxSelector, camera_detector
 from towerkit.runtime.feeds import FeedSet, FrameSource, ThreadedFeed, open_video, read_detections, video_properties
 from towerkit.runtime.outputs import PositionRow, Sink
 from towerkit.runtime.timing import StageTimes
@@ -54,7 +55,6 @@ class RuntimeConfig(BaseModel):
     first_frame_timeout_s: Annotated[float, Field(gt=0)] = 30.0
     buffer_frames: Annotated[int, Field(ge=1, le=256)] = 4
     max_frames: Annotated[int, Field(gt=0)] | None = None
-    gate_px: Annotated[float, Field(gt=0)] = 60.0
     parallel_detection: bool = True
     detector_settings: dict[str, Any] = {}
     #: Run with this detector stage instead of the bundle's (e.g. the oracle on a clip's truth, another plugin).
@@ -192,7 +192,7 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
         check_cameras(bundle, list(sources))
         fps = _camera_fps(bundle, list(sources))
         spec = config.detector_spec(bundle)
-        detectors = {camera_id: camera_detector(spec, camera_id, config.gate_px) for camera_id in sorted(sources)}
+        detectors = {camera_id: detection_stage(spec, camera_id) for camera_id in sorted(sources)}
         locator = Locator(bundle, config.onnx_threads)
         track = TrackStage(bundle, config.tracker, notify) if config.track else None
         annotator = None
@@ -212,7 +212,7 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
     passes: dict[str, int] = {}
     workers = ThreadPoolExecutor(max_workers=len(sources)) if config.parallel_detection and len(sources) > 1 else None
 
-    def detect(camera_id: str, image: np.ndarray) -> tuple[tuple[Detections, np.ndarray | None], float]:
+    def detect(camera_id: str, image: np.ndarray) -> tuple[StageResult, float]:
         started = time.perf_counter()
         found = detectors[camera_id](image)
         return found, time.perf_counter() - started
@@ -232,13 +232,13 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
                 if error is not None:
                     feeds.drop(camera_id, frameset.frame, f"detector error: {type(error).__name__}: {error}")
                     continue
-                (dets, box), seconds = found
+                result, seconds = found
                 kind = detectors[camera_id].last_pass
                 times.add(f"detect[{kind}]", seconds)
                 passes[kind] = passes.get(kind, 0) + 1
-                detections[camera_id] = dets
-                if box is not None:
-                    chosen[camera_id] = box
+                detections[camera_id] = result.detections
+                if result.chosen is not None:
+                    chosen[camera_id] = result.chosen_xywh
             row = locator.locate(frameset.frame, frameset.t_s, chosen, frameset.ready_s, times)
             row = _tracked(track, row, times)
             written = time.perf_counter()
@@ -318,7 +318,8 @@ def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], conf
     except BaseException:
         _abort_all(sinks)
         raise
-    selectors = {c: BoxSelector(config.gate_px) for c in rows.camera_ids}
+    gate_px = config.detector_spec(bundle).roi.gate_px  # the video run's stage chooses with the same gate
+    selectors = {c: BoxSelector(gate_px) for c in rows.camera_ids}
     summary, times = RunSummary(), StageTimes()
     started = time.perf_counter()
     try:
@@ -327,9 +328,9 @@ def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], conf
             t_s, per_camera = rows.frames.get(frame, (frame / fps, {}))
             chosen = {}
             for camera_id, (boxes, scores) in per_camera.items():
-                box = selectors[camera_id].choose(boxes, scores)
-                if box is not None:
-                    chosen[camera_id] = box
+                choice = selectors[camera_id].choose(boxes, scores)
+                if choice is not None:
+                    chosen[camera_id] = np.asarray(boxes, dtype=np.float64)[choice].copy()
             row = _tracked(track, locator.locate(frame, t_s, chosen, ready, times), times)
             for sink in sinks:
                 sink.write(row)

@@ -33,7 +33,7 @@ from towerkit.sim.dataset_schema import (
     check_manifest,
     read_table,
 )
-from towerkit.sim.noise import DetectorNoise, NoiseConfig
+from towerkit.detect.noise import DetectorNoise, NoiseConfig
 from towerkit.sim.observe import observe_boxes
 from towerkit.sim.scenarios import PAPER_TIMES_OF_DAY, ScenarioSpec, noise_rng, scenario_grid, trajectory_rng, valid_time_of_day
 from towerkit.sim.tables import csv_text, quantise_values, write_json_atomic, write_text_atomic

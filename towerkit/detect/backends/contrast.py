@@ -21,7 +21,7 @@ Pipeline per image (a whole frame or a 640-px tile):
    fin and body are lost in the noise), so the box centre moves up `lights_lift` x its width, where the
    aircraft's tight box has its centre (measured on rendered B737-800s).
 
-Tuned on rendered WSSS clips (`python -m towerkit.detect.bench`); the defaults hold < 1 false detection per 100
+Tuned on rendered WSSS clips (`python benchmarks/detector_bench.py`); the defaults hold < 1 false detection per 100
 frames there. The contrast of an airliner at 8-10 NM at noon is a few grey levels, so that is where it misses;
 the detector's info asks for tiles and a running mean of `temporal_frames` (6) frames, which the CLI, bundles
 and the runtime apply (`towerkit.detect.temporal`).

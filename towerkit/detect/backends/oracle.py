@@ -1,7 +1,7 @@
 """`oracle`: the standard test double. It ignores the pixels and reports the true boxes through the noise model.
 
 Every stage after detection can be tested against it without a video or a trained detector: the boxes are exactly
-what `towerkit.sim.noise.DetectorNoise` says a real detector would give (centre and size jitter, size-dependent
+what `towerkit.detect.noise.DetectorNoise` says a real detector would give (centre and size jitter, size-dependent
 misses, optional false positives). Frames are counted from `start_frame`; the noise of frame i is drawn from
 `numpy.random.default_rng([seed, i])`, so a frame's boxes do not depend on which frames were asked for before.
 
@@ -63,7 +63,7 @@ def _truth_from_sequence(truth: Sequence[Any] | np.ndarray) -> TruthFn:
 
 def _noise_model(noise: Any) -> Any:
     """A DetectorNoise, or None for exact boxes, from a model instance, a NoiseConfig, a dict or a keyword."""
-    from towerkit.sim.noise import DetectorNoise, NoiseConfig
+    from towerkit.detect.noise import DetectorNoise, NoiseConfig
 
     if noise is None or noise == "default":
         return DetectorNoise()

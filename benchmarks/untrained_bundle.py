@@ -1,8 +1,10 @@
-"""Helpers for the bundle and runtime tests: a run directory with an untrained (random) model, real descriptors.
+"""Inputs for runtime speed measurements (benchmarks/runtime_speed.py) and the bundle / runtime tests: a run
+directory with an untrained (random) model over real descriptors, and synthetic sky clips of the nominal approach.
 
 The model is random but shaped and normalised like a real one (box standardisation fitted on the nominal
-approach as the cameras see it; target mean/std of an approach out to 10 NM), so parity and runtime checks see
-realistic magnitudes. Training is the model engineer's area and is not needed to test export or the runtime.
+approach as the cameras see it; target mean/std of an approach out to 10 NM), so parity, runtime and speed checks
+see realistic magnitudes without training; weights do not change speed. The tests import this module too, so
+both use one implementation.
 """
 
 from __future__ import annotations
@@ -79,7 +81,8 @@ def write_clip(path: Path, centres_px: np.ndarray, spans_px: np.ndarray, size_px
     background, _ = sky_frame(width, height, (), horizon_row=None, seed=seed)
     gray = background[..., 0].astype(np.float32)
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
-    assert writer.isOpened()
+    if not writer.isOpened():
+        raise OSError(f"OpenCV cannot write an mp4v video to {path}")
     for (x, y), span in zip(np.asarray(centres_px), np.asarray(spans_px)):
         frame = gray.copy()
         coverage, (bx, by, _, _) = aircraft_coverage(float(span))

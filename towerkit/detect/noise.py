@@ -1,4 +1,7 @@
-"""Detector noise model (DESIGN.md section 6): what a real detector does to a true box.
+"""Detector error model (docs/CONVENTIONS.md, benchmark protocol): what a real detector does to a true box.
+
+It belongs with detection: the `oracle` backend reports true boxes through it, and the simulator
+(`towerkit.sim.dataset`) and the evaluation's robustness runs draw their detections from it.
 
 Default: centre jitter N(0, 0.5 px) per axis; width/height jitter N(0, 0.5 px + 3 %); miss probability 2 % for boxes
 >= 20 px wide, rising linearly to 15 % at 4 px; no detection below 3 px or outside the image. Optional false
@@ -7,10 +10,12 @@ positives. Seeded through the caller's numpy Generator, independent per camera.
 
 from __future__ import annotations
 
-from typing import Annotated, Protocol
+from typing import Annotated
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = ["DetectorNoise", "NoiseConfig"]
 
 
 class NoiseConfig(BaseModel):
@@ -37,14 +42,6 @@ class NoiseConfig(BaseModel):
                 "size_sigma_frac": min(self.size_sigma_frac * factor, 0.5),
             }
         )
-
-
-class NoiseModel(Protocol):
-    """Anything that turns true boxes into detections (pluggable)."""
-
-    def observe(
-        self, true_xywh: np.ndarray, visible: np.ndarray, image_size_px: tuple[int, int], rng: np.random.Generator
-    ) -> tuple[np.ndarray, np.ndarray]: ...
 
 
 class DetectorNoise:

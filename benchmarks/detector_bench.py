@@ -1,16 +1,19 @@
 """Detection benchmark on rendered clips: accuracy per time of day and distance bin, and speed per frame.
 
-Not a unit test (minutes of CPU): run it by hand when a detector or the renderer changes.
+Not a unit test (minutes of CPU) and not part of the library (it needs the simulator): run it by hand from the
+repository root when a detector or the renderer changes.
 
-    python -m towerkit.detect.bench live   [--codec raw|jpeg95] [--setting k=v ...] [--mode tiled]   # no files
-    python -m towerkit.detect.bench render --out runs/detect-clips [--video mp4v|mjpg|ffv1]   # 5 times x 2 cams
-    python -m towerkit.detect.bench score  --clips runs/detect-clips [--setting k=v ...] [--mode tiled]
-    python -m towerkit.detect.bench speed  [--times 12:00]
+    .venv/bin/python benchmarks/detector_bench.py live   [--codec raw|jpeg95] [--setting k=v ...] [--mode tiled]
+    .venv/bin/python benchmarks/detector_bench.py render --out runs/detect-clips [--video mp4v|mjpg|ffv1]
+    .venv/bin/python benchmarks/detector_bench.py score  --clips runs/detect-clips [--setting k=v ...] [--mode tiled]
+    .venv/bin/python benchmarks/detector_bench.py speed  [--times 12:00]
 
-Every command flies the benchmark's five test scenarios (DESIGN.md section 6: WSSS 02L, B737-800, one per time of
-day, `scenario_grid(25, seed)`), keeps every `every`-th frame between 10 and 2 NM to touchdown and renders each
-with the simulator's renderer (`towerkit.sim`). `live` detects on the frames as rendered (`raw`) or after a JPEG
-round trip (`jpeg95`), without files. `render` writes `<HHMM>/<camera_id>.mp4` (the renderer's video formats:
+Every command flies the benchmark's five test scenarios (docs/CONVENTIONS.md, benchmark protocol: WSSS 02L,
+B737-800, one per time of day, `scenario_grid(25, seed)`), keeps every `every`-th frame between 10 and 2 NM to
+touchdown and renders each with the simulator's renderer (`towerkit.sim`); detection runs through the one
+detection stage (`towerkit.detect.stage`, as `towerkit detect` and the runtime run it). `live` detects on the
+frames as rendered (`raw`) or after a JPEG round trip (`jpeg95`), without files (`render` writes 5 times x 2
+cameras). `render` writes `<HHMM>/<camera_id>.mp4` (the renderer's video formats:
 mp4v, the default, or mjpg / ffv1) and `<HHMM>/truth.csv` (the detect-eval schema, frames renumbered from 0, the
 source frame in `src_frame`). `score` runs a detector over every clip and prints recall,
 centre error and false detections per time of day and camera; `speed` times the full tiled pass, the ROI pass and
@@ -20,7 +23,7 @@ Measured 2026-12-13 (contrast defaults: tiles, running mean of 6 frames, growth,
 WSSS cameras pooled, 2 shared cores). recall 10-2 NM / median centre error px / false detections per 100 frames /
 median width error px (detected - true):
 
-    python -m towerkit.detect.bench live --every 50 --mode roi      # the runtime's configuration
+    python benchmarks/detector_bench.py live --every 50 --mode roi      # the runtime's configuration
     frames            06:00              08:00              12:00              17:00              18:00
     roi, mean of 6    1.000/0.42/0/-2.2  0.991/0.79/0/-0.4  0.963/0.70/0/-1.0  1.000/0.79/0/+0.7  1.000/0.73/0/+1.3
     tiled, mean of 6  1.000/0.46/0/-1.9  0.991/0.80/0/-0.7  0.959/0.70/0/-1.0  1.000/0.79/0/+0.6  1.000/0.73/0/+1.0
@@ -57,8 +60,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-
-__all__ = ["Stream", "benchmark_streams", "render_clips", "score_clips", "score_live", "time_passes"]
 
 CAMERAS = ("wsss-cam1", "wsss-cam2")
 
@@ -159,27 +160,29 @@ def score_live(times: Sequence[str] | None = None, every: int = 15, codec: str =
                settings: dict[str, Any] | None = None, mode: str = "auto", temporal: int | None = None
                ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Render, (optionally) JPEG-compress and detect every benchmark stream without files; with `temporal` > 1
-    (None: what the backend's info asks for, as the CLI and the runtime do) the detector runs on the running
-    mean (`TemporalMean`) over each scored frame and the 2 x temporal - 1 consecutive frames before it. Returns
-    one row per (time, camera) and the per-bin table of every stream pooled per time of day."""
+    (None: what the backend's info asks for, as the CLI and the runtime do) the stage runs on the running mean
+    over each scored frame and the 2 x temporal - 1 consecutive frames before it (a fresh stage per scored
+    frame). Returns one row per (time, camera) and the per-bin table of every stream pooled per time of day."""
     from towerkit.detect.io import detections_frame
     from towerkit.detect.metrics import score_detections
     from towerkit.detect.registry import create_detector
-    from towerkit.detect.run import backend_temporal_frames, wrap_detector
+    from towerkit.detect.spec import DetectorSpec
+    from towerkit.detect.stage import DetectionStage, temporal_frames_for
 
     rows, pooled = [], {}
-    temporal = backend_temporal_frames(create_detector(detector, **(settings or {})), temporal)
+    spec = DetectorSpec(backend=detector, settings=settings or {}, mode=mode, temporal_frames=temporal)
+    temporal = temporal_frames_for(create_detector(detector, **spec.settings), temporal)
     burst = 1 if temporal <= 1 else 2 * temporal  # long enough for the running mean to settle
     for stream in benchmark_streams(times, every=every, burst=burst):
-        backend = create_detector(detector, **(settings or {}))
+        backend = create_detector(detector, **spec.settings)
         found, busy = [], 0.0
         for i, burst in enumerate(stream.frames()):
-            wrapped, _ = wrap_detector(backend, mode, temporal_frames=temporal)  # type: ignore[arg-type]
-            for frame in burst[:-1]:  # the frames before the scored one, into the temporal mean
-                wrapped(_transcode(frame, codec))
+            stage = DetectionStage(backend, spec)
+            for frame in burst[:-1]:  # the frames before the scored one, into the running mean
+                stage(_transcode(frame, codec))
             frame = _transcode(burst[-1], codec)
             start = time.perf_counter()
-            found.append((i, i / 30.0, stream.camera_id, wrapped(frame)))
+            found.append((i, i / 30.0, stream.camera_id, stage(frame).detections))
             busy += time.perf_counter() - start
         dets = detections_frame(found)
         truth = stream.truth.assign(visible=stream.truth["visible"].astype(bool))
@@ -212,14 +215,15 @@ def score_clips(clip_dir: Path, detector: str = "contrast", settings: dict[str, 
     from towerkit.detect.io import read_detections_csv, read_truth_csv
     from towerkit.detect.metrics import score_detections
     from towerkit.detect.run import detect_video
+    from towerkit.detect.spec import DetectorSpec
 
+    spec = DetectorSpec(backend=detector, settings=settings or {}, mode=mode)
     rows = []
     for folder in sorted(p for p in Path(clip_dir).iterdir() if (p / "truth.csv").is_file()):
         for video in sorted(p for p in folder.iterdir() if p.suffix in (".mp4", ".avi", ".mkv")):
             camera_id = video.stem
             out = folder / f"detections-{camera_id}.csv"
-            run = detect_video(video, camera_id, detector, dict(settings or {}), out,
-                               mode=mode)  # type: ignore[arg-type]
+            run = detect_video(video, camera_id, spec, out)
             truth = read_truth_csv(folder / "truth.csv", camera_id)
             table = score_detections(read_detections_csv(out), truth).table
             rows.append(_row(f"{folder.name[:2]}:{folder.name[2:]}", camera_id, table, run.ms_per_frame))
@@ -230,18 +234,19 @@ def time_passes(frame: np.ndarray, detector: str = "contrast", settings: dict[st
                 rounds: int = 3, repeats: int = 20) -> dict[str, float]:
     """Median ms per frame of the full tiled pass, the ROI pass (after acquisition), the whole-frame pass and
     the running mean of frames the backend asks for (`temporal_ms`, 0 when none; the runtime adds it to every
-    pass), each the median over `rounds` of the mean of `repeats` calls, after a warm-up."""
+    pass), each the median over `rounds` of the mean of `repeats` calls, after a warm-up. The ROI pass is the
+    detection stage's (mode roi, without its running mean, which `temporal_ms` times on its own)."""
     from towerkit.detect.registry import create_detector
-    from towerkit.detect.roi import RoiTracker
-    from towerkit.detect.run import backend_temporal_frames
+    from towerkit.detect.spec import DetectorSpec
+    from towerkit.detect.stage import DetectionStage, temporal_frames_for
     from towerkit.detect.temporal import RunningMean
     from towerkit.detect.tiling import TiledDetector
 
     backend = create_detector(detector, **(settings or {}))
-    frames = backend_temporal_frames(backend, None)
+    frames = temporal_frames_for(backend, None)
     mean = RunningMean(frames) if frames > 1 else None
     tiled = TiledDetector(backend)
-    tracker = RoiTracker(TiledDetector(backend))
+    tracker = DetectionStage(backend, DetectorSpec(backend=detector, mode="roi", temporal_frames=1))
     tracker(frame)
 
     def median_ms(call) -> float:
@@ -263,7 +268,7 @@ def time_passes(frame: np.ndarray, detector: str = "contrast", settings: dict[st
 def _main(argv: Sequence[str] | None = None) -> None:
     from towerkit.detect.settings import parse_settings
 
-    parser = argparse.ArgumentParser(prog="python -m towerkit.detect.bench", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python benchmarks/detector_bench.py", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     render = sub.add_parser("render", help="write the benchmark clips (videos + truth.csv)")
     render.add_argument("--out", type=Path, required=True)
@@ -303,6 +308,7 @@ def _main(argv: Sequence[str] | None = None) -> None:
             frames = [burst[-1] for burst in stream.frames()]
             timing = time_passes(frames[len(frames) // 2], args.detector, parse_settings(args.setting))
             print(stream.time_of_day, stream.camera_id, {k: round(v, 2) for k, v in timing.items()}, flush=True)
+
 
 if __name__ == "__main__":
     _main()

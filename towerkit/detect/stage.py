@@ -1,0 +1,116 @@
+"""The detection stage of one camera: frame -> the frame's detections and the aircraft's box.
+
+One stage, built from a `DetectorSpec`, serves `towerkit detect`, the detector benchmark and the runtime, so a clip
+detected on the command line and the same clip run through a bundle give the same boxes. Per frame it
+1. folds the frame into the running mean the spec (or the backend's info) asks for (`RunningMean`; 6 frames for
+   `contrast`): a distant aircraft keeps its contrast while the sensor noise averages down;
+2. detects as the mode says: `direct` (whole frame), `tiled` (the paper's six tiles plus second pass) or `roi`
+   (tiles to acquire, then one small tile around the aircraft's predicted box, a full pass in the same call on a
+   miss, `roi.full_every_n_frames` for periodic full passes); `auto` is resolved here, once;
+3. chooses the aircraft's box among the detections (`BoxSelector`, gate `roi.gate_px`), whose prediction is the
+   next frame's ROI.
+
+Example::
+
+    from towerkit.detect.spec import DetectorSpec
+    from towerkit.detect.stage import detection_stage
+
+    stage = detection_stage(DetectorSpec(backend="contrast", mode="roi"), "wsss-cam1")
+    result = stage(frame_bgr)             # StageResult: every detection, and the aircraft's box or None
+    print(len(result.detections), result.chosen_xywh, stage.last_pass)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from towerkit.detect.detections import Detections
+from towerkit.detect.protocol import Detector
+from towerkit.detect.roi import BoxSelector
+from towerkit.detect.spec import DetectorSpec
+from towerkit.detect.temporal import RunningMean
+from towerkit.detect.tiling import TiledDetector
+from towerkit.errors import DetectorError
+
+__all__ = ["DetectionStage", "StageResult", "detection_stage", "resolve_mode", "temporal_frames_for"]
+
+
+@dataclass(frozen=True)
+class StageResult:
+    """One frame through the stage: all its detections and which of them is the aircraft (None: none found)."""
+
+    detections: Detections
+    chosen: int | None
+
+    @property
+    def chosen_xywh(self) -> np.ndarray | None:
+        """The aircraft's box (x, y, w, h) px (a copy), or None."""
+        return None if self.chosen is None else self.detections.xywh[self.chosen].astype(np.float64)
+
+
+def resolve_mode(backend: Detector, mode: str) -> str:
+    """The mode a stage runs: `mode`, with "auto" -> "tiled" when the backend's info asks for tiles, else "direct"."""
+    if mode == "auto":
+        return "tiled" if getattr(getattr(backend, "info", None), "wants_tiling", False) else "direct"
+    if mode not in ("direct", "tiled", "roi"):
+        raise DetectorError(f"unknown detection mode {mode!r}; use auto, direct, tiled or roi")
+    return mode
+
+
+def temporal_frames_for(backend: Detector, requested: int | None) -> int:
+    """The running-mean length to feed `backend`: `requested`, or when None what its info asks for (1 if its
+    info says nothing, as a plugin's may not)."""
+    if requested is not None:
+        return int(requested)
+    return int(getattr(getattr(backend, "info", None), "temporal_frames", 1) or 1)
+
+
+class DetectionStage:
+    """One camera stream's detection stage (stateful: the running mean and the aircraft's track); see the module
+    docstring. `backend` is the detector `spec.backend` names, already built (`detection_stage` builds it)."""
+
+    def __init__(self, backend: Detector, spec: DetectorSpec) -> None:
+        self.backend = backend
+        self.spec = spec
+        self.mode = resolve_mode(backend, spec.mode)
+        self.tiled = TiledDetector(backend, spec.tiling) if self.mode in ("tiled", "roi") else None
+        frames = temporal_frames_for(backend, spec.temporal_frames)
+        self.temporal = RunningMean(frames) if frames > 1 else None
+        self.selector = BoxSelector(spec.roi.gate_px)
+        self.last_pass = "none"  # "direct", "full" or "roi": what the latest frame ran
+        self._frames = 0
+
+    @property
+    def description(self) -> str:
+        """The mode actually run, e.g. "tiled, mean of 6 frames"."""
+        return self.mode if self.temporal is None else f"{self.mode}, mean of {self.temporal.frames} frames"
+
+    def reset(self) -> None:
+        """Forget the past frames and the aircraft (a new clip, a camera move)."""
+        if self.temporal is not None:
+            self.temporal.reset()
+        self.selector.reset()
+        self._frames = 0
+
+    def __call__(self, frame: np.ndarray) -> StageResult:
+        if self.temporal is not None:
+            frame = self.temporal(frame)
+        if self.tiled is None:
+            found, self.last_pass = self.backend(frame), "direct"
+        else:
+            hint = self.selector.predict() if self.mode == "roi" else None
+            every = self.spec.roi.full_every_n_frames
+            periodic = every > 0 and self._frames % every == 0
+            found = self.tiled.detect(frame, hints=None if hint is None or periodic else [tuple(hint)])
+            self.last_pass = self.tiled.last_pass
+        self._frames += 1
+        return StageResult(found, self.selector.choose(found.xywh, found.score))
+
+
+def detection_stage(spec: DetectorSpec, camera_id: str) -> DetectionStage:
+    """The detection stage of one camera, with the backend `spec` names built with that camera's settings."""
+    from towerkit.detect.registry import create_detector
+
+    return DetectionStage(create_detector(spec.backend, **spec.settings_for(camera_id)), spec)
