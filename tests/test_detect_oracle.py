@@ -32,7 +32,7 @@ def test_exact_mode_returns_the_visible_true_boxes_inside_the_image(registry):
     assert len(oracle(FRAME)) == 0  # frame 1 has no truth
 
 
-def test_noise_is_the_sim_noise_model_drawn_per_frame(registry):
+def test_noise_is_the_detector_noise_model_drawn_per_frame(registry):
     noise = DetectorNoise(NoiseConfig(miss_prob_large=0.0, miss_prob_small=0.0))
     oracle = registry.create("oracle", truth=truth_fn, noise=noise, seed=11)
     got = [oracle(FRAME) for _ in range(3)]

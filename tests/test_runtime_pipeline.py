@@ -138,7 +138,8 @@ def rendered(setup, registry):
     cameras = [CameraModel.from_descriptor(registry.camera(c), wsss) for c in ("wsss-cam1", "wsss-cam2")]
     result = render_scenario(approach, cameras, aircraft_type("B738"), "12:00", setup["root"] / "rendered", max_seconds=0.5, seed=1)
     table = pd.read_csv(result.truth_csv)
-    truth = {c: rows[["true_x_px", "true_y_px", "true_w_px", "true_h_px"]].to_numpy() for c, rows in table.groupby("camera_id")}
+    columns = ["true_x_px", "true_y_px", "true_w_px", "true_h_px"]
+    truth = {c: rows[columns].to_numpy() for c, rows in table.groupby("camera_id")}
     capture = cv2.VideoCapture(str(result.videos["wsss-cam1"]))
     frames = [capture.read()[1] for _ in range(result.frames)]
     capture.release()
@@ -166,21 +167,23 @@ def test_detect_and_run_choose_the_same_boxes_on_a_rendered_clip(setup, rendered
     every, chosen = [], []
     for camera_id, clip in rendered["clips"].items():
         args = ["detect", str(clip), "--camera", camera_id, "--bundle", str(setup["bundle"]),
-                "--out", str(tmp_path / f"all-{camera_id}.csv"), "--chosen", str(tmp_path / f"chosen-{camera_id}.csv")]
-        result = subprocess.run([str(Path(sys.executable).with_name("towerkit")), *args, *(["--mode", mode] if mode else [])],
-                                capture_output=True, text=True)
+                "--out", str(tmp_path / f"all-{camera_id}.csv"), "--chosen", str(tmp_path / f"chosen-{camera_id}.csv"),
+                *(["--mode", mode] if mode else [])]
+        result = subprocess.run([str(Path(sys.executable).with_name("towerkit")), *args], capture_output=True, text=True)
         assert result.returncode == 0, result.stderr
         assert ("roi, mean of 6 frames" if mode is None else "tiled, mean of 6 frames") in result.stdout
         every.append(pd.read_csv(tmp_path / f"all-{camera_id}.csv"))
         chosen.append(pd.read_csv(tmp_path / f"chosen-{camera_id}.csv"))
     for name, parts in (("all", every), ("chosen", chosen)):
-        pd.concat(parts).sort_values(["frame", "camera_id"], kind="stable").to_csv(tmp_path / f"{name}.csv", index=False)
+        table = pd.concat(parts).sort_values(["frame", "camera_id"], kind="stable")
+        table.to_csv(tmp_path / f"{name}.csv", index=False)
     picked = pd.concat(chosen)
-    assert picked.groupby("camera_id").size().to_dict() == {"wsss-cam1": rendered["frames"], "wsss-cam2": rendered["frames"]}
+    n = rendered["frames"]
+    assert picked.groupby("camera_id").size().to_dict() == {"wsss-cam1": n, "wsss-cam2": n}  # one box every frame
     for row in picked.itertuples():  # the aircraft every frame (its box within a few px of the truth), not the bird
         true = rendered["truth"][row.camera_id][row.frame]
         assert np.hypot(row.x_px - true[0], row.y_px - true[1]) < 5.0, row
-    birds = every[0].groupby("frame").size()
+    birds = pd.concat(every).query("camera_id == 'wsss-cam1'").groupby("frame").size()
     assert (birds.loc[4:] == (2 if mode == "tiled" else 1)).all()  # a full pass each frame sees the bird; ROI does not
 
     bundle = open_bundle(setup["bundle"])
@@ -191,7 +194,7 @@ def test_detect_and_run_choose_the_same_boxes_on_a_rendered_clip(setup, rendered
     for name, rows in replays.items():
         run_detections(bundle, tmp_path / f"{name}.csv", [open_sink(tmp_path / f"replay-{name}.csv", True)], config,
                        on_row=rows.append)
-    assert len(video_rows) == rendered["frames"] and all(r.cameras == ("wsss-cam1", "wsss-cam2") for r in video_rows)
+    assert len(video_rows) == n and all(r.cameras == ("wsss-cam1", "wsss-cam2") for r in video_rows)
     for name, rows in replays.items():
         assert [(r.frame, r.cameras) for r in rows] == [(r.frame, r.cameras) for r in video_rows], name
         for field in ("lat_deg", "lon_deg", "h_ell_m"):

@@ -25,8 +25,8 @@ detectors_app = typer.Typer(no_args_is_help=True, help="Detector backends (entry
 def detect(
     video: Path = typer.Argument(..., help="Video file of one camera (mp4/avi)"),
     camera: str = typer.Option(..., "--camera", help="Camera id written into every row (e.g. wsss-cam1)"),
-    detector: str = typer.Option(None, "--detector",
-                                 help="Backend name (see `towerkit detectors list`; default contrast, or the bundle's)"),
+    detector: str = typer.Option(None, "--detector", help="Backend name (`towerkit detectors list`; default "
+                                                             "contrast, or the bundle's)"),
     setting: list[str] = typer.Option([], "--setting", help="Backend setting key=value (repeatable)"),
     out: Path = typer.Option(..., "--out", help="Detections CSV to write"),
     mode: str = typer.Option(None, "--mode", help="auto | direct | tiled | roi (default auto, or the bundle's)"),
@@ -37,8 +37,8 @@ def detect(
     bundle: Path = typer.Option(None, "--bundle",
                                 help="Detect as this bundle's detector.json says (what `towerkit run` does); "
                                      "--detector/--mode/--temporal/--setting override it"),
-    chosen: Path = typer.Option(None, "--chosen",
-                                help="Also write the box chosen as the aircraft per frame (what `towerkit run` positions)"),
+    chosen: Path = typer.Option(None, "--chosen", help="Also write the box chosen as the aircraft in each frame "
+                                                       "(what `towerkit run` positions), same columns"),
 ) -> None:
     """Detect aircraft in every frame of VIDEO and write one CSV row per box."""
     from towerkit.detect.run import detect_video

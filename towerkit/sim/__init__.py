@@ -1,1 +1,2 @@
-"""The simulator: approach trajectories, aircraft shapes, camera observations, detector noise, video, datasets."""
+"""The simulator: approach trajectories, aircraft shapes, camera observations, video, datasets (their detections
+drawn with the detector error model of towerkit.detect.noise)."""
