@@ -9,7 +9,8 @@
    calibration graphs + the estimator graph), 1 and 2 onnxruntime threads. Target >= 5,000 frame-sets/s.
 
 Without --bundle a bundle of an untrained paper-sized model (Linear 4-128-128-256, LSTM 256 x 2) is built first
-(needs torch; weights do not change speed). Medians over --rounds rounds after a warm-up; per-stage times are
+(needs torch; weights do not change speed) with benchmarks/untrained_bundle.py, which also writes the synthetic
+clips; the bundle and runtime tests use the same module. Medians over --rounds rounds after a warm-up; per-stage times are
 the medians of the per-frame times of the best round. Numbers depend on what else runs on the two cores.
 """
 
@@ -25,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO))  # `benchmarks.untrained_bundle` when run as a script
 
 
 def build_random_bundle(work: Path) -> Path:

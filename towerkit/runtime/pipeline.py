@@ -315,10 +315,10 @@ def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], conf
         fps = _camera_fps(bundle, list(rows.camera_ids))
         locator = Locator(bundle, config.onnx_threads)
         track = TrackStage(bundle, config.tracker, notify) if config.track else None
+        gate_px = config.detector_spec(bundle).roi.gate_px  # the video run's stage chooses with the same gate
     except BaseException:
         _abort_all(sinks)
         raise
-    gate_px = config.detector_spec(bundle).roi.gate_px  # the video run's stage chooses with the same gate
     selectors = {c: BoxSelector(gate_px) for c in rows.camera_ids}
     summary, times = RunSummary(), StageTimes()
     started = time.perf_counter()
