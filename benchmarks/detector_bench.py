@@ -8,16 +8,15 @@ repository root when a detector or the renderer changes.
     .venv/bin/python benchmarks/detector_bench.py score  --clips runs/detect-clips [--setting k=v ...] [--mode tiled]
     .venv/bin/python benchmarks/detector_bench.py speed  [--times 12:00]
 
-Every command flies the benchmark's five test scenarios (docs/CONVENTIONS.md, benchmark protocol: WSSS 02L,
-B737-800, one per time of day, `scenario_grid(25, seed)`), keeps every `every`-th frame between 10 and 2 NM to
-touchdown and renders each with the simulator's renderer (`towerkit.sim`); detection runs through the one
-detection stage (`towerkit.detect.stage`, as `towerkit detect` and the runtime run it). `live` detects on the
-frames as rendered (`raw`) or after a JPEG round trip (`jpeg95`), without files (`render` writes 5 times x 2
-cameras). `render` writes `<HHMM>/<camera_id>.mp4` (the renderer's video formats:
-mp4v, the default, or mjpg / ffv1) and `<HHMM>/truth.csv` (the detect-eval schema, frames renumbered from 0, the
-source frame in `src_frame`). `score` runs a detector over every clip and prints recall,
-centre error and false detections per time of day and camera; `speed` times the full tiled pass, the ROI pass and
-the whole-frame pass on rendered frames.
+Every command flies the benchmark's five test scenarios (docs/CONVENTIONS.md section 6: WSSS 02L, B737-800, one per
+time of day, `scenario_grid(25, seed)`), keeps every `every`-th frame between 10 and 2 NM to touchdown and renders
+each with the simulator's renderer (`towerkit.sim`); detection runs through the one detection stage
+(`towerkit.detect.stage`), as `towerkit detect` and the runtime run it. `live` detects on the frames as rendered
+(`raw`) or after a JPEG round trip (`jpeg95`), without files. `render` writes 5 times x 2 cameras as
+`<HHMM>/<camera_id>.mp4` (the renderer's video formats: mp4v, the default, or mjpg / ffv1) and `<HHMM>/truth.csv`
+(the detect-eval schema, frames renumbered from 0, the source frame in `src_frame`). `score` runs a detector over
+every clip and prints recall, centre error and false detections per time of day and camera; `speed` times the full
+tiled pass, the ROI pass and the whole-frame pass on rendered frames.
 
 Measured 2026-12-13 (contrast defaults: tiles, running mean of 6 frames, growth, lights lift, size offset; both
 WSSS cameras pooled, 2 shared cores). recall 10-2 NM / median centre error px / false detections per 100 frames /
@@ -40,6 +39,11 @@ where the aircraft is a few grey levels against the sky (k_sigma 6 or a mean of 
 12:00 18:00`, one OpenCV thread, 1920 x 1080, cores shared with a training job): full tiled pass 14-18 ms, ROI
 pass 1.0-1.5 ms, running mean 2.2-3.7 ms (one reading of 6.2 ms under load), so ROI + mean 3.4-4.9 ms per
 camera; whole frame 8-12 ms.
+
+`--mode roi` runs the runtime's stage: since one stage serves `towerkit detect`, this benchmark and the runtime
+(2026-12-16), the ROI follows the chosen aircraft only (before, this benchmark looked around every box of the
+previous frame); `live --every 200 --times 08:00 17:00 18:00 --mode roi` gives the same accuracy table as before it,
+to the last digit, and the same boxes as before on 38 ROI-scored frames at 06:00 and 12:00 (`--every 600`).
 
 MJPG clips (`render --out DIR --video mjpg --every 50`, then `score --clips DIR --mode tiled --setting
 temporal_frames=1`: every 50th frame, so single frames, no running mean), recall / centre px / false per 100 /

@@ -1,4 +1,4 @@
-"""Detector error model (docs/CONVENTIONS.md, benchmark protocol): what a real detector does to a true box.
+"""Detector error model (docs/CONVENTIONS.md section 6): what a real detector does to a true box.
 
 It belongs with detection: the `oracle` backend reports true boxes through it, and the simulator
 (`towerkit.sim.dataset`) and the evaluation's robustness runs draw their detections from it.
