@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from towerkit.sim.dataset import load_dataset
+from towerkit.data import load_dataset
 
 from .conftest import REPO
 

@@ -12,12 +12,11 @@ import pandas as pd
 import pytest
 
 from towerkit.camera import CameraModel
+from towerkit.data import BOX_COLUMNS, SCENARIO_COLUMNS, TRUTH_COLUMNS, load_dataset, quantise_values
 from towerkit.errors import DataError
 from towerkit.sim.aircraft import aircraft_type
-from towerkit.sim.dataset import DatasetConfig, generate_dataset, load_dataset, observe_new_camera
-from towerkit.sim.dataset_schema import BOX_COLUMNS, SCENARIO_COLUMNS, TRUTH_COLUMNS
+from towerkit.sim.dataset import DatasetConfig, generate_dataset, observe_new_camera, stored_trajectory
 from towerkit.sim.scenarios import PAPER_TIMES_OF_DAY, scenario_grid
-from towerkit.sim.tables import quantise_values
 
 from .sim_helpers import independent_boxes, small_camera
 
@@ -159,13 +158,13 @@ def test_dataset_trajectory_is_the_projected_truth(small_dataset, registry, wsss
     from towerkit.sim.observe import observe_boxes
 
     dataset = load_dataset(small_dataset)
-    trajectory = dataset.trajectory("s01")
+    trajectory = stored_trajectory(dataset, "s01")
     assert len(trajectory) == 30 and trajectory.t_s[1] == 1.0 / 30.0
     boxes, visible = observe_boxes(trajectory, CameraModel.from_descriptor(registry.camera("wsss-cam2"), wsss), aircraft_type("B738"))
     stored = dataset.boxes[(dataset.boxes["scenario_id"] == "s01") & (dataset.boxes["camera_id"] == "wsss-cam2")]
     np.testing.assert_array_equal(quantise_values(boxes, 4), stored[["true_x_px", "true_y_px", "true_w_px", "true_h_px"]].to_numpy())
     with pytest.raises(DataError, match="no scenario 's99'"):
-        dataset.trajectory("s99")
+        stored_trajectory(dataset, "s99")
 
 
 def test_videos_render_from_the_dataset(tmp_path, wsss, cameras):

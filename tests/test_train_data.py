@@ -10,9 +10,9 @@ import pandas as pd
 import pytest
 
 from tests.train_synthetic_data import dataset_is_plausible, observations_csv, write_dataset
+from towerkit.data import load_dataset
 from towerkit.errors import DataError
 from towerkit.geo import RunwayFrame
-from towerkit.train.data import load_dataset
 from towerkit.train.observations import block_roles, load_observations
 from towerkit.train.split import split_scenarios
 

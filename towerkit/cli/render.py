@@ -150,8 +150,9 @@ def preview(
     """A documentation still: a downscaled frame, an 8x inset around the aircraft, crops at 10, 6 and 1 NM."""
     import numpy as np
 
+    from towerkit.files import write_png_atomic
     from towerkit.sim.aircraft import aircraft_type
-    from towerkit.sim.preview import preview_image, write_png_atomic
+    from towerkit.sim.preview import preview_image
     from towerkit.sim.trajectory import ApproachConfig, simulate_approach
 
     _config("mp4v", time)
@@ -162,5 +163,5 @@ def preview(
     flight = ApproachConfig(aircraft=kind.code, fps=descriptor.fps)
     trajectory = simulate_approach(airport_descriptor, descriptor.runway, flight, np.random.default_rng(seed))
     image = preview_image(trajectory, model, kind, time, main_dtt_nm=main_nm, seed=seed)
-    path = write_png_atomic(image, out)
+    path = write_png_atomic(out, image)
     console.print(f"{path}  {image.shape[1]}x{image.shape[0]}  {path.stat().st_size / 1e3:.0f} KB", soft_wrap=True)

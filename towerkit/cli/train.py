@@ -48,7 +48,8 @@ def train(
     """Train the calibration nets and the LSTM estimator on a dataset, validating on held-out scenarios."""
     from towerkit.descriptors import Registry
     from towerkit.model import NetworkConfig
-    from towerkit.train import RichReporter, TrainConfig, load_dataset, resolve_airport
+    from towerkit.data import load_dataset
+    from towerkit.train import RichReporter, TrainConfig, resolve_airport
     from towerkit.train import train as run_training
 
     dataset = load_dataset(data)

@@ -1,4 +1,5 @@
-"""Detection and truth CSV files: one documented schema each, read with clear errors, written atomically.
+"""Detection and truth CSV files: one documented schema each, read with clear errors, written atomically
+(towerkit.files).
 
 Detections CSV (written by `towerkit detect`), one row per box, frames without boxes have no row:
     frame, t_s, camera_id, x_px, y_px, w_px, h_px, score, class_id
@@ -9,8 +10,6 @@ Truth CSV (written by the renderer next to a clip, or the dataset's boxes.csv), 
 
 from __future__ import annotations
 
-import os
-import uuid
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -19,6 +18,7 @@ import pandas as pd
 
 from towerkit.detect.detections import Detections
 from towerkit.errors import DataError
+from towerkit.files import write_csv_atomic as write_csv_file
 
 __all__ = ["DETECTION_COLUMNS", "TRUTH_COLUMNS", "detections_frame", "read_detections_csv", "read_truth_csv",
            "write_csv_atomic"]
@@ -49,17 +49,8 @@ _DTYPES = {"frame": "int64", "t_s": "float64", "camera_id": "object", "x_px": "f
 
 
 def write_csv_atomic(table: pd.DataFrame, path: Path, float_format: str = "%.4f") -> None:
-    """Write `table` to `path` through a temporary file and os.replace, so readers never see half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")  # opened "x": new, with the umask's mode
-    try:
-        with open(tmp, "x", newline="") as handle:
-            table.to_csv(handle, index=False, float_format=float_format)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    """Write a detections (or scores) table with the detection CSVs' float format: towerkit.files.write_csv_atomic."""
+    write_csv_file(path, table, float_format)
 
 
 def read_csv_columns(path: Path | str, required: tuple[str, ...], what: str) -> pd.DataFrame:

@@ -46,7 +46,7 @@ from towerkit.evaluate.output import write_report_dir
 from towerkit.evaluate.paper import PAPER_MAPE_PCT, PAPER_TABLE_II, PaperRow
 from towerkit.evaluate.projection import Attitude, BoxProjector
 from towerkit.evaluate.result import ConditionResult, EvaluationReport, PaperCheck, read_report
-from towerkit.evaluate.samples import EvalSet, eval_set_from_tables, load_eval_set
+from towerkit.evaluate.samples import EvalSet, eval_set_of, load_eval_set
 from towerkit.evaluate.stats import BIN_EDGES_NM, Summary, distance_bin_index
 from towerkit.evaluate.suite import GEOMETRIC, Geometry, Predictor, SuiteOptions, SuiteOutput, run_suite
 from towerkit.evaluate.tracking import TRACKED, tracked_result
@@ -55,7 +55,7 @@ __all__ = [
     "BIN_EDGES_NM", "GEOMETRIC", "PAPER_MAPE_PCT", "TRACKED", "PAPER_TABLE_II", "Attitude", "BoundBin", "BoxProjector",
     "ConditionResult", "EvalSet", "EvaluationReport", "FrameBound", "Geometry", "GroupMetrics", "LeastSquaresConfig",
     "LeastSquaresEstimate", "MethodMetrics", "MethodResult", "PaperCheck", "PaperRow", "PositionErrors", "Predictor",
-    "Summary", "SuiteOptions", "SuiteOutput", "cramer_rao_bound", "distance_bin_index", "eval_set_from_tables",
+    "Summary", "SuiteOptions", "SuiteOutput", "cramer_rao_bound", "distance_bin_index", "eval_set_of",
     "least_squares_position", "load_eval_set", "mape_pct", "position_errors", "read_report", "run_suite", "score",
     "score_runway", "summarise_bound", "tracked_result", "write_report_dir",
 ]

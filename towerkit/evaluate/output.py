@@ -17,9 +17,9 @@ from towerkit.evaluate.plots import (
     plot_trajectories,
 )
 from towerkit.evaluate.report import render_markdown
-from towerkit.evaluate.result import write_text_atomic
 from towerkit.evaluate.suite import SuiteOutput
 from towerkit.evaluate.tracking import TRACKED
+from towerkit.files import write_csv_atomic, write_text_atomic
 from towerkit.geo import RunwayFrame
 
 
@@ -69,7 +69,7 @@ def write_report_dir(
         add(plot_latlon_errors(out / "latlon_error.png", result, output.samples))
         table = predictions_table(output, reference)
         path = out / "predictions.csv"
-        write_text_atomic(path, table.to_csv(index=False, float_format="%.9g", na_rep=""))
+        write_csv_atomic(path, table, float_format="%.9g")
         written.append(path)
     if output.nominal:
         add(plot_methods(out / "methods.png", output.nominal, output.samples, bound))

@@ -21,9 +21,9 @@ import numpy as np
 from towerkit.evaluate.bound import BoundBin
 from towerkit.evaluate.metrics import MethodResult
 from towerkit.evaluate.paper import PAPER_TABLE_II
-from towerkit.evaluate.result import write_bytes_atomic
 from towerkit.evaluate.samples import EvalSet
 from towerkit.evaluate.stats import BIN_EDGES_NM, distance_bin_index
+from towerkit.files import write_bytes_atomic
 
 DPI = 110
 

@@ -8,8 +8,6 @@ Table II. NaN never reaches the JSON: undefined numbers are null.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any, Literal
 
@@ -213,24 +211,6 @@ def paper_table() -> list[dict[str, Any]]:
          "cross_m": r.cross_m, "euclidean_m": r.euclidean_m}
         for r in PAPER_TABLE_II
     ]
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write a text file atomically (temp file in the same directory + os.replace)."""
-    write_bytes_atomic(path, text.encode("utf-8"))
-
-
-def write_bytes_atomic(path: Path, data: bytes) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def read_report(path: Path | str) -> EvaluationReport:

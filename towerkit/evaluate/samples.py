@@ -1,8 +1,8 @@
 """The frames an evaluation scores: truth, attitude, true and detected boxes as parallel read-only numpy arrays.
 
-Built from the dataset directory's tables (docs/ARCHITECTURE.md: scenarios.csv, truth.csv, boxes.csv) so that every
-method of one report (the learned model, the baselines, the bound) is scored on exactly the same frames. Truth and
-true boxes are labels: methods only ever see `boxes_px` where `detected` is set.
+Built from a loaded dataset (towerkit.data: its frame-sets and their pivoted boxes) so that every method of one
+report (the learned model, the baselines, the bound) is scored on exactly the same frames. Truth and true boxes are
+labels: methods only ever see `boxes_px` where `detected` is set.
 """
 
 from __future__ import annotations
@@ -10,19 +10,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
+from towerkit.data import Dataset, load_dataset
 from towerkit.errors import DataError
-
-if TYPE_CHECKING:
-    from towerkit.sim.dataset import Dataset
-
-BOX_FIELDS = ("x_px", "y_px", "w_px", "h_px")
-TRUE_BOX_FIELDS = ("true_x_px", "true_y_px", "true_w_px", "true_h_px")
-TRUTH_FIELDS = ("lat_deg", "lon_deg", "h_ell_m", "along_m", "cross_m", "up_m", "dtt_nm", "track_deg", "pitch_deg", "bank_deg")
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -106,60 +98,22 @@ class EvalSet:
         return self.with_detections(self.boxes_px, self.detected & keep[None, :])
 
 
-def _scenario_column(table: pd.DataFrame) -> pd.Series:
-    return table["scenario_id"].astype(str)
-
-
-def eval_set_from_tables(
-    scenarios: pd.DataFrame,
-    truth: pd.DataFrame,
-    boxes: pd.DataFrame,
-    camera_ids: Sequence[str],
-    split: str | None = "test",
-) -> EvalSet:
-    """Pivot the dataset tables into an EvalSet of the scenarios of `split` (None: every scenario).
-
-    Every frame of truth.csv in those scenarios becomes one EvalSet row (missed detections included; use
-    `with_any_detection` for the paper's sample set).
-    """
-    missing = [c for c in ("scenario_id", "frame", *TRUTH_FIELDS) if c not in truth.columns]
-    if missing:
-        raise DataError(f"truth.csv: missing columns {missing}")
-    missing = [c for c in ("scenario_id", "frame", "camera_id", "visible", "detected", *BOX_FIELDS, *TRUE_BOX_FIELDS) if c not in boxes.columns]
-    if missing:
-        raise DataError(f"boxes.csv: missing columns {missing}")
-    scen = scenarios.assign(scenario_id=_scenario_column(scenarios))
+def eval_set_of(dataset: Dataset, split: str | None = "test") -> EvalSet:
+    """The EvalSet of the scenarios of `split` (None: every scenario): every frame-set of those scenarios (missed
+    detections included; `with_any_detection` gives the paper's sample set), slots = the dataset's cameras."""
+    scenarios = dataset.scenarios
     if split is not None:
-        scen = scen[scen["split"].astype(str) == split]
-        if scen.empty:
-            raise DataError(f"scenarios.csv: no scenario has split {split!r} (splits: {sorted(set(scenarios['split']))})")
-    time_of_day = dict(zip(scen["scenario_id"], scen["time_of_day"].astype(str) if "time_of_day" in scen else ["?"] * len(scen)))
-    rows = truth.assign(scenario_id=_scenario_column(truth))
-    rows = rows[rows["scenario_id"].isin(list(time_of_day))].sort_values(["scenario_id", "frame"], kind="stable")
-    rows = rows.reset_index(drop=True)
-    if rows.duplicated(["scenario_id", "frame"]).any():
-        raise DataError("truth.csv: (scenario_id, frame) pairs must be unique")
-    ids = tuple(sorted(camera_ids))
-    n = len(rows)
-    index = pd.MultiIndex.from_frame(rows[["scenario_id", "frame"]])
-    true_boxes = np.full((n, len(ids), 4), np.nan)
-    observed = np.full((n, len(ids), 4), np.nan)
-    visible = np.zeros((n, len(ids)), dtype=bool)
-    detected = np.zeros((n, len(ids)), dtype=bool)
-    table = boxes.assign(scenario_id=_scenario_column(boxes), camera_id=boxes["camera_id"].astype(str))
-    for j, camera_id in enumerate(ids):
-        mine = table[table["camera_id"] == camera_id]
-        position = index.get_indexer(pd.MultiIndex.from_frame(mine[["scenario_id", "frame"]]))
-        mine, position = mine[position >= 0], position[position >= 0]
-        true_boxes[position, j] = mine[list(TRUE_BOX_FIELDS)].to_numpy(np.float64)
-        visible[position, j] = mine["visible"].to_numpy() == 1
-        found = mine["detected"].to_numpy() == 1
-        observed[position[found], j] = mine.loc[found, list(BOX_FIELDS)].to_numpy(np.float64)
-        detected[position[found], j] = True
-    if not np.isfinite(observed[detected]).all():
-        raise DataError("boxes.csv: rows with detected = 1 need finite x_px, y_px, w_px, h_px")
+        scenarios = scenarios[scenarios["split"] == split]
+        if scenarios.empty:
+            raise DataError(
+                f"{dataset.root / 'scenarios.csv'}: no scenario has split {split!r} (splits: {sorted(set(dataset.scenarios['split']))})"
+            )
+    time_of_day = dict(zip(scenarios["scenario_id"], scenarios["time_of_day"]))
+    keys, slots = dataset.frame_keys, dataset.slots
+    take = np.flatnonzero(keys["scenario_id"].isin(list(time_of_day)).to_numpy())
+    rows = keys.iloc[take]
     return EvalSet(
-        camera_ids=ids,
+        camera_ids=slots.camera_ids,
         scenario_id=rows["scenario_id"].to_numpy(str),
         frame=rows["frame"].to_numpy(np.int64),
         time_of_day=rows["scenario_id"].map(time_of_day).to_numpy(str),
@@ -171,19 +125,15 @@ def eval_set_from_tables(
         track_deg=rows["track_deg"].to_numpy(np.float64),
         pitch_deg=rows["pitch_deg"].to_numpy(np.float64),
         bank_deg=rows["bank_deg"].to_numpy(np.float64),
-        true_boxes_px=true_boxes,
-        visible=visible,
-        boxes_px=observed,
-        detected=detected,
-        t_s=rows["t_s"].to_numpy(np.float64) if "t_s" in rows.columns else None,
+        true_boxes_px=slots.true_boxes_px[take],
+        visible=slots.visible[take],
+        boxes_px=slots.boxes_px[take],
+        detected=slots.detected[take],
+        t_s=rows["t_s"].to_numpy(np.float64),
     )
 
 
-def load_eval_set(root: Path | str, split: str | None = "test") -> tuple[EvalSet, "Dataset"]:
-    """Read a dataset directory (validated by `towerkit.sim.dataset.load_dataset`) into the EvalSet of `split`
-    (every frame; `with_any_detection` gives the paper's sample set) and the loaded Dataset."""
-    from towerkit.sim.dataset import load_dataset
-
-    dataset = load_dataset(Path(root))
-    samples = eval_set_from_tables(dataset.scenarios, dataset.truth, dataset.boxes, dataset.camera_ids, split)
-    return samples, dataset
+def load_eval_set(root: Path | str, split: str | None = "test") -> tuple[EvalSet, Dataset]:
+    """Load a dataset directory (towerkit.data.load_dataset validates it) and its EvalSet of `split`."""
+    dataset = load_dataset(root)
+    return eval_set_of(dataset, split), dataset

@@ -104,7 +104,8 @@ class BenchmarkOutcome:
 
 def _train(data_dir: Path, cameras: tuple[str, ...] | None, out: Path, config: TrainConfig, registry: Registry,
            reporter: Any) -> Any:
-    from towerkit.train import load_dataset, resolve_airport, train
+    from towerkit.data import load_dataset
+    from towerkit.train import resolve_airport, train
 
     dataset = load_dataset(data_dir)
     if cameras is not None:

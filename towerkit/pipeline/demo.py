@@ -186,7 +186,8 @@ def _simulate(data_dir: Path, airport: Any, cameras: list[Any], config: DemoConf
 
 
 def _train(data_dir: Path, run_dir: Path, registry: Any, config: DemoConfig, reporter_factory: Any) -> Path:
-    from towerkit.train import load_dataset, resolve_airport, train
+    from towerkit.data import load_dataset
+    from towerkit.train import resolve_airport, train
 
     dataset = load_dataset(data_dir)
     airport, runway = resolve_airport(dataset, registry)
@@ -225,13 +226,14 @@ def _render_clip(clip_dir: Path, data_dir: Path, airport: Any, cameras: list[Any
     """Render clip_seconds of the first test approach from clip_start_nm, for every camera."""
     from towerkit.camera import CameraModel
     from towerkit.sim.aircraft import aircraft_type
-    from towerkit.sim.dataset import load_dataset
+    from towerkit.data import load_dataset
+    from towerkit.sim.dataset import stored_trajectory
     from towerkit.sim.render import render_scenario
 
     dataset = load_dataset(data_dir)
     tests = dataset.scenarios[dataset.scenarios["split"] == "test"]
     row = tests.iloc[0] if len(tests) else dataset.scenarios.iloc[0]
-    trajectory = dataset.trajectory(str(row["scenario_id"]))
+    trajectory = stored_trajectory(dataset, str(row["scenario_id"]))
     start = int(np.argmin(np.abs(trajectory.dtt_nm - config.clip_start_nm)))
     frames = int(round(config.clip_seconds * cameras[0].fps))
     clip = trajectory.slice(start, start + frames)

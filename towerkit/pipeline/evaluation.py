@@ -49,7 +49,7 @@ def positioner_predictor(positioner: Any, camera_ids: Sequence[str]) -> Predicto
 
 def geometry_of(dataset: Any, registry: Registry) -> Geometry:
     """Airport, runway, cameras (checked against the sha256 the dataset recorded), aircraft type and noise model of
-    a loaded `towerkit.sim.dataset.Dataset`."""
+    a loaded `towerkit.data.Dataset`."""
     manifest = dataset.manifest
     airport = registry.airport(str(manifest["airport"]))
     runway = str(manifest["runway"])

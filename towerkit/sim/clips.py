@@ -27,14 +27,15 @@ import numpy as np
 from towerkit.camera import CameraModel
 from towerkit.descriptors.models import Airport, Camera
 from towerkit.errors import DataError
+from towerkit.files import write_csv_atomic
 from towerkit.sim.aircraft import aircraft_type
 from towerkit.sim.render import (
+    CSV_FLOAT_FORMAT,
     Progress,
     RenderConfig,
     RenderResult,
     camera_background,
     render_scenario,
-    write_csv_atomic,
 )
 from towerkit.sim.sun import parse_time_of_day
 from towerkit.sim.trajectory import ApproachConfig, Trajectory, simulate_approach
@@ -139,7 +140,7 @@ def render_benchmark_clips(
                 time_text, float(segment), directory, float(piece.dtt_nm[0]), float(piece.dtt_nm[result.frames - 1]),
                 scenario_seed, noise_seed, result,
             ))
-    write_csv_atomic(clip_index(clips, out, config.video_format), out / "clips.csv")
+    write_csv_atomic(out / "clips.csv", clip_index(clips, out, config.video_format), CSV_FLOAT_FORMAT)
     return clips
 
 

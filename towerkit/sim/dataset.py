@@ -1,17 +1,14 @@
-"""Box-level datasets: the scenario grid flown, observed by every camera, noised, written as docs/ARCHITECTURE.md's
-dataset directory (schema: docs/DATASET.md), and read back with validation.
-
-Files are written with fixed float formats and no timestamps, so the same command gives byte-identical files.
-The manifest is removed first and written last: a directory with a manifest is a complete dataset.
+"""Box-level datasets: the scenario grid flown, observed by every camera, noised, and written as the dataset
+directory through towerkit.data (schema, fixed formats, manifest last: docs/DATASET.md); a camera added later is
+observed from the stored truth.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
 
@@ -22,26 +19,16 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from towerkit import __version__
 from towerkit.camera import CameraModel
 from towerkit.descriptors import Airport, Camera, descriptor_sha256
+from towerkit.data import BOX_COLUMNS, BOX_FIELDS, SCENARIO_COLUMNS, TRUE_BOX_FIELDS, TRUTH_COLUMNS, Dataset, load_dataset
+from towerkit.data import quantise_values, write_dataset
 from towerkit.errors import DataError
 from towerkit.sim.aircraft import KNOTS_PER_MPS, aircraft_type
-from towerkit.sim.dataset_schema import (
-    BOX_COLUMNS,
-    SCENARIO_COLUMNS,
-    SCHEMA_VERSION,
-    TRUTH_COLUMNS,
-    check_consistency,
-    check_manifest,
-    read_table,
-)
 from towerkit.sim.noise import DetectorNoise, NoiseConfig
 from towerkit.sim.observe import observe_boxes
 from towerkit.sim.scenarios import PAPER_TIMES_OF_DAY, ScenarioSpec, noise_rng, scenario_grid, trajectory_rng, valid_time_of_day
-from towerkit.sim.tables import csv_text, quantise_values, write_json_atomic, write_text_atomic
 from towerkit.sim.trajectory import TRAJECTORY_FIELDS, ApproachConfig, Trajectory, simulate_approach
 
 Progress = Callable[[int, int, str], None]
-BOX_TRUTH_FIELDS = ("true_x_px", "true_y_px", "true_w_px", "true_h_px")
-BOX_FIELDS = ("x_px", "y_px", "w_px", "h_px")
 
 
 class DatasetConfig(BaseModel):
@@ -125,7 +112,7 @@ def _camera_rows(
         "visible": visible.reshape(-1).astype(np.int64),
         "detected": detected.reshape(-1).astype(np.int64),
     }
-    for k, name in enumerate(BOX_TRUTH_FIELDS):
+    for k, name in enumerate(TRUE_BOX_FIELDS):
         columns[name] = truth_boxes[:, :, k].reshape(-1)
     for k, name in enumerate(BOX_FIELDS):
         columns[name] = boxes[:, :, k].reshape(-1)
@@ -136,11 +123,9 @@ def _concat(parts: list[dict[str, np.ndarray]], names: Sequence[str]) -> dict[st
     return {name: np.concatenate([p[name] for p in parts]) if parts else np.zeros(0) for name in names}
 
 
-def _manifest(
-    airport: Airport, runway: str, cameras: Sequence[Camera], config: DatasetConfig, rows: dict[str, int]
-) -> dict:
+def _manifest(airport: Airport, runway: str, cameras: Sequence[Camera], config: DatasetConfig) -> dict:
+    """The manifest's fields (towerkit.data.write_dataset adds schema_version and the row counts)."""
     return {
-        "schema_version": SCHEMA_VERSION,
         "towerkit_version": __version__,
         "airport": airport.icao,
         "runway": runway,
@@ -158,7 +143,6 @@ def _manifest(
             {"id": c.id, "sha256": descriptor_sha256(c), "width_px": c.intrinsics.width_px, "height_px": c.intrinsics.height_px}
             for c in cameras
         ],
-        "rows": rows,
     }
 
 
@@ -196,8 +180,6 @@ def generate_dataset(
     code = aircraft_type(config.approach.aircraft).code
     specs = scenario_grid(config.n_scenarios, config.seed, config.times_of_day, config.test_per_time_of_day)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "manifest.json").unlink(missing_ok=True)
 
     scenario_rows: list[dict[str, object]] = []
     truth_parts: list[dict[str, np.ndarray]] = []
@@ -220,11 +202,7 @@ def generate_dataset(
     truth = _concat(truth_parts, list(TRUTH_COLUMNS))
     boxes = _concat(box_parts, list(BOX_COLUMNS))
     scenarios = {name: np.array([row[name] for row in scenario_rows], dtype=object) for name in SCENARIO_COLUMNS}
-    write_text_atomic(out_dir / "scenarios.csv", csv_text({k: (scenarios[k], f) for k, f in SCENARIO_COLUMNS.items()}))
-    write_text_atomic(out_dir / "truth.csv", csv_text({k: (truth[k], f) for k, f in TRUTH_COLUMNS.items()}))
-    write_text_atomic(out_dir / "boxes.csv", csv_text({k: (boxes[k], f) for k, f in BOX_COLUMNS.items()}))
-    counts = {"scenarios": len(scenario_rows), "truth": len(truth["frame"]), "boxes": len(boxes["frame"])}
-    write_json_atomic(out_dir / "manifest.json", _manifest(airport, runway, cameras, config, counts))
+    counts = write_dataset(out_dir, _manifest(airport, runway, cameras, config), scenarios, truth, boxes)
     ids = np.asarray(boxes["camera_id"], dtype=object)
     return DatasetSummary(
         out_dir=out_dir,
@@ -237,66 +215,27 @@ def generate_dataset(
     )
 
 
-@dataclass(frozen=True)
-class Dataset:
-    """A validated dataset directory: manifest, and the scenarios, truth and boxes tables (pandas)."""
-
-    root: Path
-    manifest: dict
-    scenarios: pd.DataFrame
-    truth: pd.DataFrame
-    boxes: pd.DataFrame = field(repr=False)
-
-    @property
-    def camera_ids(self) -> list[str]:
-        return [str(c["id"]) for c in self.manifest["cameras"]]
-
-    def scenario_ids(self, split: str | None = None) -> list[str]:
-        table = self.scenarios if split is None else self.scenarios[self.scenarios["split"] == split]
-        return [str(s) for s in table["scenario_id"]]
-
-    @property
-    def fps(self) -> float:
-        return float(self.manifest["fps"])
-
-    def trajectory(self, scenario_id: str) -> Trajectory:
-        """The stored truth of one scenario as a Trajectory: exactly what its boxes were projected from, with
-        t_s = frame / fps."""
-        rows = self.truth[self.truth["scenario_id"] == scenario_id]
-        if rows.empty:
-            raise DataError(f"{self.root}: no scenario {scenario_id!r} (has {', '.join(self.scenario_ids())})")
-        columns = {name: rows[name].to_numpy() for name in TRAJECTORY_FIELDS}
-        columns["t_s"] = rows["frame"].to_numpy() / self.fps
-        return Trajectory.from_columns(columns)
+def stored_trajectory(dataset: Dataset, scenario_id: str) -> Trajectory:
+    """The stored truth of one scenario as a Trajectory: exactly what its boxes were projected from, with
+    t_s = frame / fps."""
+    rows = dataset.truth[dataset.truth["scenario_id"] == scenario_id]
+    if rows.empty:
+        raise DataError(f"{dataset.root}: no scenario {scenario_id!r} (has {', '.join(dataset.scenario_ids())})")
+    columns = {name: rows[name].to_numpy() for name in TRAJECTORY_FIELDS}
+    columns["t_s"] = rows["frame"].to_numpy() / dataset.fps
+    return Trajectory.from_columns(columns)
 
 
-def load_dataset(root: Path) -> Dataset:
-    """Read and validate a dataset directory (DataError naming the file and rule on any problem)."""
-    root = Path(root)
-    if not root.is_dir():
-        raise DataError(f"{root}: not a directory; make a dataset with `towerkit simulate --out {root}`")
-    path = root / "manifest.json"
-    if not path.is_file():
-        raise DataError(f"{path}: missing; is {root} a complete dataset written by `towerkit simulate`?")
-    try:
-        manifest = check_manifest(json.loads(path.read_text(encoding="utf-8")), path)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise DataError(f"{path}: not valid JSON ({exc})") from None
-    scenarios = read_table(root / "scenarios.csv", SCENARIO_COLUMNS)
-    truth = read_table(root / "truth.csv", TRUTH_COLUMNS)
-    boxes = read_table(root / "boxes.csv", BOX_COLUMNS)
-    check_consistency(manifest, scenarios, truth, boxes, root)
-    return Dataset(root, manifest, scenarios, truth, boxes)
-
-
-def observe_new_camera(dataset_dir: Path, camera: Camera, airport: Airport, seed: int | None = None) -> pd.DataFrame:
+def observe_new_camera(
+    dataset: Dataset | Path, camera: Camera, airport: Airport, seed: int | None = None
+) -> pd.DataFrame:
     """Boxes (boxes.csv columns, one row per truth row) of a camera that is not in the dataset, from the stored truth.
 
     With seed None the camera's noise streams are those generate_dataset would have used for it and the truth is the
     same (truth.csv stores exactly what was projected), so the result equals the rows generate_dataset would have
     written for this camera; an integer seed draws independent noise instead.
     """
-    dataset = load_dataset(dataset_dir)
+    dataset = dataset if isinstance(dataset, Dataset) else load_dataset(dataset)
     manifest = dataset.manifest
     if camera.airport != manifest["airport"] or airport.icao != manifest["airport"]:
         raise DataError(
@@ -304,13 +243,13 @@ def observe_new_camera(dataset_dir: Path, camera: Camera, airport: Airport, seed
             f"and airport {airport.icao}"
         )
     if camera.id in dataset.camera_ids:
-        raise DataError(f"{dataset.root}: camera {camera.id} is already in the dataset (has {dataset.camera_ids}); use its rows")
+        raise DataError(f"{dataset.root}: camera {camera.id} is already in the dataset (has {list(dataset.camera_ids)}); use its rows")
     model = CameraModel.from_descriptor(camera, airport)
     noise = DetectorNoise(NoiseConfig.model_validate(manifest["noise_model"]["config"]))
     seeds = dataset.scenarios.set_index("scenario_id")["seed"]
     parts = []
     for scenario_id in dataset.scenario_ids():
-        rows = _camera_rows(dataset.trajectory(scenario_id), [model], noise, manifest["aircraft_type"], int(seeds[scenario_id]), seed)
+        rows = _camera_rows(stored_trajectory(dataset, scenario_id), [model], noise, manifest["aircraft_type"], int(seeds[scenario_id]), seed)
         rows["scenario_id"] = np.full(len(rows["frame"]), scenario_id, dtype=object)
         parts.append(rows)
     columns = _concat(parts, list(BOX_COLUMNS))

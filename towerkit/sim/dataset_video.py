@@ -12,10 +12,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from towerkit.camera import CameraModel
+from towerkit.data import load_dataset
 from towerkit.descriptors import Airport, Camera, descriptor_sha256
 from towerkit.errors import DataError
 from towerkit.sim.aircraft import aircraft_type
-from towerkit.sim.dataset import load_dataset
+from towerkit.sim.dataset import stored_trajectory
 
 ScenarioProgress = Callable[[str, int, int], None]
 
@@ -67,7 +68,7 @@ def render_dataset_videos(
                 progress(scenario_id, done, total)
 
         result = render_scenario(
-            dataset.trajectory(scenario_id), models, aircraft, time_of_day, dataset.root / "video" / scenario_id,
+            stored_trajectory(dataset, scenario_id), models, aircraft, time_of_day, dataset.root / "video" / scenario_id,
             max_seconds=max_seconds, seed=int(row.seed), progress=report, backgrounds=backgrounds[time_of_day],
         )
         videos[scenario_id] = dict(result.videos)

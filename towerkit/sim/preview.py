@@ -8,8 +8,6 @@ large aircraft are resampled down to the tile size), so the picture shows what a
 from __future__ import annotations
 
 import datetime as dt
-import os
-import uuid
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -115,18 +113,3 @@ def preview_image(
             canvas[sy : sy + strip.shape[0], sx : sx + strip.shape[1]] = strip
             cv2.rectangle(canvas, (sx - 1, sy - 1), (sx + strip.shape[1], sy + strip.shape[0]), _WHITE, 1)
     return canvas
-
-
-def write_png_atomic(image_bgr: np.ndarray, path: str | Path) -> Path:
-    """Write a PNG (maximum compression) to a temporary name beside `path`, then rename it into place."""
-    import cv2
-
-    path = Path(path)
-    temp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp.png")
-    try:
-        if not cv2.imwrite(str(temp), image_bgr, [cv2.IMWRITE_PNG_COMPRESSION, 9]):
-            raise DataError(f"{path}: OpenCV could not write the PNG")
-        os.replace(temp, path)
-    finally:
-        temp.unlink(missing_ok=True)
-    return path

@@ -20,9 +20,7 @@ Example::
 from __future__ import annotations
 
 import datetime as dt
-import os
 import time
-import uuid
 import zlib
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -34,6 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from towerkit.camera import CameraModel
 from towerkit.errors import DataError
+from towerkit.files import write_csv_atomic
 from towerkit.sim.aircraft import AircraftType
 from towerkit.sim.frame import CameraBackground, FrameRenderer, Pose, prepare_background
 from towerkit.sim.look import aircraft_look
@@ -42,6 +41,8 @@ from towerkit.sim.sky import lighting_for
 from towerkit.sim.sun import DEFAULT_DATE, SunPosition, parse_time_of_day, sun_position, utc_offset_for
 from towerkit.sim.trajectory import Trajectory
 from towerkit.sim.video import AtomicVideoWriter, video_format
+
+CSV_FLOAT_FORMAT = "%.10g"  # truth.csv and clips.csv beside the videos: floats to 10 significant digits
 
 TRUTH_COLUMNS = (
     "frame", "t_s", "camera_id", "lat_deg", "lon_deg", "h_ell_m", "along_m", "cross_m", "up_m", "dtt_nm", "visible",
@@ -242,18 +243,6 @@ def truth_table(trajectory: Trajectory, streams_or_boxes: Sequence[tuple[str, np
     return table.reset_index(drop=True)[list(TRUTH_COLUMNS)]
 
 
-def write_csv_atomic(table, path: Path) -> Path:
-    """Write a DataFrame as CSV to a temporary name in the same folder, then rename it into place."""
-    path = Path(path)
-    temp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        table.to_csv(temp, index=False, float_format="%.10g")
-        os.replace(temp, path)
-    finally:
-        temp.unlink(missing_ok=True)
-    return path
-
-
 def render_scenario(
     trajectory: Trajectory,
     camera_models: Sequence[CameraModel],
@@ -307,7 +296,7 @@ def render_scenario(
         raise
     videos = {s.camera.id: w.close() for s, w in zip(streams, writers)}
     truth = truth_table(trajectory, [(s.camera.id, s.boxes, s.visible) for s in streams], frames)
-    truth_path = write_csv_atomic(truth, out / "truth.csv")
+    truth_path = write_csv_atomic(out / "truth.csv", truth, CSV_FLOAT_FORMAT)
     return RenderResult(
         out_dir=out, videos=videos, truth_csv=truth_path, frames=frames, fps=fps, time_of_day=time_text, sun=sun,
         render_s=render_s, encode_s=encode_s, setup_s=setup_s,

@@ -12,10 +12,10 @@ Example::
     position = Positioner.load("runs/wsss").predict({"wsss-cam1": (1010.2, 533.0, 9.1, 3.4)})
 """
 
+from towerkit.data import Dataset, FrameSets, load_dataset  # the data layer's, re-exported for the example above
 from towerkit.train.camera_ops import AddCameraResult, add_camera, remove_camera
 from towerkit.train.checkpoint import RunConfig, load_run, read_config, save_run
 from towerkit.train.config import AddCameraConfig, PhaseConfig, TrainConfig
-from towerkit.train.data import Dataset, FrameSets, load_dataset
 from towerkit.train.fit import TrainResult, train
 from towerkit.train.observations import load_observations
 from towerkit.train.positioner import Position, PositionBatch, Positioner

@@ -10,16 +10,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 import torch
 
+from towerkit.data import Dataset, FrameSets, load_dataset
 from towerkit.descriptors import Airport, Camera, descriptor_sha256
 from towerkit.errors import DataError, ModelMismatchError
 from towerkit.geo import RunwayFrame
 from towerkit.model import CameraShape, PositionModel, with_cameras
 from towerkit.train.checkpoint import RunConfig, camera_record, load_run, save_run
 from towerkit.train.config import AddCameraConfig
-from towerkit.train.data import Dataset, FrameSets, dataset_from_tables, load_dataset
 from towerkit.train.evaluation import error_summary, head_row
 from towerkit.train.history import read_history, write_history
 from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed
@@ -98,15 +97,11 @@ def _observation_frames(
 def with_simulated_camera(dataset: Dataset, camera: Camera, airport: Airport) -> Dataset:
     """The dataset plus the boxes the simulator would have written for `camera` (towerkit.sim.observe_new_camera:
     the same truth, the same noise model, the camera's own noise stream)."""
-    from towerkit.sim.dataset import load_dataset as load_tables
     from towerkit.sim.dataset import observe_new_camera
 
-    tables = load_tables(dataset.root)
-    boxes = pd.concat([tables.boxes, observe_new_camera(dataset.root, camera, airport)], ignore_index=True)
     record = {"id": camera.id, "sha256": descriptor_sha256(camera), "width_px": camera.intrinsics.width_px,
               "height_px": camera.intrinsics.height_px}
-    manifest = {**tables.manifest, "cameras": [*tables.manifest["cameras"], record]}
-    return dataset_from_tables(dataset.root, manifest, tables.scenarios, tables.truth, boxes)
+    return dataset.with_camera(record, observe_new_camera(dataset, camera, airport))
 
 
 def _subset(data: TensorSet, rows: np.ndarray) -> TensorSet:

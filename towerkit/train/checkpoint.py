@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Annotated, Any
@@ -26,6 +24,7 @@ from safetensors.torch import save as save_safetensors_bytes
 from towerkit import __version__
 from towerkit.descriptors import Airport, Camera, descriptor_sha256
 from towerkit.errors import ModelMismatchError, first_validation_problem
+from towerkit.files import write_bytes_atomic, write_json_atomic
 from towerkit.model import CameraShape, NetworkConfig, PositionModel
 
 SCHEMA_VERSION = 1
@@ -98,20 +97,6 @@ def camera_record(camera: Camera) -> CameraRecord:
     )
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _state_tensors(model: PositionModel) -> dict[str, torch.Tensor]:
     return {name: tensor.detach().contiguous().clone() for name, tensor in model.state_dict().items()}
 
@@ -125,8 +110,8 @@ def save_run(run_dir: Path | str, model: PositionModel, config: RunConfig) -> Ru
     final = config.model_copy(
         update={"weights_sha256": hashlib.sha256(blob).hexdigest(), "normalisation": model.standardisation()}
     )
-    _atomic_write(run_dir / WEIGHTS_FILE, blob)
-    _atomic_write(run_dir / CONFIG_FILE, (json.dumps(final.model_dump(mode="json"), indent=2) + "\n").encode())
+    write_bytes_atomic(run_dir / WEIGHTS_FILE, blob)
+    write_json_atomic(run_dir / CONFIG_FILE, final.model_dump(mode="json"), sort_keys=False)
     return final
 
 

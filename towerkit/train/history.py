@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
+
+from towerkit.files import write_csv_atomic
 
 COLUMNS = (
     "phase", "epoch", "head", "lr", "train_loss", "val_loss", "val_mean_error_m", "val_median_error_m",
@@ -23,15 +23,7 @@ def write_history(path: Path, rows: Sequence[dict[str, Any]]) -> None:
         if column not in table.columns:
             table[column] = pd.NA
     table = table[list(COLUMNS) + [c for c in table.columns if c not in COLUMNS]]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".history.", suffix=".tmp")
-    os.close(fd)
-    try:
-        table.to_csv(tmp, index=False)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_csv_atomic(path, table)
 
 
 def read_history(path: Path) -> pd.DataFrame:

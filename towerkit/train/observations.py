@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from towerkit.data import BOX_FIELDS, FrameSets, pivot_boxes
 from towerkit.errors import DataError
 from towerkit.geo import RunwayFrame
-from towerkit.train.data import BOX_FIELDS, FrameSets
 
 OBSERVATION_COLUMNS = ("frame", "t_s", "camera_id", "x_px", "y_px", "w_px", "h_px", "lat_deg", "lon_deg", "h_ell_m")
 #: Each recording is cut into this many consecutive blocks; blocks VAL_BLOCKS / TEST_BLOCKS are held out, so the
@@ -63,26 +63,12 @@ def load_observations(path: Path | str, frame: RunwayFrame) -> FrameSets:
     truth = table.drop_duplicates(["scenario_id", "frame"]).set_index(["scenario_id", "frame"]).loc[
         pd.MultiIndex.from_frame(keys)
     ]
-    camera_ids = tuple(sorted(table["camera_id"].unique()))
-    index = pd.MultiIndex.from_frame(keys)
-    boxes = np.full((len(keys), len(camera_ids), 4), np.nan, dtype=np.float32)
-    mask = np.zeros((len(keys), len(camera_ids)), dtype=bool)
-    rows = index.get_indexer(pd.MultiIndex.from_frame(table[["scenario_id", "frame"]]))
-    for j, camera_id in enumerate(camera_ids):
-        sel = (table["camera_id"].to_numpy() == camera_id) & detected
-        boxes[rows[sel], j] = values[sel]
-        mask[rows[sel], j] = True
+    slots = pivot_boxes(table.assign(detected=detected.astype(np.int64)), keys, sorted(table["camera_id"].unique()), str(path))
     lat, lon, h = (truth[c].to_numpy(dtype=np.float64) for c in ("lat_deg", "lon_deg", "h_ell_m"))
     along, cross, up = frame.geodetic_to_runway(lat, lon, h)
-    return FrameSets(
-        camera_ids=camera_ids,
-        scenario_id=keys["scenario_id"].to_numpy(dtype=str),
-        frame=keys["frame"].to_numpy(dtype=np.int64),
-        boxes_px=boxes,
-        detected=mask,
-        runway_m=np.stack([along, cross, up], axis=1),
-        geodetic=np.stack([lat, lon, h], axis=1),
-        dtt_nm=np.asarray(frame.distance_to_touchdown_nm(along)),
+    return FrameSets.from_pivot(
+        keys, slots, np.stack([along, cross, up], axis=1), np.stack([lat, lon, h], axis=1),
+        np.asarray(frame.distance_to_touchdown_nm(along)),
     )
 
 

@@ -25,7 +25,7 @@ from towerkit.errors import DataError, ModelMismatchError
 from towerkit.geo import RunwayFrame
 from towerkit.model import PositionModel
 from towerkit.train.checkpoint import RunConfig, load_run
-from towerkit.train.data import FrameSets
+from towerkit.data import FrameSets
 
 Box = tuple[float, float, float, float]
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from towerkit.descriptors import Airport, Registry, descriptor_sha256
 from towerkit.errors import DataError
-from towerkit.train.data import Dataset
+from towerkit.data import Dataset
 
 
 def manifest_airport(dataset: Dataset) -> tuple[str, str, str | None]:

@@ -10,7 +10,7 @@ import torch
 from towerkit.errors import DataError
 from towerkit.model import PositionModel, fit_standardisation
 from towerkit.model.normalize import box_features_np
-from towerkit.train.data import FrameSets
+from towerkit.data import FrameSets
 
 
 @dataclass(frozen=True)

@@ -1,17 +1,12 @@
-"""Fixed-format CSV and JSON files written atomically, so the same inputs give byte-identical files.
+"""Fixed-format CSV text for the dataset's tables, so the same inputs give byte-identical files.
 
 A column is written with one format for all its rows: text as is, integers in decimal, floats with a fixed number of
-decimals (`%.{d}f`), NaN as an empty field. Files are written to a temporary name in the target folder and moved into
-place with os.replace, so a reader never sees half a file.
+decimals (`%.{d}f`), NaN as an empty field. Writing the text to disk is towerkit.files' job (atomic).
 """
 
 from __future__ import annotations
 
-import json
-import os
-import uuid
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 
 import numpy as np
 
@@ -47,22 +42,3 @@ def csv_text(columns: Mapping[str, tuple[np.ndarray | Sequence[object], ColumnFo
     lines = [",".join(names)]
     lines.extend(",".join(row) for row in zip(*formatted))
     return "\n".join(lines) + "\n"
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write UTF-8 text to `path` through a temporary file in the same folder and os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")  # "x" mode: new file, usual umask
-    try:
-        with open(temporary, "x", encoding="utf-8", newline="\n") as stream:
-            stream.write(text)
-        os.replace(temporary, path)
-    except BaseException:
-        temporary.unlink(missing_ok=True)
-        raise
-
-
-def write_json_atomic(path: Path, data: object) -> None:
-    """Pretty, key-sorted JSON (stable bytes for the same data), written atomically."""
-    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")

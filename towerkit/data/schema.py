@@ -1,5 +1,6 @@
-"""The dataset directory's schema (docs/ARCHITECTURE.md, docs/DATASET.md): columns, their write formats, and the
-checks `load_dataset` runs, each failing with one DataError line that names the file, the rule and what was found."""
+"""The dataset directory's schema (docs/DATASET.md): columns, their write formats, and the checks
+`towerkit.data.load_dataset` runs, each failing with one DataError line that names the file, the rule and what was
+found. The simulator writes with these formats (towerkit.data.write_dataset); everything else reads through them."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from towerkit.errors import DataError
-from towerkit.sim.tables import ColumnFormat
+from towerkit.data.tables import ColumnFormat
 
 SCHEMA_VERSION = 1
 FILES = ("manifest.json", "scenarios.csv", "truth.csv", "boxes.csv")
@@ -82,6 +83,12 @@ def check_manifest(manifest: object, path: Path) -> dict:
     cameras = manifest["cameras"]
     if not isinstance(cameras, list) or not all(isinstance(c, dict) and "id" in c for c in cameras):
         raise DataError(f"{path}: cameras must be a list of objects with an id")
+    for camera in cameras:
+        if not all(isinstance(camera.get(k), int) and camera[k] > 0 for k in ("width_px", "height_px")):
+            raise DataError(f"{path}: camera {camera['id']}: width_px and height_px must be positive integers (got {camera})")
+    ids = [str(c["id"]) for c in cameras]
+    if len(set(ids)) != len(ids):
+        raise DataError(f"{path}: camera ids repeat ({ids})")
     return manifest
 
 
