@@ -27,7 +27,7 @@ def test_simulate_writes_a_dataset_and_one_summary_line(tmp_path):
     assert len(summary) == 1
     assert "5 scenarios, 75 truth rows, 150 box rows" in summary[0] and "wsss-cam1" in summary[0] and str(out) in summary[0]
     dataset = load_dataset(out)
-    assert dataset.manifest["seed"] == 1 and dataset.camera_ids == ["wsss-cam1", "wsss-cam2"]
+    assert dataset.manifest["seed"] == 1 and dataset.camera_ids == ("wsss-cam1", "wsss-cam2")
     detected = int(dataset.boxes.loc[dataset.boxes["camera_id"] == "wsss-cam1", "detected"].sum())
     assert f"wsss-cam1 {detected}/75" in summary[0]
 

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from towerkit.errors import DataError
 from towerkit.data.tables import ColumnFormat
+from towerkit.errors import DataError
 
 SCHEMA_VERSION = 1
 FILES = ("manifest.json", "scenarios.csv", "truth.csv", "boxes.csv")

@@ -18,9 +18,18 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from towerkit import __version__
 from towerkit.camera import CameraModel
+from towerkit.data import (
+    BOX_COLUMNS,
+    BOX_FIELDS,
+    SCENARIO_COLUMNS,
+    TRUE_BOX_FIELDS,
+    TRUTH_COLUMNS,
+    Dataset,
+    load_dataset,
+    quantise_values,
+    write_dataset,
+)
 from towerkit.descriptors import Airport, Camera, descriptor_sha256
-from towerkit.data import BOX_COLUMNS, BOX_FIELDS, SCENARIO_COLUMNS, TRUE_BOX_FIELDS, TRUTH_COLUMNS, Dataset, load_dataset
-from towerkit.data import quantise_values, write_dataset
 from towerkit.errors import DataError
 from towerkit.sim.aircraft import KNOTS_PER_MPS, aircraft_type
 from towerkit.sim.noise import DetectorNoise, NoiseConfig

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from towerkit.data import Dataset
 from towerkit.descriptors import Airport
 from towerkit.errors import DataError
 from towerkit.geo import RunwayFrame
@@ -22,7 +23,6 @@ from towerkit.model import CameraShape, NetworkConfig, PositionModel
 from towerkit.train.augment import BoxJitter, add_virtual_camera
 from towerkit.train.checkpoint import CameraRecord, RunConfig, airport_record, save_run
 from towerkit.train.config import TrainConfig
-from towerkit.data import Dataset
 from towerkit.train.evaluation import error_summary, validate_aux, validate_estimator
 from towerkit.train.history import write_history
 from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed

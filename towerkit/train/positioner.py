@@ -20,12 +20,12 @@ import numpy as np
 import torch
 
 from towerkit.camera.usable import usable_views
+from towerkit.data import FrameSets
 from towerkit.descriptors import Airport, Camera
 from towerkit.errors import DataError, ModelMismatchError
 from towerkit.geo import RunwayFrame
 from towerkit.model import PositionModel
 from towerkit.train.checkpoint import RunConfig, load_run
-from towerkit.data import FrameSets
 
 Box = tuple[float, float, float, float]
 

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+from towerkit.data import Dataset
 from towerkit.descriptors import Airport, Registry, descriptor_sha256
 from towerkit.errors import DataError
-from towerkit.data import Dataset
 
 
 def manifest_airport(dataset: Dataset) -> tuple[str, str, str | None]:

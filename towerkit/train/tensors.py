@@ -7,10 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from towerkit.data import FrameSets
 from towerkit.errors import DataError
 from towerkit.model import PositionModel, fit_standardisation
 from towerkit.model.normalize import box_features_np
-from towerkit.data import FrameSets
 
 
 @dataclass(frozen=True)
