@@ -12,6 +12,7 @@ from rich.console import Console
 from rich.table import Table
 
 from towerkit.errors import BundleError, first_validation_problem
+from towerkit.cli.options import root_option
 
 app = typer.Typer(no_args_is_help=True, help="Per-airport deployment bundles (ONNX models, descriptors, manifest).")
 console = Console()
@@ -40,7 +41,7 @@ def build(
     camera_setting: list[str] = typer.Option([], "--camera-setting", help="Per-camera setting CAM:key=value"),
     mode: str = typer.Option("roi", "--mode", help="roi (tiles, then ROI around the aircraft), tiled, direct or auto"),
     tiling: list[str] = typer.Option([], "--tiling", help="Tiling setting key=value, e.g. roi_tile_px=192"),
-    root: Path = typer.Option(None, "--root", help="Descriptor tree with the cameras (default: the embedded one)"),
+    root: Path = root_option(),
     force: bool = typer.Option(False, "--force", help="Replace an existing bundle at --out"),
 ) -> None:
     """Export a trained model to ONNX (checked against torch) and write a bundle for its airport and cameras."""

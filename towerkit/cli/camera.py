@@ -1,35 +1,35 @@
-"""`towerkit camera ...`: validate, list and check the coverage of camera descriptors."""
+"""`towerkit camera ...`: create, validate, list and check the coverage of camera descriptors.
+
+`camera add` / `camera remove` (towerkit.cli.train) change a trained model's cameras; `camera register` is
+`camera new` followed by `camera add` for a user who has recorded boxes of the new camera.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import typer
 from rich.console import Console
 from rich.table import Table
 
+from towerkit.camera.placement import B738_SPAN_M, COVERAGE_DISTANCES_NM
+from towerkit.cli.options import JSON_HELP, parse_numbers, parse_size, print_json, root_option
 from towerkit.descriptors import Registry, load_camera
 from towerkit.errors import DescriptorError
 
 app = typer.Typer(no_args_is_help=True, help="Camera descriptors (cameras/<ICAO>/<camera-id>.yaml).")
 console = Console()
 
-DEFAULT_DISTANCES_NM = (0.5, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
-B738_SPAN_M = 34.32  # OpenAP aircraft properties, B737-800 wing span
-
-
-def _registry(root: Path | None) -> Registry:
-    return Registry.from_root(root) if root else Registry.default()
-
 
 @app.command("validate")
 def validate(
     paths: list[Path] = typer.Argument(..., help="Camera YAML files"),
-    root: Path = typer.Option(None, help="Descriptor tree for the cross-file checks (default: the embedded one)"),
+    root: Path = root_option(),
 ) -> None:
     """Validate camera descriptors, including that their airport and runway exist (exit 2 on any problem)."""
-    registry = _registry(root)
+    registry = Registry.discover(root)
     problems: list[str] = []
     for path in paths:
         try:
@@ -46,11 +46,16 @@ def validate(
 @app.command("list")
 def list_cameras(
     airport: str = typer.Option(None, help="Only cameras of this airport (ICAO)"),
-    root: Path = typer.Option(None, help="Descriptor tree (default: the embedded one)"),
+    root: Path = root_option(),
+    as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
     """List cameras with their pose and field of view."""
-    registry = _registry(root)
+    registry = Registry.discover(root)
     cameras = registry.cameras_at(airport) if airport else sorted(registry.cameras.values(), key=lambda c: c.id)
+    if as_json:
+        print_json([{**c.model_dump(mode="json"), "hfov_deg": c.intrinsics.hfov_deg, "path": str(registry.path_of(c.id))}
+                    for c in cameras])
+        return
     table = Table("id", "airport", "runway", "lat, lon", "height m MSL", "az / el / roll deg", "size px", "fx px", "hfov deg", "fps")
     for c in cameras:
         o, k = c.orientation, c.intrinsics
@@ -62,30 +67,155 @@ def list_cameras(
     console.print(table)
 
 
-@app.command("coverage")
-def coverage(
-    camera_id: str = typer.Argument(..., help="Camera id, e.g. wsss-cam1"),
-    span_m: float = typer.Option(B738_SPAN_M, help="Wing span of the reference aircraft (default B737-800)"),
-    root: Path = typer.Option(None, help="Descriptor tree (default: the embedded one)"),
-) -> None:
-    """Where the watched runway's nominal approach appears in the image, and how wide a B737 looks, by distance."""
+def _coverage_rows(camera: Any, airport: Any, distances_nm: tuple[float, ...], span_m: float) -> list[Any]:
     from towerkit.camera import CameraModel
     from towerkit.camera.coverage import approach_coverage
     from towerkit.geo import RunwayFrame
 
-    registry = _registry(root)
-    camera = registry.camera(camera_id)
-    airport = registry.airport(camera.airport)
     model = CameraModel.from_descriptor(camera, airport)
-    frame = RunwayFrame.of(airport, camera.runway)
-    rows = approach_coverage(model, frame, np.array(DEFAULT_DISTANCES_NM, float), span_m)
-    table = Table(
-        "to touchdown NM", "height above thr m", "range m", "x px", "y px", "B737 width px", "in view",
-        title=f"{camera.id}: nominal {airport.icao} {camera.runway} approach",
-    )
+    return approach_coverage(model, RunwayFrame.of(airport, camera.runway), np.array(distances_nm, float), span_m)
+
+
+def _coverage_table(title: str, rows: list[Any]) -> Table:
+    table = Table("to touchdown NM", "height above thr m", "range m", "x px", "y px", "B737 width px", "in view", title=title)
     for row in rows:
         table.add_row(
             f"{row.dtt_nm:g}", f"{row.up_m:.0f}", f"{row.range_m:.0f}", f"{row.x_px:.1f}", f"{row.y_px:.1f}",
             f"{row.width_px:.1f}", "yes" if row.in_view else "[red]no[/red]",
         )
-    console.print(table)
+    return table
+
+
+def _rows_json(rows: list[Any]) -> list[dict[str, Any]]:
+    from dataclasses import asdict
+
+    return [asdict(row) for row in rows]
+
+
+@app.command("coverage")
+def coverage(
+    camera_id: str = typer.Argument(..., help="Camera id, e.g. wsss-cam1"),
+    span_m: float = typer.Option(B738_SPAN_M, help="Wing span of the reference aircraft (default B737-800)"),
+    root: Path = root_option(),
+    as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
+) -> None:
+    """Where the watched runway's nominal approach appears in the image, and how wide a B737 looks, by distance."""
+    registry = Registry.discover(root)
+    camera = registry.camera(camera_id)
+    airport = registry.airport(camera.airport)
+    rows = _coverage_rows(camera, airport, COVERAGE_DISTANCES_NM, span_m)
+    if as_json:
+        print_json({"camera": camera.id, "airport": airport.icao, "runway": camera.runway, "rows": _rows_json(rows)})
+        return
+    console.print(_coverage_table(f"{camera.id}: nominal {airport.icao} {camera.runway} approach", rows))
+
+
+def new_camera(
+    camera_id: str, airport_icao: str, runway: str, at: str, hfov_deg: float | None, fx_px: float | None, size: str,
+    aim_nm: float, roll_deg: float, fps: float, root: Path | None, out: Path | None, force: bool,
+    registry: Registry | None = None,
+) -> Path:
+    """Build, check and write a camera descriptor aimed at the approach (the body of `camera new`)."""
+    from towerkit.camera.placement import aim_at_approach, coverage_problem
+    from towerkit.descriptors import Camera
+    from towerkit.descriptors.discovery import writable_root
+    from towerkit.descriptors.models import Position
+    from towerkit.descriptors.writing import camera_path, descriptor_text, validated
+    from towerkit.errors import DataError
+    from towerkit.sim.noise import NoiseConfig
+    from towerkit.sim.tables import write_text_atomic
+
+    if (hfov_deg is None) == (fx_px is None):
+        raise DataError("give exactly one of --hfov DEG or --fx PX")
+    lat, lon, height = parse_numbers(at, "--at", ("LAT", "LON", "HEIGHT_M"))
+    width_px, height_px = parse_size(size)
+    registry = registry or Registry.discover(root)
+    airport = registry.airport(airport_icao)
+    airport.runway(runway)  # names the available runway ends
+    path = out or camera_path(writable_root(root), airport.icao, camera_id)
+    if camera_id in registry.cameras and registry.path_of(camera_id).resolve() != path.resolve():
+        raise DescriptorError(f"{path}: id: camera id {camera_id!r} already used by {registry.path_of(camera_id)}")
+    if path.exists() and not force:
+        raise DataError(f"{path}: already exists (give --force to replace it)")
+    position = {"lat_deg": lat, "lon_deg": lon, "height_m": height}
+    aim = aim_at_approach(validated(Position, position, "--at"), airport, runway, aim_nm)
+    intrinsics: dict[str, Any] = {"width_px": width_px, "height_px": height_px}
+    intrinsics.update({"hfov_deg": hfov_deg} if hfov_deg is not None else {"fx_px": fx_px, "fy_px": fx_px})
+    document = {
+        "id": camera_id, "airport": airport.icao, "runway": runway, "position": position,
+        "orientation": {"azimuth_deg": round(aim.azimuth_deg, 4), "elevation_deg": round(aim.elevation_deg, 4),
+                        "roll_deg": roll_deg},
+        "intrinsics": intrinsics, "fps": fps,
+    }
+    camera = validated(Camera, document, str(path))
+    distances = tuple(sorted({*COVERAGE_DISTANCES_NM, float(aim_nm)}))
+    rows = _coverage_rows(camera, airport, distances, B738_SPAN_M)
+    console.print(_coverage_table(f"{camera.id}: nominal {airport.icao} {runway} approach, aimed at {aim_nm:g} NM", rows))
+    problem = coverage_problem(aim, rows, NoiseConfig().min_width_px)
+    if problem:
+        raise DescriptorError(f"camera {camera_id} cannot see the {airport.icao} {runway} approach: {problem}; not written")
+    header = (f"{camera_id}: written by `towerkit camera new`, aimed at the nominal {airport.icao} {runway} approach\n"
+              f"{aim_nm:g} NM before touchdown ({aim.range_m:.0f} m away). Replace the pose by the surveyed one when known.")
+    write_text_atomic(path, descriptor_text(document, header))
+    load_camera(path)  # the file reads back as the descriptor validated above
+    seen = [r.dtt_nm for r in rows if r.in_view]
+    console.print(f"wrote {path}: azimuth {aim.azimuth_deg:.2f} deg, elevation {aim.elevation_deg:.2f} deg, "
+                  f"hfov {camera.intrinsics.hfov_deg:.2f} deg; approach in view from {min(seen):g} to {max(seen):g} NM",
+                  soft_wrap=True)
+    return path
+
+
+AT_HELP = "Camera position as LAT,LON,HEIGHT_M (deg, deg, m MSL)"
+AIM_HELP = "Point the optical axis at the nominal approach this far before touchdown (NM)"
+
+
+@app.command("new")
+def new(
+    camera_id: str = typer.Argument(..., help="New camera id, a lowercase slug, e.g. eddf-cam1"),
+    airport: str = typer.Option(..., "--airport", help="Airport ICAO code"),
+    runway: str = typer.Option(..., "--runway", help="Runway end whose approach the camera watches"),
+    at: str = typer.Option(..., "--at", help=AT_HELP),
+    hfov: float = typer.Option(None, "--hfov", help="Horizontal field of view (deg); or give --fx"),
+    fx: float = typer.Option(None, "--fx", help="Focal length (px); or give --hfov"),
+    size: str = typer.Option("1920x1080", "--size", help="Image size WIDTHxHEIGHT (px)"),
+    aim_nm: float = typer.Option(5.0, "--aim-nm", help=AIM_HELP),
+    roll: float = typer.Option(0.0, "--roll", help="Roll about the optical axis (deg)"),
+    fps: float = typer.Option(30.0, "--fps", help="Frame rate"),
+    root: Path = root_option(),
+    out: Path = typer.Option(None, "--out", help="File to write (default: ROOT/cameras/<ICAO>/<ID>.yaml)"),
+    force: bool = typer.Option(False, "--force", help="Replace an existing file"),
+) -> None:
+    """Write a camera descriptor aimed at the approach: prints the coverage table and refuses a camera that cannot
+    see the approach."""
+    new_camera(camera_id, airport, runway, at, hfov, fx, size, aim_nm, roll, fps, root, out, force)
+
+
+@app.command("register")
+def register(
+    camera_id: str = typer.Argument(..., help="New camera id, a lowercase slug"),
+    model: Path = typer.Option(..., "--model", help="Trained run directory to add the camera to"),
+    out: Path = typer.Option(..., "--out", help="New run directory to write"),
+    at: str = typer.Option(..., "--at", help=AT_HELP),
+    hfov: float = typer.Option(None, "--hfov", help="Horizontal field of view (deg); or give --fx"),
+    fx: float = typer.Option(None, "--fx", help="Focal length (px); or give --hfov"),
+    size: str = typer.Option("1920x1080", "--size", help="Image size WIDTHxHEIGHT (px)"),
+    aim_nm: float = typer.Option(5.0, "--aim-nm", help=AIM_HELP),
+    roll: float = typer.Option(0.0, "--roll", help="Roll about the optical axis (deg)"),
+    fps: float = typer.Option(30.0, "--fps", help="Frame rate"),
+    observations: Path = typer.Option(None, "--observations", help="Recorded detections + truth CSV of the camera"),
+    data: Path = typer.Option(None, "--data", help="Or a dataset directory (the camera's boxes are simulated)"),
+    epochs: int = typer.Option(None, "--epochs", help="Max add-camera epochs (default 6)"),
+    seed: int = typer.Option(0, "--seed", help="Seed of the add-camera training (same seed + data -> same weights)"),
+    threads: int = typer.Option(2, "--threads", help="torch CPU threads"),
+    root: Path = root_option(),
+    descriptor: Path = typer.Option(None, "--descriptor", help="Camera YAML to write (default: ROOT/cameras/<ICAO>/<ID>.yaml)"),
+    force: bool = typer.Option(False, "--force", help="Replace an existing camera YAML"),
+) -> None:
+    """`camera new` + validate + `camera add` in one step: the model's airport and runway, recorded boxes."""
+    from towerkit.cli.train import camera_add
+    from towerkit.train import read_config
+
+    config = read_config(model)
+    path = new_camera(camera_id, config.airport.icao, config.airport.runway, at, hfov, fx, size, aim_nm, roll, fps,
+                      root, descriptor, force, Registry.discover(root).with_run(model))
+    camera_add(str(path), model, out, data, observations, epochs, seed, None, threads, root)

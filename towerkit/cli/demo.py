@@ -70,7 +70,7 @@ def demo(
         stop_bar()
     report = result.report
     ours = report.method(REFERENCE)
-    table = Table("NM", "n", "lat 1e-5 deg", "lon 1e-5 deg", "along m", "cross m", "euclidean m", "paper euclid. m",
+    table = Table("to touchdown", "n", "lat 1e-5 deg", "lon 1e-5 deg", "along m", "cross m", "euclidean m", "paper euclid. m",
                   "multi-view LS m", "CRB rms m", title=f"Table II style: {airport} {runway} test scenarios (learned)")
     for row in table_ii_rows(report, REFERENCE):
         table.add_row(*row.values())

@@ -87,10 +87,12 @@ def detect_eval(
     from towerkit.detect.metrics import score_files
 
     scores = score_files(detections, truth, camera, scenario, min_gate_px)
-    table = Table("bin NM", "frames", "visible", "found", "recall", "precision", "centre err med px",
+    from towerkit.evaluate.stats import bin_title
+
+    table = Table("to touchdown", "frames", "visible", "found", "recall", "precision", "centre err med px",
                   "p95 px", "w err med px", "h err med px", "false / 100 frames")
     for row in scores.table.itertuples(index=False):
-        table.add_row(row.bin_nm, str(row.frames), str(row.visible), str(row.found), _pct(row.recall),
+        table.add_row(row.bin_nm if row.bin_nm == "all" else bin_title(row.bin_nm), str(row.frames), str(row.visible), str(row.found), _pct(row.recall),
                       _pct(row.precision), _num(row.centre_err_median_px), _num(row.centre_err_p95_px),
                       _num(row.w_err_median_px), _num(row.h_err_median_px), _num(row.false_per_100_frames))
     console.print(table)

@@ -11,6 +11,8 @@ from typing import Any
 import typer
 from rich.console import Console
 from rich.table import Table
+from towerkit.cli.options import root_option
+from towerkit.evaluate.stats import bin_title
 
 console = Console()
 benchmark_app = typer.Typer(no_args_is_help=True, help="Benchmarks with a fixed protocol (DESIGN.md section 6).")
@@ -38,7 +40,7 @@ def _summary(output: Any) -> Table:
     """Methods (rows) x distance bins (columns): mean Euclidean error, with the paper and the bound as rows."""
     report = output.report
     labels = [g.label for g in report.nominal[0].by_distance] if report.nominal else []
-    table = Table("mean Euclidean error (m)", *(f"{label} NM" for label in labels), "n",
+    table = Table("mean Euclidean error (m)", *(bin_title(label) for label in labels), "n",
                   title=f"test frames of {report.dataset.get('path', 'the dataset')}")
     for m in report.nominal:
         name = f"[bold]{m.method}[/bold]" if m.method == report.reference_method else m.method
@@ -70,7 +72,7 @@ def evaluate(
     bound: bool = typer.Option(True, "--bound/--no-bound", help="Per-frame Cramer-Rao bound"),
     robustness: bool = typer.Option(True, "--robustness/--no-robustness", help="Camera missing, miscalibration, noise x2"),
     track: bool = typer.Option(True, "--track/--no-track", help="Also score the model through the causal track filter"),
-    root: Path = typer.Option(None, "--root", help="Descriptor tree (default: the embedded one)"),
+    root: Path = root_option(),
 ) -> None:
     """Score a trained model on a dataset's test scenarios against the paper, the baselines and the bound."""
     from towerkit.descriptors import Registry
@@ -89,7 +91,9 @@ def evaluate(
         miscalibration_deg=SuiteOptions().miscalibration_deg if robustness else (),
         noise_factor=SuiteOptions().noise_factor if robustness else None, track=track,
     )
-    registry = Registry.from_root(root) if root else Registry.default()
+    registry = Registry.discover(root)
+    for run_dir in models.values():
+        registry = registry.with_run(run_dir)  # cameras the tree lacks come from the runs' own copies
     output = _run_with_progress(lambda progress: evaluate_runs(models, data, out, options, registry, progress))
     console.print(_summary(output))
     _print_checks(output)
@@ -104,7 +108,7 @@ def paper(
     model: Path = typer.Option(None, "--model", help="Reuse this trained run instead of training the two-view model"),
     one_view: bool = typer.Option(True, "--one-view/--no-one-view", help="Also train the one-camera model"),
     reuse: bool = typer.Option(False, "--reuse", help="Reuse OUT/data and OUT/runs/* of an earlier run (re-score only)"),
-    root: Path = typer.Option(None, "--root", help="Descriptor tree (default: the embedded one)"),
+    root: Path = root_option(),
     threads: int = typer.Option(2, "--threads", min=1, max=64,
                                 help="torch CPU threads (1 trains faster when other jobs share the cores)"),
 ) -> None:
@@ -117,7 +121,7 @@ def paper(
     if not one_view:
         overrides["one_view_cameras"] = ()
     config = BenchmarkConfig.quick_config(**overrides) if quick else BenchmarkConfig.paper(**overrides)
-    registry = Registry.from_root(root) if root else Registry.default()
+    registry = Registry.discover(root)
 
     def stage(name: str, done: int, total: int) -> None:
         if name != "done":

@@ -7,6 +7,8 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
+from towerkit.cli.options import root_option
+
 app = typer.Typer(no_args_is_help=True, help="Rendered camera video of simulated approaches (towerkit.sim.render).")
 console = Console()
 
@@ -16,7 +18,7 @@ FORMATS = "mp4v (.mp4, plays anywhere), mjpg (.avi, keeps faint targets), ffv1 (
 def _registry(root: Path | None):  # type: ignore[no-untyped-def]
     from towerkit.descriptors import Registry
 
-    return Registry.from_root(root) if root else Registry.default()
+    return Registry.discover(root)
 
 
 def _setup(registry, airport: str, runway: str, camera_ids: list[str] | None):  # type: ignore[no-untyped-def]
@@ -64,7 +66,7 @@ def clip(
     seed: int = typer.Option(0, min=0, help="Seed of the approach and the sensor noise"),
     video_format: str = typer.Option("mp4v", "--format", help=FORMATS),
     overlay: bool = typer.Option(False, help="Draw the truth box into the video"),
-    root: Path = typer.Option(None, help="Descriptor tree (default: the embedded one)"),
+    root: Path = root_option(),
 ) -> None:
     """Fly one seeded approach and render it from every camera; prints files, sizes and the render speed."""
     import numpy as np
@@ -106,7 +108,7 @@ def benchmark(
     aircraft: str = typer.Option("B738", help="Aircraft type code"),
     seed: int = typer.Option(0, min=0, help="Master seed (approaches and noise)"),
     video_format: str = typer.Option("mjpg", "--format", help=FORMATS),
-    root: Path = typer.Option(None, help="Descriptor tree (default: the embedded one)"),
+    root: Path = root_option(),
 ) -> None:
     """Short clips from 10 NM to 2 NM for each time of day, for tuning and scoring detectors."""
     from towerkit.errors import DataError
@@ -145,7 +147,7 @@ def preview(
     main_nm: float = typer.Option(3.0, min=0.5, max=10.0, help="Distance to touchdown of the main frame"),
     seed: int = typer.Option(0, min=0, help="Seed of the approach and the noise"),
     aircraft: str = typer.Option("B738", help="Aircraft type code"),
-    root: Path = typer.Option(None, help="Descriptor tree (default: the embedded one)"),
+    root: Path = root_option(),
 ) -> None:
     """A documentation still: a downscaled frame, an 8x inset around the aircraft, crops at 10, 6 and 1 NM."""
     import numpy as np

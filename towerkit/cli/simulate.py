@@ -7,6 +7,8 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
+from towerkit.cli.options import root_option
+
 console = Console()
 
 
@@ -19,7 +21,7 @@ def simulate(
     aircraft: str = typer.Option("B738", help="Aircraft type code (B738, A320, A321, B789, B77W, A359, B744, A388)"),
     max_seconds: float = typer.Option(None, min=0.0, help="Keep only the first S seconds of each approach"),
     render: bool = typer.Option(False, "--render", help="Also render each scenario's video per camera (slow)"),
-    root: Path = typer.Option(None, help="Descriptor tree holding airports/ and cameras/ (default: the embedded one)"),
+    root: Path = root_option(),
     camera_ids: str = typer.Option(
         None, "--cameras", help="Comma-separated camera ids to observe with (default: every camera watching the runway)"
     ),
@@ -33,7 +35,7 @@ def simulate(
     from towerkit.sim.dataset import DatasetConfig, generate_dataset
     from towerkit.sim.trajectory import ApproachConfig
 
-    registry = Registry.from_root(root) if root else Registry.default()
+    registry = Registry.discover(root)
     airport_descriptor = registry.airport(airport)
     airport_descriptor.runway(runway)
     cameras = registry.cameras_at(airport, runway)

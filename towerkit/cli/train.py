@@ -13,15 +13,17 @@ from rich.console import Console
 from rich.table import Table
 
 from towerkit.camera.usable import ONLY_WHEN_ALONE_PX
+from towerkit.cli.options import SEED_HELP, root_option
+from towerkit.evaluate.stats import bin_title
 
 console = Console()
 
 
 def _bins_table(title: str, summary: dict[str, Any]) -> Table:
-    table = Table("to touchdown NM", "n", "along m", "cross m", "euclidean m", title=title)
+    table = Table("to touchdown", "n", "along m", "cross m", "euclidean m", title=title)
     for row in summary.get("bins", []):
         table.add_row(
-            f"{row['bin_nm'] - 2:g}-{row['bin_nm']:g}", str(row["n"]),
+            bin_title(row["bin_nm"]), str(row["n"]),
             *(f"{row[f'{k}_mean']:.1f} +- {row[f'{k}_std']:.1f}" for k in ("along_m", "cross_m", "euclidean_m")),
         )
     table.caption = (
@@ -35,7 +37,7 @@ def train(
     data: Path = typer.Option(..., "--data", help="Dataset directory written by `towerkit simulate`"),
     out: Path = typer.Option(..., "--out", help="Run directory to write (model.safetensors, config.json, history.csv)"),
     epochs: int = typer.Option(None, "--epochs", help="Max estimator epochs (calibration N/4, --finetune N/8; default 80)"),
-    seed: int = typer.Option(0, "--seed", help="Seed (same seed + data + threads -> identical weights)"),
+    seed: int = typer.Option(0, "--seed", help=SEED_HELP),
     with_height: bool = typer.Option(False, "--with-height", help="Also predict ellipsoidal height"),
     batch_size: int = typer.Option(512, "--batch-size", help="Mini-batch size"),
     max_minutes: float = typer.Option(None, "--max-minutes", help="Wall-clock budget (makes runs non-reproducible)"),
@@ -43,7 +45,7 @@ def train(
     val_scenarios: int = typer.Option(3, "--val-scenarios", help="Train scenarios held out for validation"),
     finetune: bool = typer.Option(False, "--finetune/--no-finetune", help="Joint fine-tune after the estimator"),
     threads: int = typer.Option(2, "--threads", help="torch CPU threads"),
-    root: Path = typer.Option(None, "--root", help="Descriptor tree (default: the embedded one)"),
+    root: Path = root_option(),
 ) -> None:
     """Train the calibration nets and the LSTM estimator on a dataset, validating on held-out scenarios."""
     from towerkit.descriptors import Registry
@@ -51,15 +53,17 @@ def train(
     from towerkit.data import load_dataset
     from towerkit.train import RichReporter, TrainConfig, resolve_airport
     from towerkit.train import train as run_training
+    from towerkit.train.resolve import dataset_cameras
 
     dataset = load_dataset(data)
-    registry = Registry.from_root(root) if root else Registry.default()
+    registry = Registry.discover(root)
     airport, runway = resolve_airport(dataset, registry)
     config = training_config(TrainConfig(), epochs, seed, batch_size, max_minutes, samples_per_epoch, val_scenarios,
                              finetune, threads)
     console.print(f"training on {data}: {len(dataset.frames)} frame-sets, cameras {list(dataset.frames.camera_ids)}")
     with RichReporter(console) as reporter:
-        result = run_training(dataset, airport, runway, out, config, NetworkConfig(with_height=with_height), reporter)
+        result = run_training(dataset, airport, runway, out, config, NetworkConfig(with_height=with_height), reporter,
+                              dataset_cameras(dataset, registry))
     for phase in result.metrics["phases"]:
         console.print(
             f"{phase['name']}: {phase['epochs_run']} epochs, best epoch {phase['best_epoch']}, {phase['stopped']}, "
@@ -95,40 +99,52 @@ def training_config(
 
 
 def camera_add(
-    camera_yaml: Path = typer.Argument(..., help="The new camera's descriptor (YAML)"),
+    camera: str = typer.Argument(..., help="The new camera: its descriptor (YAML) or its id in the descriptor tree"),
     model: Path = typer.Option(..., "--model", help="Trained run directory"),
     out: Path = typer.Option(..., "--out", help="New run directory to write"),
     data: Path = typer.Option(None, "--data", help="Dataset directory holding boxes for the new camera"),
     observations: Path = typer.Option(None, "--observations", help="Recorded detections + truth CSV"),
     epochs: int = typer.Option(None, "--epochs", help="Max epochs (default 6)"),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = typer.Option(0, "--seed", help=SEED_HELP),
     max_minutes: float = typer.Option(None, "--max-minutes", help="Wall-clock budget"),
     threads: int = typer.Option(2, "--threads", help="torch CPU threads"),
+    root: Path = root_option(),
 ) -> None:
     """Add a camera to a trained model, training only its calibration net (the rest stays bit-identical)."""
-    from towerkit.descriptors import load_camera
+    from towerkit.descriptors import Registry, load_camera
     from towerkit.errors import DataError
     from towerkit.train import AddCameraConfig, RichReporter, add_camera
 
     if (data is None) == (observations is None):
         raise DataError("give exactly one of --data DATASET_DIR or --observations CSV")
-    camera = load_camera(camera_yaml)
+    path = Path(camera)
+    if path.suffix in (".yaml", ".yml") or path.is_file():
+        descriptor = load_camera(path)
+    else:  # an id: the descriptor tree first, else the copy the model's run directory carries
+        descriptor = Registry.discover(root).with_run(model).camera(camera)
     base = AddCameraConfig()
     update: dict[str, Any] = {"seed": seed, "max_minutes": max_minutes, "threads": threads}
     if epochs is not None:
         update["phase"] = {**base.phase.model_dump(), "epochs": epochs}
     config = AddCameraConfig.model_validate({**base.model_dump(), **update})
     with RichReporter(console) as reporter:
-        result = add_camera(model, camera, data or observations, out, config, reporter)
-    console.print(_bins_table(f"held-out frames without {camera.id}", result.without_camera))
-    console.print(_bins_table(f"same frames with {camera.id}", result.with_camera))
-    console.print(_bins_table(f"{camera.id} alone", result.camera_alone))
+        result = add_camera(model, descriptor, data or observations, out, config, reporter)
+    name = descriptor.id
     if result.min_box_width_px >= ONLY_WHEN_ALONE_PX:
-        console.print(f"{camera.id} usable range (chosen on validation frames): only when no other camera saw the "
-                      "aircraft (with the others it made some distance bin worse)")
-    elif result.min_box_width_px > 0.0:
-        console.print(f"{camera.id} usable range (chosen on validation frames): boxes >= {result.min_box_width_px:g} px "
-                      "wide, or whenever no other camera saw the aircraft")
+        # With the camera used only when alone, "with" equals "without" on frames the others saw: say so instead.
+        console.print(_bins_table(f"held-out frames the other cameras saw (unchanged: {name} is not used there)",
+                                  result.without_camera))
+        console.print(f"{name} usable range (chosen on validation frames): only when no other camera saw the "
+                      "aircraft; with the others it made some distance bin worse", soft_wrap=True)
+    else:
+        console.print(_bins_table(f"held-out frames without {name}", result.without_camera))
+        console.print(_bins_table(f"same frames with {name}", result.with_camera))
+        if result.min_box_width_px > 0.0:
+            console.print(f"{name} usable range (chosen on validation frames): boxes >= {result.min_box_width_px:g} px "
+                          "wide, or whenever no other camera saw the aircraft", soft_wrap=True)
+        else:
+            console.print(f"{name} usable range (chosen on validation frames): every box", soft_wrap=True)
+    console.print(_bins_table(f"{name} alone", result.camera_alone))
     console.print(f"wrote {out} in {result.seconds:.0f} s")
 
 

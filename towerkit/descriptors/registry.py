@@ -1,28 +1,28 @@
-"""A registry of one repository's `airports/` and `cameras/` with the cross-file checks.
+"""A registry of one descriptor tree's `airports/` and `cameras/` with the cross-file checks.
 
 A camera must name an airport that exists and a runway end of that airport; problems are reported per file and field.
+Which tree answers is decided by towerkit.descriptors.discovery (--root, $TOWERKIT_ROOT, the working directory's
+project, the shipped airports); a run directory's own copies (`RUN/descriptors/`) fill in what the tree lacks.
 """
 
 from __future__ import annotations
 
-import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from towerkit.descriptors.discovery import find_root
 from towerkit.descriptors.loading import field_position, load_airport, load_camera
 from towerkit.descriptors.models import Airport, Camera
 from towerkit.errors import DescriptorError
 
 
+#: A run directory's (or bundle's) copy of the descriptors it was made with, itself a descriptor tree.
+RUN_DESCRIPTORS_DIR = "descriptors"
+
+
 def default_root() -> Path:
-    """Where the embedded descriptors live: $TOWERKIT_ROOT, else the checkout holding this package, else cwd."""
-    env = os.environ.get("TOWERKIT_ROOT")
-    if env:
-        return Path(env)
-    checkout = Path(__file__).resolve().parents[2]
-    if (checkout / "airports").is_dir():
-        return checkout
-    return Path.cwd()
+    """The descriptor tree discovery picks when no --root is given (towerkit.descriptors.discovery)."""
+    return find_root().path
 
 
 @dataclass(frozen=True)
@@ -33,10 +33,29 @@ class Registry:
     airports: dict[str, Airport] = field(default_factory=dict)
     cameras: dict[str, Camera] = field(default_factory=dict)
     paths: dict[str, Path] = field(default_factory=dict)
+    source: str = "--root"
 
     @classmethod
     def default(cls) -> "Registry":
-        return cls.from_root(default_root())
+        return cls.discover()
+
+    @classmethod
+    def discover(cls, root: Path | str | None = None) -> "Registry":
+        """The registry of --root when given, else of the tree discovery finds (module docstring)."""
+        found = find_root(root)
+        return replace(cls.from_root(found.path), source=found.source)
+
+    def with_run(self, run_dir: Path | str) -> "Registry":
+        """This registry plus the descriptors a run directory carries for what this one lacks (this tree wins:
+        a run's copy never overrides the user's file; the model's sha256 checks catch a changed descriptor)."""
+        carried = Path(run_dir) / RUN_DESCRIPTORS_DIR
+        if not (carried / "airports").is_dir():
+            return self
+        other = Registry.from_root(carried)
+        airports = {**other.airports, **self.airports}
+        cameras = {**other.cameras, **self.cameras}
+        paths = {**other.paths, **self.paths}
+        return replace(self, airports=airports, cameras=cameras, paths=paths)
 
     @classmethod
     def from_root(cls, root: Path) -> "Registry":
@@ -96,13 +115,15 @@ class Registry:
     def airport(self, icao: str) -> Airport:
         if icao not in self.airports:
             known = ", ".join(sorted(self.airports)) or "none"
-            raise DescriptorError(f"{self.root / 'airports'}: no airport {icao!r} (known: {known})")
+            raise DescriptorError(f"{self.root / 'airports'} ({self.source}): no airport {icao!r} (known: {known}); "
+                                  "give --root or set $TOWERKIT_ROOT to another descriptor tree")
         return self.airports[icao]
 
     def camera(self, camera_id: str) -> Camera:
         if camera_id not in self.cameras:
             known = ", ".join(sorted(self.cameras)) or "none"
-            raise DescriptorError(f"{self.root / 'cameras'}: no camera {camera_id!r} (known: {known})")
+            raise DescriptorError(f"{self.root / 'cameras'} ({self.source}): no camera {camera_id!r} (known: {known}); "
+                                  "give --root or set $TOWERKIT_ROOT to another descriptor tree")
         return self.cameras[camera_id]
 
     def cameras_at(self, icao: str, runway: str | None = None) -> list[Camera]:

@@ -13,7 +13,7 @@ from towerkit.evaluate.bound import BoundBin
 from towerkit.evaluate.metrics import GroupMetrics, MethodMetrics
 from towerkit.evaluate.paper import PAPER_TABLE_II
 from towerkit.evaluate.result import EvaluationReport, PaperCheck
-from towerkit.evaluate.stats import Summary
+from towerkit.evaluate.stats import Summary, bin_title
 
 DEFINITIONS = (
     "Errors are prediction minus truth. Latitude/longitude errors are signed, in 1e-5 degrees. Along-track and "
@@ -49,11 +49,6 @@ def _table(headers: Sequence[str], rows: Iterable[Sequence[str]]) -> str:
     return "\n".join(lines)
 
 
-def _bin_name(label: str) -> str:
-    """'(2,4]' -> '4'."""
-    return label.rstrip("]").split(",")[-1]
-
-
 def _mps(summary: Summary | None, digits: int = 1) -> str:
     return "-" if summary is None else summary.mean_pm_std(digits)
 
@@ -66,19 +61,19 @@ def table_ii(metrics: MethodMetrics) -> str:
     rows = []
     for g in metrics.by_distance:
         rows.append([
-            _bin_name(g.label), str(g.n), _mps(g.lat_1e5deg), _mps(g.lon_1e5deg), _mps(g.along_abs_m),
+            bin_title(g.label), str(g.n), _mps(g.lat_1e5deg), _mps(g.lon_1e5deg), _mps(g.along_abs_m),
             _mps(g.cross_abs_m), _mps(g.euclidean_m), _f(g.euclidean_m.median), _f(g.euclidean_m.p95),
         ])
     return _table(
-        ["NM", "n", "lat err 1e-5 deg", "lon err 1e-5 deg", "along m", "cross m", "Euclidean m", "median m", "p95 m"],
+        ["to touchdown", "n", "lat err 1e-5 deg", "lon err 1e-5 deg", "along m", "cross m", "Euclidean m", "median m", "p95 m"],
         rows,
     )
 
 
 def paper_table_ii() -> str:
-    rows = [[f"{r.bin_nm:g}", _pair(r.lat_1e5deg), _pair(r.lon_1e5deg), _pair(r.along_m), _pair(r.cross_m),
+    rows = [[bin_title(r.bin_nm), _pair(r.lat_1e5deg), _pair(r.lon_1e5deg), _pair(r.along_m), _pair(r.cross_m),
              _pair(r.euclidean_m)] for r in PAPER_TABLE_II]
-    return _table(["NM", "lat err 1e-5 deg", "lon err 1e-5 deg", "along m", "cross m", "Euclidean m"], rows)
+    return _table(["to touchdown", "lat err 1e-5 deg", "lon err 1e-5 deg", "along m", "cross m", "Euclidean m"], rows)
 
 
 TRACKED_NOTE = (
@@ -96,7 +91,7 @@ def comparison_table(report: EvaluationReport) -> str:
         verdict = paper_verdict(c)
         ours = "-" if c.ours_euclidean_mean_m is None else f"{_f(c.ours_euclidean_mean_m)} (RMS {_f(c.ours_euclidean_rms_m)})"
         rows.append([
-            f"{c.bin_nm:g}", f"{c.paper_euclidean_mean_m:g} ± {c.paper_euclidean_std_m:g} (RMS {c.paper_euclidean_rms_m:.1f})",
+            bin_title(c.bin_nm), f"{c.paper_euclidean_mean_m:g} ± {c.paper_euclidean_std_m:g} (RMS {c.paper_euclidean_rms_m:.1f})",
             ours, {True: "yes", False: "no", None: "-"}[c.ours_at_or_below_paper],
         ])
         if tracked:
@@ -104,7 +99,7 @@ def comparison_table(report: EvaluationReport) -> str:
             rows[-1] += ["-" if t is None or t.ours_euclidean_mean_m is None else
                          f"{_f(t.ours_euclidean_mean_m)} ({'yes' if t.ours_at_or_below_paper else 'no'})"]
         rows[-1] += [_f(c.bound_horizontal_rms_m), _f(c.bound_profile_rms_m), _f(c.bound_path_rms_m), verdict]
-    headers = ["NM", "paper Euclidean m", f"ours ({report.reference_method}) m", "ours <= paper"]
+    headers = ["to touchdown", "paper Euclidean m", f"ours ({report.reference_method}) m", "ours <= paper"]
     if tracked:
         headers.append(f"{report.tracked_method} m (<= paper)")
     headers += ["bound RMS: no prior m", "on the profile m", "on the path m", "paper figure"]
@@ -125,7 +120,7 @@ def paper_verdict(check: PaperCheck) -> str:
 
 
 def methods_table(methods: Sequence[MethodMetrics], reference: str | None = None) -> str:
-    headers = ["method", "n"] + [f"{_bin_name(g.label)} NM" for g in (methods[0].by_distance if methods else ())]
+    headers = ["method", "n"] + [bin_title(g.label) for g in (methods[0].by_distance if methods else ())]
     headers += ["all: mean", "median", "p95", "MAPE lat/lon %"]
     rows = []
     for m in methods:
@@ -137,19 +132,19 @@ def methods_table(methods: Sequence[MethodMetrics], reference: str | None = None
 
 
 def along_table(methods: Sequence[MethodMetrics]) -> str:
-    headers = ["method"] + [f"{_bin_name(g.label)} NM" for g in (methods[0].by_distance if methods else ())]
+    headers = ["method"] + [bin_title(g.label) for g in (methods[0].by_distance if methods else ())]
     rows = [[m.method] + [f"{_mps(g.along_abs_m)} / {_mps(g.cross_abs_m)}" for g in m.by_distance] for m in methods]
     return _table(headers, rows)
 
 
 def bound_table(bins: Sequence[BoundBin]) -> str:
     rows = [[
-        _bin_name(b.label), str(b.n), _f(b.along_rms_m), _f(b.cross_rms_m, 2), _f(b.up_rms_m, 2), _f(b.horizontal_rms_m),
+        bin_title(b.label), str(b.n), _f(b.along_rms_m), _f(b.cross_rms_m, 2), _f(b.up_rms_m, 2), _f(b.horizontal_rms_m),
         _f(b.horizontal_median_m), _f(b.expected_euclidean_m), _f(b.horizontal_rms_profile_m),
         _f(b.expected_euclidean_profile_m), _f(b.horizontal_rms_path_m), _f(b.expected_euclidean_path_m),
     ] for b in bins]
     return _table(
-        ["NM", "frames", "along RMS m", "cross RMS m", "up RMS m", "horizontal RMS m", "horizontal median m",
+        ["to touchdown", "frames", "along RMS m", "cross RMS m", "up RMS m", "horizontal RMS m", "horizontal median m",
          "E|e| m", "on profile: RMS m", "on profile: E|e| m", "on path: RMS m", "on path: E|e| m"],
         rows,
     )
@@ -165,8 +160,8 @@ def breakdown_table(groups: Sequence[GroupMetrics], first: str) -> str:
 
 
 def bias_table(metrics: MethodMetrics) -> str:
-    rows = [[_bin_name(g.label), _mps(g.along_m), _mps(g.cross_m), _mps(g.up_abs_m)] for g in metrics.by_distance]
-    return _table(["NM", "along (signed) m", "cross (signed) m", "|height| m"], rows)
+    rows = [[bin_title(g.label), _mps(g.along_m), _mps(g.cross_m), _mps(g.up_abs_m)] for g in metrics.by_distance]
+    return _table(["to touchdown", "along (signed) m", "cross (signed) m", "|height| m"], rows)
 
 
 def checks_section(report: EvaluationReport) -> list[str]:
@@ -184,7 +179,7 @@ def robustness_section(report: EvaluationReport) -> list[str]:
              "Euclidean error (m, mean ± std) per bin under each condition; the learned model is the reference "
              f"model ({report.reference_method}).", ""]
     first = report.robustness[0].methods[0] if report.robustness[0].methods else None
-    bins = [f"{_bin_name(g.label)} NM" for g in (first.by_distance if first else ())]
+    bins = [bin_title(g.label) for g in (first.by_distance if first else ())]
     rows = []
     for c in report.robustness:
         for m in c.methods:

@@ -21,6 +21,13 @@ def bin_label(low_nm: float, high_nm: float) -> str:
     return f"({low_nm:g},{high_nm:g}]"
 
 
+def bin_title(bin_nm: float | str) -> str:
+    """The one name every table, report and command prints for a distance bin (docs/CONVENTIONS.md section 3):
+    '2 NM' for (0,2]. Takes the bin's upper edge in NM or its internal '(0,2]' label."""
+    high = float(bin_nm.rstrip("]").split(",")[-1]) if isinstance(bin_nm, str) else float(bin_nm)
+    return f"{high:g} NM"
+
+
 def bin_labels(edges_nm: Sequence[float] = BIN_EDGES_NM) -> tuple[str, ...]:
     return tuple(bin_label(lo, hi) for lo, hi in zip(edges_nm[:-1], edges_nm[1:]))
 

@@ -106,12 +106,14 @@ def _train(data_dir: Path, cameras: tuple[str, ...] | None, out: Path, config: T
            reporter: Any) -> Any:
     from towerkit.data import load_dataset
     from towerkit.train import resolve_airport, train
+    from towerkit.train.resolve import dataset_cameras
 
     dataset = load_dataset(data_dir)
     if cameras is not None:
         dataset = dataset.select_cameras(cameras)
     airport, runway = resolve_airport(dataset, registry)
-    return train(dataset, airport, runway, out, config, reporter=reporter)
+    return train(dataset, airport, runway, out, config, reporter=reporter,
+                 descriptors=dataset_cameras(dataset, registry))
 
 
 def run_paper_benchmark(

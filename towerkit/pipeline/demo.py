@@ -188,15 +188,17 @@ def _simulate(data_dir: Path, airport: Any, cameras: list[Any], config: DemoConf
 def _train(data_dir: Path, run_dir: Path, registry: Any, config: DemoConfig, reporter_factory: Any) -> Path:
     from towerkit.data import load_dataset
     from towerkit.train import resolve_airport, train
+    from towerkit.train.resolve import dataset_cameras
 
     dataset = load_dataset(data_dir)
     airport, runway = resolve_airport(dataset, registry)
     schedule = demo_training(config)
+    descriptors = dataset_cameras(dataset, registry)
     if reporter_factory is None:
-        train(dataset, airport, runway, run_dir, schedule)
+        train(dataset, airport, runway, run_dir, schedule, descriptors=descriptors)
     else:
         with reporter_factory() as reporter:
-            train(dataset, airport, runway, run_dir, schedule, reporter=reporter)
+            train(dataset, airport, runway, run_dir, schedule, reporter=reporter, descriptors=descriptors)
     return run_dir
 
 
@@ -290,7 +292,7 @@ def table_ii_rows(report: Any, method: str) -> list[dict[str, Any]]:
     """Table II of `method` per distance bin, with the paper's row, the multi-view baseline and the bound beside it:
     [{bin, n, lat, lon, along, cross, euclidean, paper_euclidean, baseline_euclidean, bound_rms}] (strings)."""
     from towerkit.evaluate.paper import paper_row
-    from towerkit.evaluate.stats import BIN_EDGES_NM
+    from towerkit.evaluate.stats import BIN_EDGES_NM, bin_title
     from towerkit.evaluate.suite import GEOMETRIC
 
     ours = report.method(method)
@@ -307,7 +309,7 @@ def table_ii_rows(report: Any, method: str) -> list[dict[str, Any]]:
             return "-" if summary is None or summary.n == 0 else summary.mean_pm_std(1)
 
         rows.append({
-            "bin": f"{edge:g}", "n": str(group.n if group else 0),
+            "bin": bin_title(edge), "n": str(group.n if group else 0),
             "lat": mps(group.lat_1e5deg if group else None), "lon": mps(group.lon_1e5deg if group else None),
             "along": mps(group.along_abs_m if group else None), "cross": mps(group.cross_abs_m if group else None),
             "euclidean": mps(group.euclidean_m if group else None),

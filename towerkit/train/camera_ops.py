@@ -17,7 +17,7 @@ from towerkit.descriptors import Airport, Camera, descriptor_sha256
 from towerkit.errors import DataError, ModelMismatchError
 from towerkit.geo import RunwayFrame
 from towerkit.model import CameraShape, PositionModel, with_cameras
-from towerkit.train.checkpoint import RunConfig, camera_record, load_run, save_run
+from towerkit.train.checkpoint import RunConfig, camera_record, load_run, run_cameras, save_run
 from towerkit.train.config import AddCameraConfig
 from towerkit.train.evaluation import error_summary, head_row
 from towerkit.train.history import read_history, write_history
@@ -133,7 +133,12 @@ def add_camera(
     old_model, old_config = load_run(run_dir)
     _check_new_camera(old_config, camera)
     frame = RunwayFrame.of(old_config.airport_descriptor(), old_config.airport.runway)
+    # Every stage reports progress (reading or simulating boxes, training, choosing the range, scoring): no
+    # stretch of an add-camera run is silent.
+    reporter.start_phase("read boxes", 1, 1)
     frames, roles = _observation_frames(Path(observations), old_config, camera, frame, config)
+    reporter.advance()
+    reporter.end_phase("read boxes")
     shapes = [*old_model.cameras, CameraShape(camera.id, camera.intrinsics.width_px, camera.intrinsics.height_px)]
     torch.manual_seed(config.seed)
     model = with_cameras(old_model, shapes)
@@ -231,9 +236,12 @@ def add_camera(
     for parameter in model.parameters():
         parameter.requires_grad_(True)
     model.eval()
-    gate = _choose_min_box_width(old_model, model, camera.id, data, roles, config) if config.usable_range else 0.0
+    gate = _choose_min_box_width(old_model, model, camera.id, data, roles, config, reporter) if config.usable_range else 0.0
     model.set_min_box_width(camera.id, gate)
+    reporter.start_phase("score", 1, 1)
     reports = _compare(old_model, model, data, roles, slot, config.eval_batch_size)
+    reporter.advance()
+    reporter.end_phase("score")
     reports["min_box_width_px"] = gate
     record = camera_record(camera).model_copy(update={"min_box_width_px": gate})
     new_config = old_config.model_copy(update={
@@ -243,7 +251,7 @@ def add_camera(
         "metrics": {**old_config.metrics, "add_camera": {**old_config.metrics.get("add_camera", {}), camera.id: reports}},
         "lineage": (*old_config.lineage, f"added camera {camera.id} from {observations}"),
     })
-    saved = save_run(out_run_dir, model, new_config)
+    saved = save_run(out_run_dir, model, new_config, [*run_cameras(run_dir).values(), camera])
     _write_lineage_history(Path(run_dir), Path(out_run_dir), [*calibration_outcome.history, *outcome.history])
     return AddCameraResult(
         Path(out_run_dir), camera.id, saved, reports["without_camera"], reports["with_camera"],
@@ -254,7 +262,7 @@ def add_camera(
 
 def _choose_min_box_width(
     old_model: PositionModel, model: PositionModel, camera_id: str, data: TensorSet, roles: np.ndarray,
-    config: AddCameraConfig,
+    config: AddCameraConfig, reporter: Reporter | None = None,
 ) -> float:
     """The new camera's usable range (towerkit.camera.usable), chosen on validation frames the old cameras saw.
 
@@ -275,11 +283,15 @@ def _choose_min_box_width(
                                                          config.usable_bin_tolerance_frac * b["euclidean_m_mean"])
              for b in before["bins"]}
     admissible: dict[float, float] = {}
+    reporter = reporter or SilentReporter()
+    reporter.start_phase("usable range", 1, len(config.min_box_width_candidates_px))
     for width in sorted(config.min_box_width_candidates_px):
         model.set_min_box_width(camera_id, width)
         summary = error_summary(model, common, config.eval_batch_size)
         if all(b["euclidean_m_mean"] <= limit[b["bin_nm"]] for b in summary["bins"] if b["n"]):
             admissible[float(width)] = summary["mean_error_m"]
+        reporter.advance()
+    reporter.end_phase("usable range")
     model.set_min_box_width(camera_id, 0.0)
     if not admissible:
         return float(max(config.min_box_width_candidates_px))
@@ -332,4 +344,4 @@ def remove_camera(run_dir: Path | str, camera_id: str, out_run_dir: Path | str) 
         "metrics": {"note": f"metrics of the parent run (with {camera_id}) no longer apply; re-evaluate"},
         "lineage": (*config.lineage, f"removed camera {camera_id}"),
     })
-    return save_run(out_run_dir, smaller, new_config)
+    return save_run(out_run_dir, smaller, new_config, run_cameras(run_dir).values())

@@ -5,6 +5,10 @@ size, the airport ICAO/runway/sha256 and descriptor), the normalisation constant
 configuration, a dataset summary, the towerkit version and the sha256 of the weights file. Loading refuses, with a
 ModelMismatchError naming the difference, weights that do not match their config.json or a model asked to serve
 cameras or an airport other than its own. A model can never be silently paired with the wrong camera or airport.
+
+RUN_DIR/descriptors/ (a descriptor tree: airports/<ICAO>.yaml, cameras/<ICAO>/<id>.yaml) carries the descriptors
+the model was made with, so `evaluate`, `camera add` and `bundle build` work from any directory
+(Registry.with_run).
 """
 
 from __future__ import annotations
@@ -22,9 +26,11 @@ from safetensors.torch import load as load_safetensors_bytes
 from safetensors.torch import save as save_safetensors_bytes
 
 from towerkit import __version__
-from towerkit.descriptors import Airport, Camera, descriptor_sha256
+from towerkit.descriptors import Airport, Camera, Registry, descriptor_sha256
+from towerkit.descriptors.registry import RUN_DESCRIPTORS_DIR
+from towerkit.descriptors.writing import tree_files
 from towerkit.errors import ModelMismatchError, first_validation_problem
-from towerkit.files import write_bytes_atomic, write_json_atomic
+from towerkit.files import write_bytes_atomic, write_json_atomic, write_text_atomic
 from towerkit.model import CameraShape, NetworkConfig, PositionModel
 
 SCHEMA_VERSION = 1
@@ -101,8 +107,31 @@ def _state_tensors(model: PositionModel) -> dict[str, torch.Tensor]:
     return {name: tensor.detach().contiguous().clone() for name, tensor in model.state_dict().items()}
 
 
-def save_run(run_dir: Path | str, model: PositionModel, config: RunConfig) -> RunConfig:
-    """Write the weights, then config.json (naming the weights' sha256) atomically; returns the config written."""
+def run_cameras(run_dir: Path | str) -> dict[str, Camera]:
+    """The camera descriptors a run directory carries (empty for runs written before runs carried them)."""
+    carried = Path(run_dir) / RUN_DESCRIPTORS_DIR
+    return dict(Registry.from_root(carried).cameras) if (carried / "airports").is_dir() else {}
+
+
+def write_run_descriptors(run_dir: Path, config: RunConfig, cameras: Iterable[Camera]) -> None:
+    """RUN_DIR/descriptors/: the model's airport and those of `cameras` that are the model's own (same id and
+    sha256); a camera file left from an earlier run in the same directory is removed."""
+    recorded = {c.id: c.sha256 for c in config.cameras}
+    own = [c for c in cameras if recorded.get(c.id) == descriptor_sha256(c)]
+    files = tree_files([config.airport_descriptor()], sorted(own, key=lambda c: c.id))
+    tree = run_dir / RUN_DESCRIPTORS_DIR
+    for stale in sorted(tree.glob("*/**/*.yaml")):
+        if stale.relative_to(tree).as_posix() not in files:
+            stale.unlink()
+    for relative, text in files.items():
+        write_text_atomic(tree / relative, text)
+
+
+def save_run(
+    run_dir: Path | str, model: PositionModel, config: RunConfig, cameras: Iterable[Camera] = ()
+) -> RunConfig:
+    """Write the weights, then config.json (naming the weights' sha256) atomically, and the descriptors the run
+    carries (`cameras`: descriptors of the model's cameras, where known); returns the config written."""
     run_dir = Path(run_dir)
     if config.camera_ids != model.camera_ids:
         raise ValueError(f"config cameras {config.camera_ids} differ from the model's {model.camera_ids}")
@@ -112,6 +141,7 @@ def save_run(run_dir: Path | str, model: PositionModel, config: RunConfig) -> Ru
     )
     write_bytes_atomic(run_dir / WEIGHTS_FILE, blob)
     write_json_atomic(run_dir / CONFIG_FILE, final.model_dump(mode="json"), sort_keys=False)
+    write_run_descriptors(run_dir, final, cameras)
     return final
 
 

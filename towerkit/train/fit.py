@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from towerkit.data import Dataset
-from towerkit.descriptors import Airport
+from towerkit.descriptors import Airport, Camera
 from towerkit.errors import DataError
 from towerkit.geo import RunwayFrame
 from towerkit.model import CameraShape, NetworkConfig, PositionModel
@@ -62,8 +62,10 @@ def train(
     config: TrainConfig = TrainConfig(),
     network: NetworkConfig = NetworkConfig(),
     reporter: Reporter | None = None,
+    descriptors: tuple[Camera, ...] = (),
 ) -> TrainResult:
-    """Train a PositionModel on `dataset` (split by scenario) and write the run directory `out_dir`."""
+    """Train a PositionModel on `dataset` (split by scenario) and write the run directory `out_dir`, carrying the
+    airport and `descriptors` (the dataset's camera descriptors, towerkit.train.resolve.dataset_cameras)."""
     started = time.perf_counter()
     reporter = reporter or SilentReporter()
     out_dir = Path(out_dir)
@@ -167,7 +169,7 @@ def train(
         metrics=metrics,
         lineage=(f"trained on {dataset.root} ({len(split.train)} train / {len(split.val)} val scenarios)",),
     )
-    saved = save_run(out_dir, model, run_config)
+    saved = save_run(out_dir, model, run_config, descriptors)
     model.eval()
     return TrainResult(out_dir, saved, model, phases, metrics, time.perf_counter() - started)
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from towerkit.data import Dataset
-from towerkit.descriptors import Airport, Registry, descriptor_sha256
+from towerkit.descriptors import Airport, Camera, Registry, descriptor_sha256
 from towerkit.errors import DataError
 
 
@@ -40,3 +40,12 @@ def resolve_airport(dataset: Dataset, registry: Registry) -> tuple[Airport, str]
                 f"{registry.path_of(camera_id)} (sha256 differs); re-simulate the dataset"
             )
     return airport, runway
+
+
+def dataset_cameras(dataset: Dataset, registry: Registry) -> tuple[Camera, ...]:
+    """The registry's descriptors of the dataset's cameras that match what the boxes were simulated from (a run
+    directory carries these); cameras the registry lacks or holds in another version are left out."""
+    return tuple(
+        registry.cameras[camera_id] for camera_id, sha in sorted(dataset.camera_sha256.items())
+        if camera_id in registry.cameras and sha == descriptor_sha256(registry.cameras[camera_id])
+    )
