@@ -106,7 +106,8 @@ def _bin_sigma(row: Mapping[str, Any], name: str, statistic: SigmaStatistic) -> 
 
     'rms': sqrt(mean^2 + std^2) = sqrt(E e^2), exact but inflated by the heavy tail the gate removes anyway;
     'mean_abs': E|e| * sqrt(pi/2), the Gaussian sigma with the same mean absolute error (robust to the tail)."""
-    mean, std = float(row.get(f"{name}_mean", math.nan)), float(row.get(f"{name}_std", math.nan))
+    # A bin without samples is written to JSON as null (NaN): it counts as missing and takes the nearest bin's value.
+    mean, std = (math.nan if row.get(key) is None else float(row[key]) for key in (f"{name}_mean", f"{name}_std"))
     if statistic == "rms":
         return math.sqrt(mean**2 + std**2)
     return mean * MEAN_ABS_TO_SIGMA
