@@ -8,6 +8,7 @@ Registered in main.py as two commands and one group:
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -16,6 +17,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from towerkit.cli.options import JSON_HELP, print_json
 from towerkit.errors import DetectorError
 
 console = Console()
@@ -106,14 +108,60 @@ def detect_eval(
 @detectors_app.command("list")
 def list_detectors(
     check: bool = typer.Option(False, "--check", help="Import every backend to show broken plugins"),
+    as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
     """Installed detector backends: name, distribution, version and status."""
+    from dataclasses import asdict
+
     from towerkit.detect.registry import list_detectors as entries
 
+    found = entries(check=check)
+    if as_json:
+        print_json([asdict(entry) for entry in found])
+        return
     table = Table("name", "distribution", "version", "status", "target / error")
-    for entry in entries(check=check):
+    for entry in found:
         table.add_row(entry.name, entry.distribution, entry.version, entry.status, entry.error or entry.target)
     console.print(table)
+
+
+@detectors_app.command("show")
+def show_detector(
+    name: str = typer.Argument(..., help="Backend name (`towerkit detectors list`) or module:callable"),
+    as_json: bool = typer.Option(False, "--json", help="Print only the settings' JSON schema"),
+) -> None:
+    """A backend's settings: name, type, default and description of each, from its settings model."""
+    from towerkit.detect.registry import default_registry, settings_schema
+
+    registry = default_registry()
+    entry = registry.entry(name)
+    schema = settings_schema(registry.factory(name))
+    if as_json:
+        print_json(schema)
+        return
+    console.print(f"[bold]{entry.name}[/bold] ({entry.target}, {entry.distribution} {entry.version})", soft_wrap=True)
+    if schema is None:
+        console.print("this backend declares no settings model (factory.settings_model)")
+        return
+    table = Table("setting", "type", "default", "required", "description")
+    table.columns[0].no_wrap = True
+    required = set(schema.get("required", ()))
+    for key, field in schema.get("properties", {}).items():
+        table.add_row(key, _schema_type(field), json.dumps(field["default"]) if "default" in field else "-",
+                      "yes" if key in required else "", field.get("description", ""))
+    console.print(table)
+
+
+def _schema_type(field: dict) -> str:
+    """'integer', 'array of string | null', ... from one JSON-schema property."""
+    if "anyOf" in field:
+        return " | ".join(_schema_type(option) for option in field["anyOf"])
+    if "enum" in field or "const" in field:
+        return " | ".join(json.dumps(v) for v in field.get("enum", [field.get("const")]))
+    kind = field.get("type", "any")
+    if kind == "array" and isinstance(field.get("items"), dict):
+        return f"array of {_schema_type(field['items'])}"
+    return str(kind)
 
 
 def _pct(value: float) -> str:

@@ -13,20 +13,24 @@ Example::
     for entry in list_detectors():
         print(entry.name, entry.distribution, entry.version, entry.status)
     detector = create_detector("contrast", horizon="auto")
+    trial = create_detector("my_package.detector:create")  # an unpackaged backend, by module:callable
+
+A name with a colon that no entry point declares is read as `module:callable` and imported directly, so a backend
+can be tried (`towerkit detect --detector mymod:create`) before it is packaged (docs/DETECTORS.md).
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, replace
-from importlib import metadata
+from importlib import import_module, metadata
 from typing import Any
 
 from towerkit.detect.protocol import Detector, DetectorFactory
 from towerkit.errors import DetectorError, TowerkitError
 
 __all__ = ["ENTRY_POINT_GROUP", "DetectorEntry", "DetectorRegistry", "create_detector", "default_registry",
-           "installed_entry_points", "list_detectors"]
+           "installed_entry_points", "list_detectors", "settings_schema"]
 
 ENTRY_POINT_GROUP = "towerkit.detectors"
 
@@ -115,6 +119,9 @@ class DetectorRegistry:
     # loading ------------------------------------------------------------------------------------------------
     def entry(self, name: str) -> DetectorEntry:
         """The entry called `name`; unknown names raise DetectorError listing what is available."""
+        if name not in self._entries and _is_target(name):
+            self._entries[name] = DetectorEntry(name=name, target=name, distribution="(module:callable, not installed)",
+                                                version="-")
         try:
             return self._entries[name]
         except KeyError:
@@ -128,7 +135,7 @@ class DetectorRegistry:
             raise DetectorError(f"detector {name!r} cannot be used: {entry.error}")
         if name not in self._factories:
             try:
-                loaded = self._entry_points[name].load()
+                loaded = self._entry_points[name].load() if name in self._entry_points else _load_target(name)
                 if not callable(loaded):
                     raise TypeError(f"{entry.target} is a {type(loaded).__name__}, not a factory callable")
             except Exception as exc:  # any failure of third-party code: record it, keep the others usable
@@ -153,6 +160,27 @@ class DetectorRegistry:
             raise DetectorError(f"detector {name!r}: factory {self._entries[name].target} returned "
                                 f"{type(detector).__name__}, which lacks __call__ or info (see Detector protocol)")
         return detector
+
+
+def _is_target(name: str) -> bool:
+    module, sep, attribute = name.partition(":")
+    return bool(sep and module and attribute)
+
+
+def _load_target(target: str) -> Any:
+    """`package.module:attribute.path` -> the object (like an entry point's value)."""
+    module, _, attribute = target.partition(":")
+    loaded: Any = import_module(module)
+    for part in attribute.split("."):
+        loaded = getattr(loaded, part)
+    return loaded
+
+
+def settings_schema(factory: Any) -> dict[str, Any] | None:
+    """JSON schema of a backend's settings: its factory's `settings_model` (a pydantic model), None when the
+    backend declares none (`towerkit detectors show NAME`)."""
+    model = getattr(factory, "settings_model", None)
+    return model.model_json_schema() if hasattr(model, "model_json_schema") else None
 
 
 def _one_line(exc: Exception) -> str:

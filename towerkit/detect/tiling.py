@@ -48,6 +48,9 @@ class TilingConfig(BaseModel):
     roi_tile_px: int = Field(256, ge=32)  # ROI-mode tile side (smaller than tile_px: ROI mode must be cheap)
     large_box_fraction: float = Field(0.5, gt=0.0, le=1.0)  # boxes >= this x tile go to a 2x downsampled tile
     edge_margin_px: float = Field(1.5, ge=0.0)  # a box this close to an inner tile edge counts as cut by it
+    #: Second-pass windows per frame: the strongest coarse hits only (cost stays bounded on cluttered frames:
+    #: every window is one more detector call); the other hits are kept as found unless a tile edge cut them.
+    max_windows: int | None = Field(32, ge=1)
 
     @model_validator(mode="after")
     def _roi_not_larger(self) -> TilingConfig:
@@ -170,8 +173,11 @@ class TiledDetector:
         cfg, (h, w) = self.config, frame.shape[:2]
         padded = pad_to_multiple(frame, cfg.tile_px)
         coarse_parts, cut_parts = [], []
-        for x0, y0, view in tiles(padded, cfg.tile_px):
-            local = self.detector(view).shifted(x0, y0)
+        grid = list(tiles(padded, cfg.tile_px))
+        batch = getattr(self.detector, "detect_batch", None)  # one model call for every tile when the backend can
+        found = batch([view for _, _, view in grid]) if callable(batch) else [self.detector(view) for _, _, view in grid]
+        for (x0, y0, _), result in zip(grid, found):
+            local = result.shifted(x0, y0)
             coarse_parts.append(local)
             cut_parts.append(inner_edge_mask(local, x0, y0, cfg.tile_px, w, h, cfg.edge_margin_px))
         coarse, cut = Detections.concatenate(coarse_parts), np.concatenate(cut_parts)
@@ -180,7 +186,8 @@ class TiledDetector:
         coarse, cut = coarse.filter(keep), cut[keep]
         if not cfg.second_pass or len(coarse) == 0:
             return self._merge(coarse)
-        refined, _ = self._windows(frame, coarse.xywh, cfg.tile_px, refine=True)
+        opened = coarse.xywh if cfg.max_windows is None else coarse.xywh[:cfg.max_windows]  # strongest first
+        refined, _ = self._windows(frame, opened, cfg.tile_px, refine=True)
         # a coarse hit the second pass saw again is replaced by it; one cut by a seam is never final on its own
         covered = _centres_in(coarse.xywh, refined.xywh, cfg.edge_margin_px)
         return self._merge(Detections.concatenate([refined, coarse.filter(~covered & ~cut)]))

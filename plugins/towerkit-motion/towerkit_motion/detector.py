@@ -80,3 +80,6 @@ class MotionDetector:
 def create(**settings: Any) -> MotionDetector:
     """Entry point `motion` (group towerkit.detectors): MotionDetector(MotionSettings(**settings))."""
     return MotionDetector(MotionSettings(**settings))
+
+
+create.settings_model = MotionSettings  # type: ignore[attr-defined]  # `towerkit detectors show motion`

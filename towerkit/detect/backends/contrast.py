@@ -380,3 +380,6 @@ def _grow(mask: np.ndarray) -> np.ndarray:
 def create(**settings: Any) -> ContrastDetector:
     """Entry point `contrast`: a ContrastDetector with ContrastSettings(**settings)."""
     return ContrastDetector(ContrastSettings(**settings))
+
+
+create.settings_model = ContrastSettings  # type: ignore[attr-defined]  # `towerkit detectors show contrast`

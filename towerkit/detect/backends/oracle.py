@@ -149,3 +149,6 @@ def create(truth: TruthFn | Sequence[Any] | np.ndarray | None = None, noise: Any
     else:
         source = _truth_from_sequence(truth)
     return OracleDetector(source, _noise_model(noise), config)
+
+
+create.settings_model = OracleSettings  # type: ignore[attr-defined]  # `towerkit detectors show oracle`
