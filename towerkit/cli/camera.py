@@ -165,8 +165,14 @@ def new_camera(
     return path
 
 
-AT_HELP = "Camera position as LAT,LON,HEIGHT_M (deg, deg, m MSL)"
-AIM_HELP = "Point the optical axis at the nominal approach this far before touchdown (NM)"
+# The pose and lens options `camera new` and `camera register` share (typer reads them as defaults).
+AT_OPTION = typer.Option(..., "--at", help="Camera position as LAT,LON,HEIGHT_M (deg, deg, m MSL)")
+HFOV_OPTION = typer.Option(None, "--hfov", help="Horizontal field of view (deg); or give --fx")
+FX_OPTION = typer.Option(None, "--fx", help="Focal length (px); or give --hfov")
+SIZE_OPTION = typer.Option("1920x1080", "--size", help="Image size WIDTHxHEIGHT (px)")
+AIM_OPTION = typer.Option(5.0, "--aim-nm", help="Point the optical axis at the nominal approach this far before touchdown (NM)")
+ROLL_OPTION = typer.Option(0.0, "--roll", help="Roll about the optical axis (deg)")
+FPS_OPTION = typer.Option(30.0, "--fps", help="Frame rate")
 
 
 @app.command("new")
@@ -174,13 +180,13 @@ def new(
     camera_id: str = typer.Argument(..., help="New camera id, a lowercase slug, e.g. eddf-cam1"),
     airport: str = typer.Option(..., "--airport", help="Airport ICAO code"),
     runway: str = typer.Option(..., "--runway", help="Runway end whose approach the camera watches"),
-    at: str = typer.Option(..., "--at", help=AT_HELP),
-    hfov: float = typer.Option(None, "--hfov", help="Horizontal field of view (deg); or give --fx"),
-    fx: float = typer.Option(None, "--fx", help="Focal length (px); or give --hfov"),
-    size: str = typer.Option("1920x1080", "--size", help="Image size WIDTHxHEIGHT (px)"),
-    aim_nm: float = typer.Option(5.0, "--aim-nm", help=AIM_HELP),
-    roll: float = typer.Option(0.0, "--roll", help="Roll about the optical axis (deg)"),
-    fps: float = typer.Option(30.0, "--fps", help="Frame rate"),
+    at: str = AT_OPTION,
+    hfov: float = HFOV_OPTION,
+    fx: float = FX_OPTION,
+    size: str = SIZE_OPTION,
+    aim_nm: float = AIM_OPTION,
+    roll: float = ROLL_OPTION,
+    fps: float = FPS_OPTION,
     root: Path = root_option(),
     out: Path = typer.Option(None, "--out", help="File to write (default: ROOT/cameras/<ICAO>/<ID>.yaml)"),
     force: bool = typer.Option(False, "--force", help="Replace an existing file"),
@@ -195,13 +201,13 @@ def register(
     camera_id: str = typer.Argument(..., help="New camera id, a lowercase slug"),
     model: Path = typer.Option(..., "--model", help="Trained run directory to add the camera to"),
     out: Path = typer.Option(..., "--out", help="New run directory to write"),
-    at: str = typer.Option(..., "--at", help=AT_HELP),
-    hfov: float = typer.Option(None, "--hfov", help="Horizontal field of view (deg); or give --fx"),
-    fx: float = typer.Option(None, "--fx", help="Focal length (px); or give --hfov"),
-    size: str = typer.Option("1920x1080", "--size", help="Image size WIDTHxHEIGHT (px)"),
-    aim_nm: float = typer.Option(5.0, "--aim-nm", help=AIM_HELP),
-    roll: float = typer.Option(0.0, "--roll", help="Roll about the optical axis (deg)"),
-    fps: float = typer.Option(30.0, "--fps", help="Frame rate"),
+    at: str = AT_OPTION,
+    hfov: float = HFOV_OPTION,
+    fx: float = FX_OPTION,
+    size: str = SIZE_OPTION,
+    aim_nm: float = AIM_OPTION,
+    roll: float = ROLL_OPTION,
+    fps: float = FPS_OPTION,
     observations: Path = typer.Option(None, "--observations", help="Recorded detections + truth CSV of the camera"),
     data: Path = typer.Option(None, "--data", help="Or a dataset directory (the camera's boxes are simulated)"),
     epochs: int = typer.Option(None, "--epochs", help="Max add-camera epochs (default 6)"),
