@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -14,15 +12,33 @@ from towerkit.descriptors.discovery import ENV_VAR
 
 from .conftest import REPO
 
-TOWERKIT = Path(sys.executable).with_name("towerkit")
+class Result:
+    def __init__(self, returncode: int, stdout: str, stderr: str) -> None:
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
 
 
-def run(cwd: Path, *args: str) -> subprocess.CompletedProcess:
-    env = {k: v for k, v in os.environ.items() if k != ENV_VAR}
-    return subprocess.run([str(TOWERKIT), *args], cwd=cwd, env=env, capture_output=True, text=True)
+@pytest.fixture()
+def run(monkeypatch, capsys):
+    """The console entry point in-process (its error boundary included: one line, exit 2), in directory `cwd`."""
+    from towerkit.cli.main import main
+
+    def invoke(cwd: Path, *args: str) -> Result:
+        monkeypatch.chdir(cwd)
+        monkeypatch.delenv(ENV_VAR, raising=False)
+        monkeypatch.setattr(sys, "argv", ["towerkit", *args])
+        capsys.readouterr()
+        try:
+            main()
+            code = 0
+        except SystemExit as exit_:
+            code = int(exit_.code or 0)
+        out = capsys.readouterr()
+        return Result(code, out.out, out.err)
+
+    return invoke
 
 
-def test_camera_new_puts_the_aim_point_on_the_principal_point(descriptor_tree: Path, registry):
+def test_camera_new_puts_the_aim_point_on_the_principal_point(run, descriptor_tree: Path, registry):
     """From wsss-cam1's position and intrinsics, aimed at 5 NM: the nominal approach at 5 NM projects (through the
     camera model and cv2.projectPoints) onto the principal point, and a B737 there is as wide as from wsss-cam1."""
     import json
@@ -52,7 +68,7 @@ def test_camera_new_puts_the_aim_point_on_the_principal_point(descriptor_tree: P
         (("--hfov", "20", "--size", "1920by1080"), "--size: expected WIDTHxHEIGHT"),
     ],
 )
-def test_camera_new_refuses_with_one_line_and_writes_nothing(descriptor_tree: Path, args, expected):
+def test_camera_new_refuses_with_one_line_and_writes_nothing(run, descriptor_tree: Path, args, expected):
     base = {"--runway": "02L", "--at": "1.3553,103.9869,60"}
     extra = dict(zip(args[::2], args[1::2]))
     options = [x for k, v in {**base, **{k: v for k, v in extra.items() if k in base}}.items() for x in (k, v)]
@@ -64,7 +80,7 @@ def test_camera_new_refuses_with_one_line_and_writes_nothing(descriptor_tree: Pa
     assert not (descriptor_tree / "cameras/WSSS/wsss-cam8.yaml").exists()
 
 
-def test_camera_new_refuses_an_id_in_use_and_an_existing_file(descriptor_tree: Path):
+def test_camera_new_refuses_an_id_in_use_and_an_existing_file(run, descriptor_tree: Path):
     args = ("--airport", "WSSS", "--runway", "02L", "--at", "1.3553,103.9869,60", "--hfov", "20")
     taken = run(descriptor_tree, "camera", "new", "wsss-cam1", *args, "--out", "cameras/WSSS/other.yaml")
     assert taken.returncode == 2 and "already used by" in taken.stderr
@@ -74,7 +90,7 @@ def test_camera_new_refuses_an_id_in_use_and_an_existing_file(descriptor_tree: P
     assert (descriptor_tree / "cameras/WSSS/wsss-cam1.yaml").read_bytes() == before
 
 
-def test_airport_new_round_trips_and_refuses_bad_input(tmp_path: Path):
+def test_airport_new_round_trips_and_refuses_bad_input(run, tmp_path: Path):
     args = ["airport", "new", "EGLL", "--name", "Heathrow", "--runway", "27R", "--threshold", "51.477667,-0.433333,23.77",
             "--course", "269.72", "--length-m", "3902", "--width-m", "50", "--geoid-undulation-m", "45.7",
             "--fap-nm", "9", "--fap-ft", "3000"]

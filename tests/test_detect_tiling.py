@@ -237,3 +237,35 @@ def test_contrast_detector_finds_a_seam_aircraft_once():
     assert len(tiled) == 1
     np.testing.assert_allclose(tiled.xywh, whole.xywh, atol=1e-9)
     assert np.linalg.norm(tiled.xywh[0, :2] - truth[0, :2]) < 0.5
+
+
+# overlap slicing (SAHI-style) and the second-pass cap ------------------------------------------------------------
+def test_overlapping_slices_cover_the_frame_without_padding():
+    from towerkit.detect.tiling import overlapping_origins
+
+    origins = overlapping_origins(1080, 1920, 640, 0.25)
+    xs, ys = sorted({x for x, _ in origins}), sorted({y for _, y in origins})
+    assert xs == [0, 480, 960, 1280] and ys == [0, 440]  # stride 480; the last slice ends on the edge
+    covered = np.zeros((1080, 1920), bool)
+    for x0, y0 in origins:
+        covered[y0:y0 + 640, x0:x0 + 640] = True
+    assert covered.all()
+    assert overlapping_origins(300, 500, 640, 0.2) == [(0, 0)]
+
+
+def test_overlap_slicing_finds_a_seam_aircraft_whole_without_a_second_pass():
+    seam = (620, 300, 40, 12)  # straddles x = 640, the grid's first seam
+    frame = frame_with([seam])
+    grid = TiledDetector(BlobDetector(), TilingConfig(second_pass=False))(frame)
+    assert len(grid) == 2  # the plain grid without its second pass returns the two halves
+    blob = BlobDetector()
+    sliced = TiledDetector(blob, TilingConfig(second_pass=False, overlap_frac=0.25))(frame)
+    np.testing.assert_allclose(sliced.xywh, [extent_box(*seam)])
+    assert len(blob.calls) == 8 and set(blob.calls) == {(640, 640)}
+
+
+def test_second_pass_opens_at_most_max_windows():
+    rects = [(50 + 150 * i, 100 + 60 * i, 12, 6) for i in range(8)]
+    blob = BlobDetector()
+    TiledDetector(blob, TilingConfig(max_windows=2))(frame_with(rects))
+    assert len(blob.calls) == 6 + 2

@@ -8,6 +8,11 @@ that touches a tile edge lying inside the frame is cut by that edge: it is never
 pass replaces it. Duplicates are merged by deterministic NMS (`towerkit.detect.nms`). Boxes whose centre falls in
 the padding are dropped.
 
+Overlap slicing (`overlap_frac > 0`, like SAHI's sliced inference) cuts overlapping tiles instead, the last of
+each row and column ending on the frame's edge; an aircraft narrower than the overlap is whole in some tile.
+`max_windows` caps the second pass at the strongest coarse hits; a backend with `detect_batch` gets all tiles of
+a frame in one call.
+
 ROI mode (`TiledDetector.detect(frame, hints=[(x, y), ...])`) runs the detector only on small tiles centred on
 the positions predicted from the previous frame and falls back to full tiling when any hint finds nothing;
 the detection stage (`towerkit.detect.stage`) makes the prediction (`towerkit.detect.roi.BoxSelector`).
@@ -30,7 +35,7 @@ from towerkit.errors import DetectorError
 
 __all__ = [
     "TiledDetector", "TilingConfig", "centred_origin", "crop_window", "downsample", "drop_outside",
-    "inner_edge_mask", "pad_to_multiple", "tile_origins", "tiles",
+    "inner_edge_mask", "overlapping_origins", "pad_to_multiple", "tile_origins", "tiles",
 ]
 
 DetectFn = Callable[[np.ndarray], Detections]
@@ -51,6 +56,10 @@ class TilingConfig(BaseModel):
     #: Second-pass windows per frame: the strongest coarse hits only (cost stays bounded on cluttered frames:
     #: every window is one more detector call); the other hits are kept as found unless a tile edge cut them.
     max_windows: int | None = Field(32, ge=1)
+    #: Overlap slicing like SAHI's: > 0 replaces the padded grid by tiles overlapping by this fraction of a tile,
+    #: the last of each row and column moved back to end on the frame's edge (no padding). An aircraft narrower
+    #: than the overlap is whole in some tile, so seams need no second pass (set second_pass=false to save it).
+    overlap_frac: float = Field(0.0, ge=0.0, lt=0.9)
 
     @model_validator(mode="after")
     def _roi_not_larger(self) -> TilingConfig:
@@ -85,6 +94,20 @@ def tiles(padded: np.ndarray, tile_px: int) -> Iterator[tuple[int, int, np.ndarr
         view = padded[y0:y0 + tile_px, x0:x0 + tile_px]
         view.setflags(write=False)
         yield x0, y0, view
+
+
+def overlapping_origins(height_px: int, width_px: int, tile_px: int, overlap_frac: float) -> list[tuple[int, int]]:
+    """Top-left corners (x0, y0) of overlapping `tile_px` slices (stride tile x (1 - overlap)), row by row; the last
+    slice of each row and column ends on the frame's edge, so every pixel is covered and no slice needs padding
+    (a frame smaller than a tile gets one slice at (0, 0))."""
+    stride = max(1, int(round(tile_px * (1.0 - overlap_frac))))
+
+    def starts(size: int) -> list[int]:
+        if size <= tile_px:
+            return [0]
+        return sorted({*range(0, size - tile_px, stride), size - tile_px})
+
+    return [(x0, y0) for y0 in starts(height_px) for x0 in starts(width_px)]
 
 
 def centred_origin(cx: float, cy: float, window_px: int, width_px: int, height_px: int) -> tuple[int, int]:
@@ -171,9 +194,12 @@ class TiledDetector:
 
     def _full(self, frame: np.ndarray) -> Detections:
         cfg, (h, w) = self.config, frame.shape[:2]
-        padded = pad_to_multiple(frame, cfg.tile_px)
         coarse_parts, cut_parts = [], []
-        grid = list(tiles(padded, cfg.tile_px))
+        if cfg.overlap_frac > 0.0:
+            grid = [(x0, y0, crop_window(frame, x0, y0, cfg.tile_px))
+                    for x0, y0 in overlapping_origins(h, w, cfg.tile_px, cfg.overlap_frac)]
+        else:
+            grid = list(tiles(pad_to_multiple(frame, cfg.tile_px), cfg.tile_px))
         batch = getattr(self.detector, "detect_batch", None)  # one model call for every tile when the backend can
         found = batch([view for _, _, view in grid]) if callable(batch) else [self.detector(view) for _, _, view in grid]
         for (x0, y0, _), result in zip(grid, found):
@@ -184,6 +210,11 @@ class TiledDetector:
         keep = np.flatnonzero(_centre_inside(coarse, w, h))  # not in the padding
         keep = keep[stable_order(coarse.filter(keep))]  # strongest first: its window may cover the others
         coarse, cut = coarse.filter(keep), cut[keep]
+        if cfg.overlap_frac > 0.0 and not cfg.second_pass:
+            # overlap slicing: a box cut by a slice edge is whole in a neighbouring slice; keep the cut one only
+            # when no whole box holds its centre (an aircraft wider than the overlap)
+            whole = coarse.filter(~cut)
+            return self._merge(coarse.filter(~cut | ~_centres_in(coarse.xywh, whole.xywh, cfg.edge_margin_px)))
         if not cfg.second_pass or len(coarse) == 0:
             return self._merge(coarse)
         opened = coarse.xywh if cfg.max_windows is None else coarse.xywh[:cfg.max_windows]  # strongest first
