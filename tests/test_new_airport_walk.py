@@ -95,3 +95,18 @@ def test_register_adds_a_camera_from_the_run_directory_alone(walk: Path, tmp_pat
     assert (tmp_path / "runs/lszh-3/descriptors/cameras/LSZH/lszh-cam3.yaml").is_file()
     assert (tmp_path / "runs/lszh-3/descriptors/cameras/LSZH/lszh-cam1.yaml").is_file()
     assert "usable range" in result.output
+
+
+def test_list_show_and_inspect_speak_json(walk: Path, monkeypatch):
+    monkeypatch.chdir(walk)
+    monkeypatch.delenv(ENV_VAR, raising=False)
+    shown = json.loads(cli("airport", "show", "LSZH", "--json"))
+    assert shown["cameras"] == {"14": ["lszh-cam1", "lszh-cam2"]} and shown["found_by"] == "working directory"
+    assert shown["airport"]["runways"][0]["threshold"]["lat_deg"] == 47.4822  # never cut
+    listed = json.loads(cli("camera", "list", "--json"))
+    assert [c["id"] for c in listed] == ["lszh-cam1", "lszh-cam2"] and listed[1]["intrinsics"]["fx_px"] == 5400.0
+    inspected = json.loads(cli("bundle", "inspect", "LSZH-14.tkb", "--json"))
+    assert [c["id"] for c in inspected["manifest"]["cameras"]] == ["lszh-cam1", "lszh-cam2"]
+    assert inspected["detector"]["tiling"]["max_windows"] == 32
+    detectors = json.loads(cli("detectors", "list", "--json"))
+    assert {"contrast", "onnx-yolo", "oracle"} <= {d["name"] for d in detectors}

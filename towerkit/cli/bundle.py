@@ -12,7 +12,7 @@ from rich.console import Console
 from rich.table import Table
 
 from towerkit.errors import BundleError, first_validation_problem
-from towerkit.cli.options import root_option
+from towerkit.cli.options import print_json, root_option
 
 app = typer.Typer(no_args_is_help=True, help="Per-airport deployment bundles (ONNX models, descriptors, manifest).")
 console = Console()
@@ -91,7 +91,10 @@ def verify(
 
 
 @app.command("inspect")
-def inspect(bundle: Path = typer.Argument(..., help="Bundle directory or zip")) -> None:
+def inspect(
+    bundle: Path = typer.Argument(..., help="Bundle directory or zip"),
+    as_json: bool = typer.Option(False, "--json", help="Print the manifest and the detector settings as JSON"),
+) -> None:
     """Summarise a bundle: airport, cameras, models, detector, training data and test metrics."""
     from rich.markup import escape
 
@@ -99,6 +102,10 @@ def inspect(bundle: Path = typer.Argument(..., help="Bundle directory or zip")) 
     from towerkit.bundle.load import open_bundle
 
     opened = open_bundle(bundle)
+    if as_json:
+        print_json({"manifest": opened.manifest.model_dump(mode="json"), "detector": opened.detector.model_dump(mode="json"),
+                    "summary": {title: dict(rows) for title, rows in summary_rows(opened).items()}})
+        return
     sections = summary_rows(opened)
     for title, rows in sections.items():
         table = Table(show_header=False, title=title, title_justify="left", box=None, pad_edge=False)
