@@ -80,14 +80,15 @@ def export_model(model: PositionModel, opset: int = OPSET) -> ExportedModels:
 
 
 def torch_reference(model: PositionModel, boxes_px: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """What torch gives for (B, N, 4) boxes and (B, N) mask: (B, N, F) features (zeros where absent) and
-    (B, O) normalised estimates, both float64 numpy."""
+    """What torch gives for (B, N, 4) boxes and (B, N) mask, over the usable views only (each camera's usable
+    range, towerkit.camera.usable, exactly as the ONNX positioner applies it): (B, N, F) features (zeros where a
+    view is absent or not used) and (B, O) normalised estimates, both float64 numpy."""
     with torch.no_grad():
         boxes = torch.as_tensor(np.asarray(boxes_px, dtype=np.float32))
-        present = torch.as_tensor(np.asarray(mask, dtype=bool))
-        features = model.features(boxes, present)
-        estimate = model.estimator(features, present)
-        features = torch.where(present.unsqueeze(-1), features, torch.zeros_like(features))
+        use = model.usable(boxes, torch.as_tensor(np.asarray(mask, dtype=bool)))
+        features = model.features(boxes, use)
+        estimate = model.estimator(features, use)
+        features = torch.where(use.unsqueeze(-1), features, torch.zeros_like(features))
     return features.double().numpy(), estimate.double().numpy()
 
 

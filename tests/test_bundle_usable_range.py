@@ -1,0 +1,50 @@
+"""A model whose added camera has a usable range bundles, verifies and runs, for every range add-camera can choose
+(always, from a box width, only when alone): the export's torch reference applies the range as the ONNX positioner
+does (issue: `bundle build` refused 'differ from torch by 1.76e+00' for 'only when alone')."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from .bundle_helpers import make_run
+
+pytest.importorskip("torch")
+
+from towerkit.bundle import build_bundle, open_bundle, verify_bundle  # noqa: E402
+from towerkit.camera.usable import ONLY_WHEN_ALONE_PX  # noqa: E402
+from towerkit.train.checkpoint import load_run, save_run  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def base_run(tmp_path_factory, registry) -> Path:
+    return make_run(tmp_path_factory.mktemp("run") / "run", registry, camera_ids=("wsss-cam1", "wsss-cam2", "wsss-cam3"))
+
+
+@pytest.mark.parametrize("min_width_px", [13.0, ONLY_WHEN_ALONE_PX])  # 0 (always used) is every other bundle test
+def test_every_usable_range_bundles_verifies_and_matches_torch(base_run: Path, tmp_path: Path, min_width_px: float):
+    import torch
+
+    model, config = load_run(base_run)
+    model.set_min_box_width("wsss-cam3", min_width_px)
+    cameras = tuple(c.model_copy(update={"min_box_width_px": min_width_px}) if c.id == "wsss-cam3" else c
+                    for c in config.cameras)
+    run = tmp_path / "run"
+    save_run(run, model, config.model_copy(update={"cameras": cameras}))
+    result = build_bundle(run, tmp_path / "b.tkb")
+    assert result.parity_estimate <= 1e-5
+    report = verify_bundle(result.path)
+    assert report.first_failure is None, report.first_failure
+    bundle = open_bundle(result.path)
+    smoke = bundle.manifest.smoke
+    boxes, mask = np.array(smoke.boxes_px), np.array(smoke.mask)
+    small = mask[:, 2] & (boxes[:, 2, 2] < min_width_px) & mask[:, :2].any(axis=1)
+    assert small.any()  # the smoke batch exercises the range
+    model, _ = load_run(run)
+    with torch.no_grad():
+        expected = model.estimate_m(torch.as_tensor(boxes, dtype=torch.float32), torch.as_tensor(mask)).double().numpy()
+    got = bundle.positioner(threads=1).estimate_m(boxes, mask)
+    rows = mask.any(axis=1)
+    np.testing.assert_allclose(got[rows], expected[rows], atol=1e-3)  # metres: the runtime's positions are torch's
