@@ -150,3 +150,11 @@ def test_benchmark_reuse_refuses_a_dataset_of_another_protocol(dataset):
     _check_reusable(dataset, BenchmarkConfig.quick_config())  # 10 scenarios, seed 0, the two paper cameras
     with pytest.raises(DataError, match="10 scenarios.*needs 25"):
         _check_reusable(dataset, BenchmarkConfig())
+
+
+def test_one_bin_label_everywhere():
+    """docs/CONVENTIONS.md section 3: the bin (0,2] is printed '2 NM' by every table, report, plot and command."""
+    from towerkit.evaluate.stats import bin_labels, bin_title
+
+    assert [bin_title(label) for label in bin_labels()] == ["2 NM", "4 NM", "6 NM", "8 NM", "10 NM"]
+    assert bin_title(10.0) == bin_title("(8,10]") == "10 NM"

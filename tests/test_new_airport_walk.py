@@ -42,8 +42,9 @@ def walk(tmp_path_factory: pytest.TempPathFactory) -> Path:
         cli(*CAM1)
         cli(*CAM2)
         cli("simulate", "--airport", "LSZH", "--runway", "14", "--scenarios", "6", "--max-seconds", "8", "--out", "data")
-        cli("train", "--data", "data", "--out", "runs/lszh", "--epochs", "1", "--samples-per-epoch", "512",
-            "--val-scenarios", "1", "--threads", "1", "--batch-size", "128")
+        train_output = cli("train", "--data", "data", "--out", "runs/lszh", "--epochs", "1", "--samples-per-epoch", "512",
+                           "--val-scenarios", "1", "--threads", "1", "--batch-size", "128")
+        (site / "train.log").write_text(train_output)
         cli("bundle", "build", "--model", "runs/lszh", "--out", "LSZH-14.tkb")
         truth = pd.read_csv("data/truth.csv")
         boxes = pd.read_csv("data/boxes.csv")
@@ -66,6 +67,8 @@ def test_walk_writes_valid_descriptors_a_run_a_bundle_and_positions(walk: Path):
     carried = sorted(p.relative_to(walk / "runs/lszh/descriptors").as_posix()
                      for p in (walk / "runs/lszh/descriptors").rglob("*.yaml"))
     assert carried == ["airports/LSZH.yaml", "cameras/LSZH/lszh-cam1.yaml", "cameras/LSZH/lszh-cam2.yaml"]
+    train_log = (walk / "train.log").read_text()
+    assert "│ 2 NM " in train_log and "│ 10 NM " in train_log and "0-2" not in train_log  # one bin label everywhere
     tracks = pd.read_csv(walk / "tracks.csv")
     assert len(tracks) > 100 and tracks.lat_deg.between(47.4, 47.8).all() and tracks.lon_deg.between(8.2, 8.6).all()
     assert set(tracks.cameras.dropna()) >= {"lszh-cam1;lszh-cam2"}

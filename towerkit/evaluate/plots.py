@@ -22,7 +22,7 @@ from towerkit.evaluate.bound import BoundBin
 from towerkit.evaluate.metrics import MethodResult
 from towerkit.evaluate.paper import PAPER_TABLE_II
 from towerkit.evaluate.samples import EvalSet
-from towerkit.evaluate.stats import BIN_EDGES_NM, distance_bin_index
+from towerkit.evaluate.stats import BIN_EDGES_NM, bin_title, distance_bin_index
 from towerkit.files import write_bytes_atomic
 
 DPI = 110
@@ -83,8 +83,8 @@ def plot_error_vs_distance(
         if bound:
             ax.plot(x, [np.nan if v is None else v for v in bound_rms[key]], "k--", marker="o", ms=3,
                     label="bound RMS (every camera detects)")
-        ax.set_xticks(x, [f"{e:g}" for e in BIN_EDGES_NM[1:]])
-        ax.set_xlabel("distance to touchdown bin (NM)")
+        ax.set_xticks(x, [bin_title(e) for e in BIN_EDGES_NM[1:]])
+        ax.set_xlabel("distance to touchdown bin")
         ax.set_title(names[key], fontsize=10)
         ax.set_yscale("log")
         ax.grid(alpha=0.3, which="both")
@@ -105,8 +105,8 @@ def plot_latlon_errors(path: Path, result: MethodResult, samples: EvalSet) -> Pa
         _boxplot(ax, _per_bin(values, samples.dtt_nm), x, "tab:green")
         ax.plot(x, paper, "r^", label="paper mean")
         ax.axhline(0.0, color="grey", lw=0.8)
-        ax.set_xticks(x, [f"{e:g}" for e in BIN_EDGES_NM[1:]])
-        ax.set_xlabel("distance to touchdown bin (NM)")
+        ax.set_xticks(x, [bin_title(e) for e in BIN_EDGES_NM[1:]])
+        ax.set_xlabel("distance to touchdown bin")
         ax.set_title(name, fontsize=10)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
@@ -164,8 +164,8 @@ def plot_methods(
         ax.plot(x, [np.nan if b.expected_euclidean_path_m is None else b.expected_euclidean_path_m for b in bound],
                 "k-.", label="bound: efficient mean error on the nominal path")
     ax.set_yscale("log")
-    ax.set_xticks(x, [f"{e:g}" for e in x])
-    ax.set_xlabel("distance to touchdown bin (NM)")
+    ax.set_xticks(x, [bin_title(e) for e in x])
+    ax.set_xlabel("distance to touchdown bin")
     ax.set_ylabel("mean Euclidean error (m)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
