@@ -113,3 +113,12 @@ def test_list_show_and_inspect_speak_json(walk: Path, monkeypatch):
     assert inspected["detector"]["tiling"]["max_windows"] == 32
     detectors = json.loads(cli("detectors", "list", "--json"))
     assert {"contrast", "onnx-yolo", "oracle"} <= {d["name"] for d in detectors}
+
+
+def test_a_bundle_refuses_an_unpackaged_module_callable_detector(walk: Path, monkeypatch):
+    from towerkit.errors import BundleError
+
+    monkeypatch.chdir(walk)
+    result = runner.invoke(app, ["bundle", "build", "--model", "runs/lszh", "--out", "x.tkb", "--detector", "os:getcwd"])
+    assert isinstance(result.exception, BundleError) and "needs an installed backend" in str(result.exception)
+    assert not (walk / "x.tkb").exists()

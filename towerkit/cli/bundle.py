@@ -58,7 +58,10 @@ def build(
         raise BundleError(f"detector options: {first_validation_problem(exc)}") from None
     from towerkit.detect.registry import default_registry
 
-    default_registry().entry(spec.backend)  # unknown names fail here, listing the installed backends
+    if spec.backend not in default_registry().names():
+        default_registry().entry(spec.backend)  # unknown names fail here, listing the installed backends
+        raise BundleError(f"--detector {spec.backend}: a bundle needs an installed backend (an entry point of "
+                          "towerkit.detectors, docs/DETECTORS.md), not a module:callable tried from the working directory")
     with console.status("exporting ONNX and checking parity with torch..."):
         result = build_bundle(model, out, spec, root, as_zip=True if as_zip else None, overwrite=force)
     manifest = result.manifest
