@@ -171,3 +171,39 @@ def test_chosen_usable_range_leaves_no_validation_bin_worse(added, base_run: Pat
     for old_bin, new_bin in zip(before["bins"], after["bins"]):
         if old_bin["n"]:
             assert new_bin["euclidean_m_mean"] <= old_bin["euclidean_m_mean"] + 1e-6, (old_bin, new_bin)
+
+
+class PhaseClock:
+    """A Reporter recording each phase's wall time, to show where an add-camera run spends it."""
+
+    def __init__(self) -> None:
+        import time
+
+        self.clock = time.perf_counter
+        self.phases: list[tuple[str, float, float]] = []
+
+    def start_phase(self, name: str, epochs: int, steps_per_epoch: int) -> None:
+        self.phases.append((name, self.clock(), float("nan")))
+
+    def advance(self, steps: int = 1) -> None:
+        return None
+
+    def end_epoch(self, name: str, epoch: int, summary: dict) -> None:
+        return None
+
+    def end_phase(self, name: str) -> None:
+        label, start, _ = self.phases[-1]
+        self.phases[-1] = (label, start, self.clock())
+
+
+def test_add_camera_progress_covers_all_of_its_time(base_run: Path, data_dir: Path, new_camera, tmp_path: Path):
+    """Issue 14: `camera add` spent minutes outside any progress bar. Every stage is now a reported phase."""
+    clock = PhaseClock()
+    started = clock.clock()
+    add_camera(base_run, new_camera, data_dir, tmp_path / "timed", QUICK_ADD, clock)
+    total = clock.clock() - started
+    names = [name for name, _, _ in clock.phases]
+    assert names == ["read boxes", "prepare", f"calibrate {new_camera.id}", f"add {new_camera.id}", "usable range",
+                     "score", "write run"]
+    inside = sum(end - start for _, start, end in clock.phases)
+    assert total - inside < 0.1 * total, (total, clock.phases)

@@ -139,6 +139,7 @@ def add_camera(
     frames, roles = _observation_frames(Path(observations), old_config, camera, frame, config)
     reporter.advance()
     reporter.end_phase("read boxes")
+    reporter.start_phase("prepare", 1, 1)  # new slot, normalisation, tensors, the frozen cameras' aux targets
     shapes = [*old_model.cameras, CameraShape(camera.id, camera.intrinsics.width_px, camera.intrinsics.height_px)]
     torch.manual_seed(config.seed)
     model = with_cameras(old_model, shapes)
@@ -206,6 +207,8 @@ def add_camera(
                                                      train_set.mask[i:i + config.eval_batch_size]))
                 for i in range(0, len(train_set), config.eval_batch_size)
             ])
+    reporter.advance()
+    reporter.end_phase("prepare")
 
     def calibration_step(index: torch.Tensor) -> torch.Tensor:
         boxes, mask, target = train_set.boxes[index], train_set.mask[index], train_set.target[index]
@@ -251,8 +254,11 @@ def add_camera(
         "metrics": {**old_config.metrics, "add_camera": {**old_config.metrics.get("add_camera", {}), camera.id: reports}},
         "lineage": (*old_config.lineage, f"added camera {camera.id} from {observations}"),
     })
+    reporter.start_phase("write run", 1, 1)
     saved = save_run(out_run_dir, model, new_config, [*run_cameras(run_dir).values(), camera])
     _write_lineage_history(Path(run_dir), Path(out_run_dir), [*calibration_outcome.history, *outcome.history])
+    reporter.advance()
+    reporter.end_phase("write run")
     return AddCameraResult(
         Path(out_run_dir), camera.id, saved, reports["without_camera"], reports["with_camera"],
         reports["with_camera_all_frames"], reports["camera_alone"], outcome, time.perf_counter() - started,
@@ -276,6 +282,8 @@ def _choose_min_box_width(
     rows = (roles == "val") & data.mask[:, old_slots].any(dim=1).numpy()
     if not rows.any():
         return 0.0
+    reporter = reporter or SilentReporter()
+    reporter.start_phase("usable range", 1, len(config.min_box_width_candidates_px) + 1)
     common = _subset(data, rows)
     before = error_summary(old_model, to_tensors(common.frames.select_cameras(old_model.camera_ids), old_model),
                            config.eval_batch_size)
@@ -283,8 +291,7 @@ def _choose_min_box_width(
                                                          config.usable_bin_tolerance_frac * b["euclidean_m_mean"])
              for b in before["bins"]}
     admissible: dict[float, float] = {}
-    reporter = reporter or SilentReporter()
-    reporter.start_phase("usable range", 1, len(config.min_box_width_candidates_px))
+    reporter.advance()
     for width in sorted(config.min_box_width_candidates_px):
         model.set_min_box_width(camera_id, width)
         summary = error_summary(model, common, config.eval_batch_size)

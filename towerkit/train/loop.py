@@ -86,6 +86,7 @@ def run_phase(
     if phase.epochs == 0 or not parameters or n_train == 0:
         outcome.stopped = "skipped"
         return outcome
+    reporter.start_phase(name, phase.epochs, steps_per_epoch)  # the bar covers the initial validation too
     best_state = _snapshot(model)
     if validate_first:
         score, rows = validate()
@@ -99,7 +100,6 @@ def run_phase(
     scheduler = torch.optim.lr_scheduler.LambdaLR(
         optimiser, lambda step: lr_factor(step, total_steps, warmup, phase.min_lr_ratio)
     )
-    reporter.start_phase(name, phase.epochs, steps_per_epoch)
     since_best = 0
     for epoch in range(1, phase.epochs + 1):
         model.train()
