@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from .bundle_helpers import make_run
+from benchmarks.untrained_bundle import make_run
 
 pytest.importorskip("torch")
 

@@ -94,7 +94,7 @@ def new(
     from towerkit.descriptors.discovery import writable_root
     from towerkit.descriptors.writing import airport_path, descriptor_text, validated
     from towerkit.errors import DataError
-    from towerkit.sim.tables import write_text_atomic
+    from towerkit.files import write_text_atomic
 
     lat, lon, elev = parse_numbers(threshold, "--threshold", ("LAT", "LON", "ELEV_M"))
     path = out or airport_path(writable_root(root), icao)

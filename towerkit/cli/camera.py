@@ -122,8 +122,8 @@ def new_camera(
     from towerkit.descriptors.models import Position
     from towerkit.descriptors.writing import camera_path, descriptor_text, validated
     from towerkit.errors import DataError
-    from towerkit.sim.noise import NoiseConfig
-    from towerkit.sim.tables import write_text_atomic
+    from towerkit.detect.noise import NoiseConfig
+    from towerkit.files import write_text_atomic
 
     if (hfov_deg is None) == (fx_px is None):
         raise DataError("give exactly one of --hfov DEG or --fx PX")
