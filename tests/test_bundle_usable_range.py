@@ -44,7 +44,8 @@ def test_every_usable_range_bundles_verifies_and_matches_torch(base_run: Path, t
     assert small.any()  # the smoke batch exercises the range
     model, _ = load_run(run)
     with torch.no_grad():
-        expected = model.estimate_m(torch.as_tensor(boxes, dtype=torch.float32), torch.as_tensor(mask)).double().numpy()
-    got = bundle.positioner(threads=1).estimate_m(boxes, mask)
+        box_tensor = torch.as_tensor(boxes, dtype=torch.float32)
+        expected = model.estimate_m(box_tensor, model.usable(box_tensor, torch.as_tensor(mask))).double().numpy()
+    got = bundle.positioner(threads=1).predict_batch(boxes, mask).runway_m
     rows = mask.any(axis=1)
     np.testing.assert_allclose(got[rows], expected[rows], atol=1e-3)  # metres: the runtime's positions are torch's

@@ -7,7 +7,7 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "towerkit"
-ORDER = ["errors", "files", "descriptors", "geo", "camera", "track", "data", "detect", "sim", "model", "train", "evaluate", "bundle", "runtime", "pipeline", "cli"]
+ORDER = ["errors", "files", "descriptors", "geo", "camera", "positioning", "track", "data", "detect", "sim", "model", "train", "evaluate", "bundle", "runtime", "pipeline", "cli"]
 TORCH_ALLOWED = ("towerkit.model", "towerkit.train", "towerkit.bundle.export")
 
 

@@ -10,7 +10,8 @@ Example::
     report = verify_bundle("WSSS-02L.tkb")
     assert report.ok, report.first_failure
     bundle = open_bundle("WSSS-02L.tkb")
-    along_cross_m = bundle.positioner().estimate_m(boxes_px, mask)   # (B, N, 4), (B, N) bool
+    positions = bundle.positioner().predict_batch(boxes_px, detected)  # (B, N, 4), (B, N) bool
+    positions.runway_m, positions.used                                  # (B, 2|3) runway metres, (B, N)
 """
 
 from __future__ import annotations

@@ -48,7 +48,7 @@ def descriptor_yaml(descriptor: Airport | Camera) -> bytes:
 
 
 def smoke_inputs(cameras: list[Camera], airport: Airport, runway: str) -> tuple[np.ndarray, np.ndarray]:
-    """(B, N, 4) boxes and (B, N) mask: the nominal approach projected into each camera at SMOKE_DISTANCES_NM,
+    """(B, N, 4) boxes and (B, N) detected: the nominal approach projected into each camera at SMOKE_DISTANCES_NM,
     once with every camera and once with each camera alone."""
     from towerkit.camera import CameraModel
     from towerkit.camera.coverage import approach_coverage
@@ -63,10 +63,10 @@ def smoke_inputs(cameras: list[Camera], airport: Airport, runway: str) -> tuple[
         columns.append(np.column_stack([[r.x_px for r in rows], [r.y_px for r in rows], width, width * SMOKE_ASPECT]))
     boxes = np.stack(columns, axis=1).astype(np.float32)  # (D, N, 4)
     n = len(cameras)
-    masks = [np.ones(n, bool)] + ([np.eye(n, dtype=bool)[i] for i in range(n)] if n > 1 else [])
-    all_boxes = np.concatenate([boxes] * len(masks))
-    all_masks = np.concatenate([np.tile(m, (len(distances), 1)) for m in masks])
-    return all_boxes, all_masks
+    subsets = [np.ones(n, bool)] + ([np.eye(n, dtype=bool)[i] for i in range(n)] if n > 1 else [])
+    all_boxes = np.concatenate([boxes] * len(subsets))
+    all_detected = np.concatenate([np.tile(m, (len(distances), 1)) for m in subsets])
+    return all_boxes, all_detected
 
 
 def _camera_descriptors(registry: Registry, recorded: list[Any]) -> list[Camera]:
@@ -127,8 +127,8 @@ def build_bundle(
     output = OutputSpec(names=config.network.target_names, mean_m=tuple(target["mean_m"]), std_m=tuple(target["std_m"]))
     positioner = OnnxPositioner(config.camera_ids, exported.calibration, exported.estimator, output, threads=1,
                                 min_box_width_px=[c.min_box_width_px for c in config.cameras])
-    boxes, mask = smoke_inputs(cameras, airport, runway)
-    gap = parity(model, positioner, boxes, mask)
+    boxes, detected = smoke_inputs(cameras, airport, runway)
+    gap = parity(model, positioner, boxes, detected)
     if not gap.ok:
         raise BundleError(
             f"exported ONNX models differ from torch by {max(gap.features, gap.estimate):.2e} on the smoke batch "
@@ -136,7 +136,7 @@ def build_bundle(
         )
     from towerkit.bundle.export import torch_reference
 
-    expected = torch_reference(model, boxes, mask)[1]
+    expected = torch_reference(model, boxes, detected)[1]
 
     files: dict[str, bytes] = {
         airport_file(airport.icao): descriptor_yaml(airport),
@@ -165,7 +165,7 @@ def build_bundle(
         output=output,
         smoke=SmokeCase(
             boxes_px=tuple(tuple(tuple(float(v) for v in box) for box in row) for row in boxes),
-            mask=tuple(tuple(bool(v) for v in row) for row in mask),
+            mask=tuple(tuple(bool(v) for v in row) for row in detected),
             expected_normalised=tuple(tuple(float(v) for v in row) for row in expected),
             expected_m=tuple(tuple(float(v) for v in row) for row in positioner.to_metres(expected)),
         ),

@@ -79,16 +79,16 @@ def export_model(model: PositionModel, opset: int = OPSET) -> ExportedModels:
     return ExportedModels(calibration, estimator)
 
 
-def torch_reference(model: PositionModel, boxes_px: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """What torch gives for (B, N, 4) boxes and (B, N) mask, over the usable views only (each camera's usable
+def torch_reference(model: PositionModel, boxes_px: np.ndarray, detected: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """What torch gives for (B, N, 4) boxes and (B, N) detected, over the used views only (each camera's usable
     range, towerkit.camera.usable, exactly as the ONNX positioner applies it): (B, N, F) features (zeros where a
-    view is absent or not used) and (B, O) normalised estimates, both float64 numpy."""
+    view is not used) and (B, O) normalised estimates, both float64 numpy."""
     with torch.no_grad():
         boxes = torch.as_tensor(np.asarray(boxes_px, dtype=np.float32))
-        use = model.usable(boxes, torch.as_tensor(np.asarray(mask, dtype=bool)))
-        features = model.features(boxes, use)
-        estimate = model.estimator(features, use)
-        features = torch.where(use.unsqueeze(-1), features, torch.zeros_like(features))
+        used = model.usable(boxes, torch.as_tensor(np.asarray(detected, dtype=bool)))
+        features = model.features(boxes, used)
+        estimate = model.estimator(features, used)
+        features = torch.where(used.unsqueeze(-1), features, torch.zeros_like(features))
     return features.double().numpy(), estimate.double().numpy()
 
 
@@ -104,11 +104,13 @@ class Parity:
         return self.features <= PARITY_ATOL and self.estimate <= PARITY_ATOL
 
 
-def parity(model: PositionModel, positioner: "object", boxes_px: np.ndarray, mask: np.ndarray) -> Parity:
-    """Compare a torch PositionModel with an OnnxPositioner built from its export on one input batch."""
-    features, estimate = torch_reference(model, boxes_px, mask)
-    onnx_features = positioner.features(boxes_px, mask)  # type: ignore[attr-defined]
-    onnx_estimate = positioner.estimate_normalised(boxes_px, mask)  # type: ignore[attr-defined]
-    rows = np.asarray(mask, bool).any(axis=1)
+def parity(model: PositionModel, positioner: "object", boxes_px: np.ndarray, detected: np.ndarray) -> Parity:
+    """Compare a torch PositionModel with an OnnxPositioner built from its export on one input batch (both on the
+    views each camera's usable range leaves)."""
+    features, estimate = torch_reference(model, boxes_px, detected)
+    used = positioner.usable(np.asarray(boxes_px, np.float32), np.asarray(detected, bool))  # type: ignore[attr-defined]
+    onnx_features = positioner.features(boxes_px, used)  # type: ignore[attr-defined]
+    onnx_estimate = positioner.estimate_normalised(boxes_px, used)  # type: ignore[attr-defined]
+    rows = used.any(axis=1)
     estimate_gap = float(np.max(np.abs(onnx_estimate[rows] - estimate[rows]), initial=0.0))
     return Parity(features=float(np.max(np.abs(onnx_features - features), initial=0.0)), estimate=estimate_gap)

@@ -1,10 +1,11 @@
 """The bundle's models on onnxruntime: pixel boxes of any subset of cameras -> runway-frame metres. No torch.
 
 Shapes: B = batch of frame-sets, N = the bundle's camera slots (sorted ids), F = feature size, O = outputs.
-Each camera's calibration graph runs only on the rows where that camera detected the aircraft; absent slots are
-passed to the estimator as zeros with mask False (the estimator skips them, docs/ARCHITECTURE.md). The estimator's
+Each camera's calibration graph runs only on the rows where that camera's view is used; other slots are passed to
+the estimator as zeros with `used` False (the estimator skips them, docs/ARCHITECTURE.md). The estimator's
 normalised output becomes metres in float64 with the training mean/std from the manifest, so 18 km + 1 m keeps
-its metre.
+its metre. `predict_batch` / `predict` (towerkit.positioning.Positioner) apply the usable range first; `features`
+and `estimate_normalised` run the graphs on the views given (parity checks, benchmarks).
 """
 
 from __future__ import annotations
@@ -16,11 +17,11 @@ import numpy as np
 
 from towerkit.bundle.manifest import OutputSpec
 from towerkit.bundle.sessions import make_session
-from towerkit.camera.usable import usable_views
 from towerkit.errors import DataError
+from towerkit.positioning import Positioner
 
 
-class OnnxPositioner:
+class OnnxPositioner(Positioner):
     """Calibration graphs (one per camera) and the estimator graph, run on onnxruntime."""
 
     def __init__(
@@ -36,6 +37,7 @@ class OnnxPositioner:
         #: Each camera's usable range (towerkit.camera.usable), from the manifest; zeros = every view used.
         self.min_box_width_px = tuple(min_box_width_px) if min_box_width_px is not None else (0.0,) * len(self.camera_ids)
         self.output = output
+        self.with_height = output.with_height
         self._calibration = [make_session(calibration_models[c], f"calibration model of {c}", threads) for c in self.camera_ids]
         self._estimator = make_session(estimator_model, "estimator model", threads)
         self.feature_dim = int(self._estimator.get_inputs()[0].shape[2])
@@ -51,45 +53,44 @@ class OnnxPositioner:
         """The onnxruntime sessions by role (for benchmarks and signature checks)."""
         return {**{f"calibration:{c}": s for c, s in zip(self.camera_ids, self._calibration)}, "estimator": self._estimator}
 
-    def _check(self, boxes_px: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _check(self, boxes_px: np.ndarray, used: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         boxes = np.asarray(boxes_px, dtype=np.float32)
-        present = np.asarray(mask, dtype=bool)
+        used = np.asarray(used, dtype=bool)
         n = len(self.camera_ids)
-        if boxes.ndim != 3 or boxes.shape[1:] != (n, 4) or present.shape != boxes.shape[:2]:
+        if boxes.ndim != 3 or boxes.shape[1:] != (n, 4) or used.shape != boxes.shape[:2]:
             raise DataError(
-                f"positioner input must be boxes (B, {n}, 4) and mask (B, {n}) for cameras {list(self.camera_ids)}; "
-                f"received {boxes.shape} and {present.shape}"
+                f"positioner input must be boxes (B, {n}, 4) and used (B, {n}) for cameras {list(self.camera_ids)}; "
+                f"received {boxes.shape} and {used.shape}"
             )
-        return boxes, self.usable(boxes, present)
+        return boxes, used
 
-    def usable(self, boxes_px: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """The detected views the estimator reads (each camera's usable range, towerkit.camera.usable)."""
-        return usable_views(boxes_px, mask, self.min_box_width_px)
-
-    def features(self, boxes_px: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """(B, N, 4) pixel boxes, (B, N) mask -> (B, N, F) float32 features (zeros where the mask is False)."""
-        boxes, present = self._check(boxes_px, mask)
+    def _features(self, boxes: np.ndarray, used: np.ndarray) -> np.ndarray:
         out = np.zeros((boxes.shape[0], boxes.shape[1], self.feature_dim), dtype=np.float32)
         for i, session in enumerate(self._calibration):
-            rows = np.flatnonzero(present[:, i])
+            rows = np.flatnonzero(used[:, i])
             if len(rows):
                 out[rows, i] = session.run(None, {"boxes_px": np.ascontiguousarray(boxes[rows, i])})[0]
         return out
 
-    def estimate_normalised(self, boxes_px: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """(B, N, 4), (B, N) -> (B, O) float32 estimator output; rows without any camera are NaN."""
-        boxes, present = self._check(boxes_px, mask)
+    def _estimate_normalised(self, boxes: np.ndarray, used: np.ndarray) -> np.ndarray:
         result = np.full((boxes.shape[0], self.n_outputs), np.nan, dtype=np.float32)
-        rows = np.flatnonzero(present.any(axis=1))
+        rows = np.flatnonzero(used.any(axis=1))
         if len(rows):
-            features = self.features(boxes[rows], present[rows])
-            result[rows] = self._estimator.run(None, {"features": features, "mask": present[rows]})[0]
+            features = self._features(boxes[rows], used[rows])
+            result[rows] = self._estimator.run(None, {"features": features, "mask": used[rows]})[0]
         return result
+
+    def features(self, boxes_px: np.ndarray, used: np.ndarray) -> np.ndarray:
+        """(B, N, 4) pixel boxes, (B, N) views to use -> (B, N, F) float32 features (zeros where not used)."""
+        return self._features(*self._check(boxes_px, used))
+
+    def estimate_normalised(self, boxes_px: np.ndarray, used: np.ndarray) -> np.ndarray:
+        """(B, N, 4), (B, N) views to use -> (B, O) float32 estimator output; rows without any view are NaN."""
+        return self._estimate_normalised(*self._check(boxes_px, used))
 
     def to_metres(self, normalised: np.ndarray) -> np.ndarray:
         """(B, O) normalised -> (B, O) float64 runway-frame metres (output.names order)."""
         return np.asarray(normalised, dtype=np.float64) * self._std + self._mean
 
-    def estimate_m(self, boxes_px: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """(B, N, 4), (B, N) -> (B, O) float64 metres: along_m, cross_m[, up_m]; NaN rows where no camera saw it."""
-        return self.to_metres(self.estimate_normalised(boxes_px, mask))
+    def _estimate_m(self, boxes_px: np.ndarray, used: np.ndarray) -> np.ndarray:
+        return self.to_metres(self._estimate_normalised(boxes_px, used))

@@ -11,7 +11,8 @@ Example::
 
     bundle = open_bundle("WSSS-02L.tkb")
     positioner = bundle.positioner(threads=1)
-    metres = positioner.estimate_m(boxes_px, mask)       # (B, N, 4), (B, N) -> (B, 2|3) runway frame
+    positions = positioner.predict_batch(boxes_px, detected)  # (B, N, 4), (B, N) -> RunwayPositions
+    positions.runway_m                                         # (B, 2|3) runway-frame metres
 """
 
 from __future__ import annotations

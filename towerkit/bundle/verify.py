@@ -80,8 +80,8 @@ def _signatures(bundle: Bundle, positioner) -> Check:
 def _smoke(bundle: Bundle, positioner) -> Check:
     smoke = bundle.manifest.smoke
     boxes = np.asarray(smoke.boxes_px, dtype=np.float32)
-    mask = np.asarray(smoke.mask, dtype=bool)
-    got = positioner.estimate_normalised(boxes, mask)
+    detected = np.asarray(smoke.mask, dtype=bool)  # the detections; each camera's usable range applies
+    got = positioner.estimate_normalised(boxes, positioner.usable(boxes, detected))
     expected = np.asarray(smoke.expected_normalised)
     gap = float(np.max(np.abs(got - expected)))
     metres = float(np.max(np.abs(positioner.to_metres(got) - np.asarray(smoke.expected_m))))

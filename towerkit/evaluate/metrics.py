@@ -1,12 +1,14 @@
 """Position errors and the paper's metrics (Table II, MAPE), resolved in the runway frame (DESIGN.md sections 3, 6).
 
-Per frame, prediction minus truth:
+Every method predicts runway-frame metres (S, 2: along, cross) or (S, 3: with up); `score` converts them to WGS84
+once (`RunwayFrame.runway_to_geodetic`) for the latitude/longitude columns, the Euclidean error and MAPE. Per frame,
+prediction minus truth:
 - latitude / longitude error in 1e-5 degrees (signed; Table II reports their mean +- std);
-- along-track and cross-track error in metres: the predicted and the true position both go through
-  `RunwayFrame.geodetic_to_runway` (exact geodesic azimuthal-equidistant frame at the threshold) and are subtracted.
-  They are signed (positive along = predicted further down the landing direction, i.e. closer to touchdown;
-  positive cross = predicted right of the truth). Table II and the distance-bin summaries use their absolute values,
-  as the paper does (its along/cross means are positive); the signed values are kept as bias rows;
+- along-track and cross-track error in metres: the predicted runway metres minus the true position in the runway
+  frame (`RunwayFrame.geodetic_to_runway` of the true latitude/longitude: exact geodesic azimuthal-equidistant frame
+  at the threshold). They are signed (positive along = predicted further down the landing direction, i.e. closer
+  to touchdown; positive cross = predicted right of the truth). Table II and the distance-bin summaries use their
+  absolute values, as the paper does (its along/cross means are positive); the signed values are kept as bias rows;
 - Euclidean error: horizontal geodesic distance between predicted and true latitude/longitude (pyproj Geod.inv);
 - height error (signed; summaries of |.|) when the method predicts height.
 MAPE of latitude and longitude as the paper defines it: mean(|pred - true| / |true|) * 100, per coordinate.
@@ -61,34 +63,46 @@ class PositionErrors:
         return getattr(self, name)
 
 
+def predicted_geodetic(
+    frame: RunwayFrame, pred_runway_m: np.ndarray, true_up_m: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The report's one conversion of a method's runway metres (S, D) to (lat_deg, lon_deg, h_ell_m or None); NaN
+    where there is no prediction. Without an up column the true height is used (lat/lon do not depend on it)."""
+    pred = np.asarray(pred_runway_m, np.float64)
+    ok = np.isfinite(pred).all(axis=1)
+    safe = np.where(ok[:, None], pred, 0.0)
+    with_height = pred.shape[1] > 2
+    up = safe[:, 2] if with_height else np.asarray(true_up_m, np.float64)
+    lat, lon, h = (np.where(ok, v, np.nan) for v in frame.runway_to_geodetic(safe[:, 0], safe[:, 1], up))
+    return lat, lon, h if with_height else None
+
+
 def position_errors(
     frame: RunwayFrame,
     true_lat_deg: np.ndarray,
     true_lon_deg: np.ndarray,
     true_h_ell_m: np.ndarray,
+    pred_runway_m: np.ndarray,
     pred_lat_deg: np.ndarray,
     pred_lon_deg: np.ndarray,
-    pred_h_ell_m: np.ndarray | None = None,
 ) -> PositionErrors:
-    """Errors of predicted geodetic positions against the truth (see the module docstring for each definition)."""
+    """Errors of predicted runway metres (S, D) and their latitude/longitude (`predicted_geodetic`) against the
+    truth (see the module docstring for each definition)."""
     t_lat, t_lon, t_h = (np.asarray(v, np.float64) for v in (true_lat_deg, true_lon_deg, true_h_ell_m))
+    pred = np.asarray(pred_runway_m, np.float64)
     p_lat, p_lon = np.asarray(pred_lat_deg, np.float64), np.asarray(pred_lon_deg, np.float64)
-    ok = np.isfinite(p_lat) & np.isfinite(p_lon)
+    ok = np.isfinite(pred).all(axis=1) & np.isfinite(p_lat) & np.isfinite(p_lon)
     safe_lat, safe_lon = np.where(ok, p_lat, t_lat), np.where(ok, p_lon, t_lon)
-    t_along, t_cross, _ = frame.geodetic_to_runway(t_lat, t_lon, t_h)
-    p_along, p_cross, _ = frame.geodetic_to_runway(safe_lat, safe_lon, t_h)
+    t_along, t_cross, t_up = frame.geodetic_to_runway(t_lat, t_lon, t_h)
     _, distance = geodesic_inverse(t_lat, t_lon, safe_lat, safe_lon)
     nan = np.where(ok, 0.0, np.nan)
-    up = None
-    if pred_h_ell_m is not None:
-        up = np.asarray(pred_h_ell_m, np.float64) - t_h + nan
     return PositionErrors(
         lat_1e5deg=(safe_lat - t_lat) * DEG_TO_1E5 + nan,
         lon_1e5deg=(safe_lon - t_lon) * DEG_TO_1E5 + nan,
-        along_m=np.asarray(p_along - t_along) + nan,
-        cross_m=np.asarray(p_cross - t_cross) + nan,
+        along_m=pred[:, 0] - t_along + nan,
+        cross_m=pred[:, 1] - t_cross + nan,
         euclidean_m=np.asarray(distance) + nan,
-        up_m=up,
+        up_m=pred[:, 2] - t_up + nan if pred.shape[1] > 2 else None,
         dtt_nm=np.asarray(frame.distance_to_touchdown_nm(t_along)),
     )
 
@@ -151,9 +165,11 @@ class MethodMetrics(BaseModel):
 
 @dataclass(frozen=True)
 class MethodResult:
-    """One method's predictions and errors on an EvalSet, plus their summaries (`metrics`)."""
+    """One method's predictions (runway metres (S, D) as it gave them, and their one WGS84 conversion), errors and
+    summaries (`metrics`)."""
 
     method: str
+    pred_runway_m: np.ndarray
     pred_lat_deg: np.ndarray
     pred_lon_deg: np.ndarray
     pred_h_ell_m: np.ndarray | None
@@ -169,18 +185,17 @@ def score(
     method: str,
     frame: RunwayFrame,
     samples: EvalSet,
-    pred_lat_deg: np.ndarray,
-    pred_lon_deg: np.ndarray,
-    pred_h_ell_m: np.ndarray | None = None,
+    pred_runway_m: np.ndarray,
     description: str = "",
     edges_nm: Sequence[float] = BIN_EDGES_NM,
 ) -> MethodResult:
-    """Score predictions (S,) for the frames of `samples` (NaN = no prediction for that frame)."""
-    if np.shape(pred_lat_deg) != (len(samples),) or np.shape(pred_lon_deg) != (len(samples),):
-        raise ValueError(f"{method}: predictions {np.shape(pred_lat_deg)} do not match {len(samples)} frames")
-    errors = position_errors(
-        frame, samples.lat_deg, samples.lon_deg, samples.h_ell_m, pred_lat_deg, pred_lon_deg, pred_h_ell_m
-    )
+    """Score runway-frame predictions (S, 2: along, cross) or (S, 3: with up) for the frames of `samples` (NaN rows:
+    no prediction for that frame)."""
+    pred = np.asarray(pred_runway_m, np.float64)
+    if pred.ndim != 2 or pred.shape[0] != len(samples) or pred.shape[1] not in (2, 3):
+        raise ValueError(f"{method}: predictions {pred.shape} do not match {len(samples)} frames (need (S, 2 or 3) metres)")
+    lat, lon, h = predicted_geodetic(frame, pred, samples.runway_m[:, 2])
+    errors = position_errors(frame, samples.lat_deg, samples.lon_deg, samples.h_ell_m, pred, lat, lon)
     bins = distance_bin_index(samples.dtt_nm, edges_nm)
     by_distance = [group_metrics(label, errors, bins == i) for i, label in enumerate(bin_labels(edges_nm))]
     times = sorted(set(samples.time_of_day.tolist()))
@@ -196,29 +211,11 @@ def score(
         description=description,
         n_frames=len(samples),
         n_predicted=int(ok.sum()),
-        mape_lat_pct=mape_pct(np.asarray(pred_lat_deg)[ok], samples.lat_deg[ok]),
-        mape_lon_pct=mape_pct(np.asarray(pred_lon_deg)[ok], samples.lon_deg[ok]),
+        mape_lat_pct=mape_pct(lat[ok], samples.lat_deg[ok]),
+        mape_lon_pct=mape_pct(lon[ok], samples.lon_deg[ok]),
         overall=group_metrics("all", errors, np.ones(len(samples), bool)),
         by_distance=tuple(by_distance),
         by_time_of_day=tuple(by_time),
         by_camera_count=tuple(by_count),
     )
-    return MethodResult(
-        method, np.asarray(pred_lat_deg, np.float64), np.asarray(pred_lon_deg, np.float64),
-        None if pred_h_ell_m is None else np.asarray(pred_h_ell_m, np.float64), errors, metrics,
-    )
-
-
-def score_runway(
-    method: str, frame: RunwayFrame, samples: EvalSet, pred_runway_m: np.ndarray, description: str = ""
-) -> MethodResult:
-    """Score runway-frame predictions (S, 2: along, cross) or (S, 3: with up) through RunwayFrame.runway_to_geodetic.
-
-    Without an up column the true height is used for the conversion (it only moves lat/lon by millimetres)."""
-    pred = np.asarray(pred_runway_m, np.float64)
-    with_height = pred.shape[1] > 2
-    ok = np.isfinite(pred).all(axis=1)
-    safe = np.where(ok[:, None], pred, 0.0)
-    up = safe[:, 2] if with_height else samples.runway_m[:, 2]
-    lat, lon, h = (np.where(ok, v, np.nan) for v in frame.runway_to_geodetic(safe[:, 0], safe[:, 1], up))
-    return score(method, frame, samples, lat, lon, h if with_height else None, description)
+    return MethodResult(method, pred, lat, lon, h, errors, metrics)

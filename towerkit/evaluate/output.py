@@ -20,7 +20,6 @@ from towerkit.evaluate.report import render_markdown
 from towerkit.evaluate.suite import SuiteOutput
 from towerkit.evaluate.tracking import TRACKED
 from towerkit.files import write_csv_atomic, write_text_atomic
-from towerkit.geo import RunwayFrame
 
 
 def predictions_table(output: SuiteOutput, method: str) -> pd.DataFrame:
@@ -45,7 +44,7 @@ def predictions_table(output: SuiteOutput, method: str) -> pd.DataFrame:
 
 
 def write_report_dir(
-    out_dir: Path | str, output: SuiteOutput, frame: RunwayFrame, history: Any = None
+    out_dir: Path | str, output: SuiteOutput, history: Any = None
 ) -> list[Path]:
     """Write every file of the report directory; returns the paths written (figures that had no data are skipped)."""
     out = Path(out_dir)
@@ -64,7 +63,7 @@ def write_report_dir(
     add(plot_training_curves(out / "training_curves.png", history))
     if reference is not None:
         result = output.nominal[reference]
-        add(plot_trajectories(out / "trajectories.png", result, output.samples, frame))
+        add(plot_trajectories(out / "trajectories.png", result, output.samples))
         add(plot_error_vs_distance(out / "error_vs_distance.png", result, output.samples, bound))
         add(plot_latlon_errors(out / "latlon_error.png", result, output.samples))
         table = predictions_table(output, reference)

@@ -114,12 +114,12 @@ def plot_latlon_errors(path: Path, result: MethodResult, samples: EvalSet) -> Pa
     return _save(fig, path)
 
 
-def plot_trajectories(path: Path, result: MethodResult, samples: EvalSet, runway_frame: Any) -> Path:
+def plot_trajectories(path: Path, result: MethodResult, samples: EvalSet) -> Path:
     """Fig. 8: true tracks (lines) and predictions (dots) of each test scenario, plan view in the runway frame,
     and the along-track error over the approach."""
     plt = _pyplot()
     fig, (plan, err) = plt.subplots(2, 1, figsize=(12, 7.5), gridspec_kw={"height_ratios": [1.3, 1]}, layout="constrained")
-    along, cross, _ = runway_frame.geodetic_to_runway(result.pred_lat_deg, result.pred_lon_deg, samples.h_ell_m)
+    along, cross = result.pred_runway_m[:, 0], result.pred_runway_m[:, 1]
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for k, scenario in enumerate(sorted(set(samples.scenario_id.tolist()))):
         rows = np.flatnonzero(samples.scenario_id == scenario)

@@ -1,8 +1,9 @@
 """The evaluation protocol on one test set: every method, the bound and the robustness conditions -> one report.
 
-Learned models enter as `Predictor` callables (boxes, detected) -> (lat, lon, h | None), so this package never
-imports torch; the pipeline wraps `towerkit.train.Positioner` in one. Everything else (geometric and monocular
-baselines, the Cramer-Rao bound, the perturbations) is computed here from the camera descriptors.
+Learned models enter as `towerkit.positioning.Positioner`s (boxes, detected -> runway metres), so this package never
+imports torch; the pipeline loads `towerkit.train.TorchPositioner`s, and a bundle's `OnnxPositioner` would do as
+well. Everything else (geometric and monocular baselines, the Cramer-Rao bound, the perturbations) is computed here
+from the camera descriptors. Every method is scored on its runway metres (`score`).
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Annotated, Any, Protocol
+from typing import Annotated, Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -18,26 +19,21 @@ from pydantic import BaseModel, ConfigDict, Field
 from towerkit.descriptors import Airport, Camera
 from towerkit.evaluate.baselines import LeastSquaresConfig, ProfilePrior, assumed_attitude, least_squares_position
 from towerkit.evaluate.bound import BoundBin, FrameBound, cramer_rao_bound, summarise_bound
-from towerkit.evaluate.metrics import MethodMetrics, MethodResult, score, score_runway
+from towerkit.evaluate.metrics import MethodMetrics, MethodResult, score
 from towerkit.evaluate.projection import Attitude, BoxProjector
 from towerkit.evaluate.result import ConditionResult, EvaluationReport, acceptance_checks, paper_checks
 from towerkit.evaluate.robustness import PATTERNS, miscalibrated, miscalibration_offsets, redraw_detections
 from towerkit.evaluate.samples import EvalSet
 from towerkit.evaluate.tracking import TRACKED, tracked_result
+from towerkit.errors import ModelMismatchError
 from towerkit.geo import RunwayFrame
+from towerkit.positioning import Positioner, RunwayPositions
 from towerkit.sim.aircraft import AircraftType
 from towerkit.detect.noise import NoiseConfig
 from towerkit.track import TrackerConfig
 
 GEOMETRIC = "geometric multi-view"
 GEOMETRIC_PRIOR = "geometric + profile prior"
-
-
-class Predictor(Protocol):
-    """A learned method: boxes (S, N, 4) px and detected (S, N) in the EvalSet's camera slots ->
-    (lat_deg (S,), lon_deg (S,), h_ell_m (S,) or None); NaN where it makes no prediction."""
-
-    def __call__(self, boxes_px: np.ndarray, detected: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]: ...
 
 
 Progress = Callable[[str, int, int], None]
@@ -131,12 +127,22 @@ def geometric_result(
     estimate = least_squares_position(
         projector, samples.boxes_px, samples.detected, geometry.noise, attitude, config, slots=slots, prior=prior
     )
-    return score_runway(name, geometry.frame, samples, estimate.runway_m, description)
+    return score(name, geometry.frame, samples, estimate.runway_m, description)
 
 
-def learned_result(name: str, predictor: Predictor, geometry: Geometry, samples: EvalSet, description: str = "") -> MethodResult:
-    lat, lon, h = predictor(samples.boxes_px, samples.detected)
-    return score(name, geometry.frame, samples, lat, lon, h, description)
+def predict_eval_set(positioner: Positioner, samples: EvalSet) -> RunwayPositions:
+    """The positioner's estimates for the frames of `samples`: its camera slots are taken from the set's (its cameras
+    may be a subset; the others are ignored), and frames none of its cameras detected get NaN rows."""
+    slots = [samples.camera_ids.index(c) if c in samples.camera_ids else -1 for c in positioner.camera_ids]
+    missing = [c for c, s in zip(positioner.camera_ids, slots) if s < 0]
+    if missing:
+        raise ModelMismatchError(f"model cameras {missing} are not in the dataset (it has {list(samples.camera_ids)})")
+    boxes = np.nan_to_num(np.asarray(samples.boxes_px, np.float32)[:, slots], nan=0.0)
+    return positioner.predict_batch(boxes, np.asarray(samples.detected, bool)[:, slots])
+
+
+def learned_result(name: str, positioner: Positioner, geometry: Geometry, samples: EvalSet, description: str = "") -> MethodResult:
+    return score(name, geometry.frame, samples, predict_eval_set(positioner, samples).runway_m, description)
 
 
 def frame_bound(geometry: Geometry, samples: EvalSet) -> FrameBound:
@@ -159,9 +165,9 @@ def bound_tables(bound: FrameBound, samples: EvalSet) -> dict[str, tuple[BoundBi
     return tables
 
 
-def _steps(options: SuiteOptions, predictors: Mapping[str, Predictor], samples: EvalSet, with_prior: bool,
+def _steps(options: SuiteOptions, positioners: Mapping[str, Positioner], samples: EvalSet, with_prior: bool,
            tracked: bool = False) -> list[str]:
-    steps = [f"learned: {name}" for name in predictors] + ([TRACKED] if tracked else [])
+    steps = [f"learned: {name}" for name in positioners] + ([TRACKED] if tracked else [])
     if options.baselines:
         steps += [GEOMETRIC] + [f"monocular {c}" for c in samples.camera_ids]
         if with_prior:
@@ -179,7 +185,7 @@ def _steps(options: SuiteOptions, predictors: Mapping[str, Predictor], samples: 
 def run_suite(
     geometry: Geometry,
     samples: EvalSet,
-    predictors: Mapping[str, Predictor],
+    positioners: Mapping[str, Positioner],
     options: SuiteOptions = SuiteOptions(),
     reference: str | None = None,
     scenario_seeds: Mapping[str, int] | None = None,
@@ -189,15 +195,16 @@ def run_suite(
 ) -> SuiteOutput:
     """Score every method on `samples` (frames with >= 1 detection), then the bound and the robustness runs.
 
-    `reference` names the predictor the paper comparison and the robustness runs use (default: the first one).
+    `positioners` are the learned methods by name; `reference` names the one the paper comparison and the robustness
+    runs use (default: the first one).
     """
     if [c.id for c in geometry.cameras] != list(samples.camera_ids):
         raise ValueError(f"geometry cameras {[c.id for c in geometry.cameras]} != sample slots {samples.camera_ids}")
     samples = samples.with_any_detection()
-    reference = reference or next(iter(predictors), None)
+    reference = reference or next(iter(positioners), None)
     with_prior = options.profile_prior_sigma_m is not None and geometry.profile_up_m is not None
-    track = options.tracks() and reference in predictors and samples.t_s is not None
-    steps = _steps(options, predictors, samples, with_prior, track)
+    track = options.tracks() and reference in positioners and samples.t_s is not None
+    steps = _steps(options, positioners, samples, with_prior, track)
     timings: dict[str, float] = {}
     done = 0
 
@@ -215,8 +222,8 @@ def run_suite(
         return out
 
     nominal: dict[str, MethodResult] = {}
-    for name, predictor in predictors.items():
-        nominal[name] = timed(f"learned: {name}", lambda p=predictor, n=name: learned_result(n, p, geometry, samples))
+    for name, positioner in positioners.items():
+        nominal[name] = timed(f"learned: {name}", lambda p=positioner, n=name: learned_result(n, p, geometry, samples))
     extra: dict[str, Any] = {}
     if track and reference is not None:
         nominal[TRACKED], extra["track_status"] = timed(
@@ -238,14 +245,14 @@ def run_suite(
     if options.bound:
         bound = timed("Cramer-Rao bound", lambda: frame_bound(geometry, samples))
         bounds = bound_tables(bound, samples)
-    conditions = _robustness(geometry, samples, predictors, reference, nominal, options, scenario_seeds, timed)
+    conditions = _robustness(geometry, samples, positioners, reference, nominal, options, scenario_seeds, timed)
     best_count = f"{len(samples.camera_ids)} camera{'s' if len(samples.camera_ids) != 1 else ''}"
     verdict_bound = () if bounds is None else bounds.get(best_count, bounds["all frames"])
     ref_metrics = nominal[reference].metrics if reference in nominal else None
     comparison = paper_checks(ref_metrics, verdict_bound)
     tracked_metrics = nominal[TRACKED].metrics if TRACKED in nominal else None
     tracked_comparison = paper_checks(tracked_metrics, verdict_bound) if tracked_metrics is not None else ()
-    baselines = tuple(r.metrics for name, r in nominal.items() if name not in predictors and name != TRACKED)
+    baselines = tuple(r.metrics for name, r in nominal.items() if name not in positioners and name != TRACKED)
     report = EvaluationReport(
         dataset=dict(dataset_info or {}),
         model=dict(model_info or {}),
@@ -269,7 +276,7 @@ def run_suite(
 def _robustness(
     geometry: Geometry,
     samples: EvalSet,
-    predictors: Mapping[str, Predictor],
+    positioners: Mapping[str, Positioner],
     reference: str | None,
     nominal: Mapping[str, MethodResult],
     options: SuiteOptions,
@@ -277,7 +284,7 @@ def _robustness(
     timed: Callable[[str, Callable[[], Any]], Any],
 ) -> list[ConditionResult]:
     ls = options.least_squares
-    learned = predictors.get(reference) if reference else None
+    learned = positioners.get(reference) if reference else None
     out: list[ConditionResult] = []
 
     def methods(subset: EvalSet, label: str, cameras: Sequence[Camera] | None = None) -> tuple[MethodMetrics, ...]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from towerkit.evaluate.metrics import MethodResult, score_runway
+from towerkit.evaluate.metrics import MethodResult, score
 from towerkit.evaluate.samples import EvalSet
 from towerkit.geo import RunwayFrame
 from towerkit.track import TrackerConfig, track_positions
@@ -22,15 +22,11 @@ def tracked_positions(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(S, D) filtered runway-frame positions (D = 3 when the model predicts height) and (S,) track status.
 
-    Measurements are the learned predictions in the runway frame (NaN: none that frame); the filter restarts per
-    scenario, and frames are ordered by time within each."""
+    Measurements are the learned predictions in runway metres, as the method gave them (NaN: none that frame); the
+    filter restarts per scenario, and frames are ordered by time within each."""
     if samples.t_s is None:
         raise ValueError("the track filter needs frame times (EvalSet.t_s); the dataset's truth.csv has t_s")
-    with_height = learned.pred_h_ell_m is not None
-    height = learned.pred_h_ell_m if with_height else samples.h_ell_m
-    along, cross, up = frame.geodetic_to_runway(learned.pred_lat_deg, learned.pred_lon_deg, height)
-    z = np.stack([along, cross, up] if with_height else [along, cross], axis=1)
-    z[~np.isfinite(learned.pred_lat_deg) | ~np.isfinite(learned.pred_lon_deg)] = np.nan
+    z = learned.pred_runway_m
     out = np.full(z.shape, np.nan)
     status = np.full(len(samples), "lost", dtype=object)
     for scenario in dict.fromkeys(samples.scenario_id.tolist()):
@@ -49,4 +45,4 @@ def tracked_result(
     noise = config.measurement.source if config.measurement is not None else ""
     description = (f"causal {config.motion.replace('_', ' ')} Kalman filter over each approach "
                    f"(gate {config.gate_probability:g}, coast {config.max_coast_s:g} s, sigma table {noise})")
-    return score_runway(name, frame, samples, positions, description), status
+    return score(name, frame, samples, positions, description), status

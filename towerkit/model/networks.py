@@ -3,7 +3,7 @@
 Shapes: B = batch, N = camera slots (the model's cameras in sorted id order), F = feature_dim, O = outputs.
 
 Export design: one graph per camera for CalibrationNet (raw pixel box in, feature out, normalisation inside) and one
-CoordinateEstimator graph taking (B, N, F) features plus a (B, N) mask with a dynamic N. Adding a camera then adds
+CoordinateEstimator graph taking (B, N, F) features plus a (B, N) `used` mask with a dynamic N. Adding a camera then adds
 one small graph and leaves every other graph byte-identical, and one estimator graph serves any camera count. The
 estimator uses only matmul / cumsum / compare ops and a plain LSTM, all of which ONNX exports directly.
 """
@@ -71,29 +71,30 @@ class AuxHead(nn.Module):
         return self.mlp(features)
 
 
-def compact_present(features: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Move each sample's present camera vectors to the front, keeping their (sorted id) order.
+def compact_used(features: torch.Tensor, used: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Move each sample's used camera vectors to the front, keeping their (sorted id) order.
 
-    features (B, N, F), mask (B, N) bool -> compacted (B, N, F) (zeros after the present ones) and lengths (B,).
+    features (B, N, F), used (B, N) bool -> compacted (B, N, F) (zeros after the used ones) and lengths (B,).
     Done with a 0/1 permutation matmul rather than a gather or a packed sequence so that it exports to ONNX as-is.
     """
-    present = mask.to(features.dtype)
+    weight = used.to(features.dtype)
     n_slots = features.shape[1]
-    slot = torch.cumsum(present, dim=1) - 1.0  # target position of each present camera
+    slot = torch.cumsum(weight, dim=1) - 1.0  # target position of each used camera
     positions = torch.arange(n_slots, device=features.device, dtype=features.dtype)
-    permutation = (slot.unsqueeze(1) == positions.view(1, -1, 1)).to(features.dtype) * present.unsqueeze(1)
-    # where() rather than multiply: an absent slot may hold non-finite garbage and 0 * inf is NaN.
-    clean = torch.where(mask.unsqueeze(-1), features, torch.zeros_like(features))
-    return torch.matmul(permutation, clean), present.sum(dim=1)
+    permutation = (slot.unsqueeze(1) == positions.view(1, -1, 1)).to(features.dtype) * weight.unsqueeze(1)
+    # where() rather than multiply: an unused slot may hold non-finite garbage and 0 * inf is NaN.
+    clean = torch.where(used.unsqueeze(-1), features, torch.zeros_like(features))
+    return torch.matmul(permutation, clean), weight.sum(dim=1)
 
 
 class CoordinateEstimator(nn.Module):
-    """LSTM over the present cameras' features (sorted camera id order), last hidden state -> Linear -> outputs.
+    """LSTM over the used cameras' features (sorted camera id order), last hidden state -> Linear -> outputs.
 
-    Absent cameras are skipped, not zero-filled: the present vectors are compacted to the front and the output is
-    read at step length - 1, so (the LSTM being causal) the padding after the last present camera has no effect and
-    the result equals running the LSTM on the present cameras alone. (B, N, F), (B, N) bool -> (B, O). A sample
+    Unused cameras are skipped, not zero-filled: the used vectors are compacted to the front and the output is
+    read at step length - 1, so (the LSTM being causal) the padding after the last used camera has no effect and
+    the result equals running the LSTM on the used cameras alone. (B, N, F), (B, N) bool -> (B, O). A sample
     with no camera at all gets the prediction of an empty sequence read at step 0; callers must not use it.
+    (The exported graph names the second input `mask`, the bundle format's name for it.)
     """
 
     def __init__(self, config: NetworkConfig) -> None:
@@ -101,8 +102,8 @@ class CoordinateEstimator(nn.Module):
         self.lstm = nn.LSTM(config.feature_dim, config.lstm_hidden, config.lstm_layers, batch_first=True)
         self.head = nn.Linear(config.lstm_hidden, config.n_outputs)
 
-    def forward(self, features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        compacted, lengths = compact_present(features, mask)
+    def forward(self, features: torch.Tensor, used: torch.Tensor) -> torch.Tensor:
+        compacted, lengths = compact_used(features, used)
         outputs, _ = self.lstm(compacted)
         positions = torch.arange(features.shape[1], device=features.device, dtype=features.dtype)
         last = (positions.view(1, -1) == (lengths.clamp_min(1.0) - 1.0).unsqueeze(1)).to(features.dtype)

@@ -1,7 +1,7 @@
 """PositionModel: every camera's CalibrationNet + AuxHead and the shared CoordinateEstimator, as one module.
 
-Camera slots are the model's camera ids in sorted order; batches are (B, N, 4) pixel boxes plus a (B, N) bool mask
-of which cameras detected the aircraft. Parameters are keyed by camera id (`calibration.<id>.*`, `aux.<id>.*`), so
+Camera slots are the model's camera ids in sorted order; batches are (B, N, 4) pixel boxes plus a (B, N) bool
+`detected` (which cameras gave a box); `used` = detected minus what a camera's usable range leaves out (`usable`). Parameters are keyed by camera id (`calibration.<id>.*`, `aux.<id>.*`), so
 adding or removing a camera never renames another camera's tensors.
 """
 
@@ -90,47 +90,47 @@ class PositionModel(nn.Module):
             for c in self.cameras
         )
 
-    def usable(self, boxes_px: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """The views the estimator reads: `mask` minus boxes below their camera's minimum width when another
+    def usable(self, boxes_px: torch.Tensor, detected: torch.Tensor) -> torch.Tensor:
+        """The views the estimator reads: `detected` minus boxes below their camera's minimum width when another
         camera saw the aircraft (the torch twin of towerkit.camera.usable.usable_views)."""
         widths = [c.min_box_width_px for c in self.cameras]
         if not any(w > 0.0 for w in widths):
-            return mask
-        small = mask & (boxes_px[..., 2] < torch.tensor(widths, dtype=boxes_px.dtype))
-        others = (mask & ~small).any(dim=1, keepdim=True)
-        return mask & ~(small & others)
+            return detected
+        small = detected & (boxes_px[..., 2] < torch.tensor(widths, dtype=boxes_px.dtype))
+        others = (detected & ~small).any(dim=1, keepdim=True)
+        return detected & ~(small & others)
 
     @property
     def camera_ids(self) -> tuple[str, ...]:
         return tuple(c.camera_id for c in self.cameras)
 
-    def features(self, boxes_px: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """(B, N, 4) px boxes, (B, N) mask -> (B, N, F) features; absent slots get the feature of a dummy box."""
+    def features(self, boxes_px: torch.Tensor, detected: torch.Tensor) -> torch.Tensor:
+        """(B, N, 4) px boxes, (B, N) detected -> (B, N, F) features; other slots get the feature of a dummy box."""
         return torch.stack(
-            [self.camera_features(camera_id, boxes_px[:, i], mask[:, i]) for i, camera_id in enumerate(self.camera_ids)],
+            [self.camera_features(camera_id, boxes_px[:, i], detected[:, i]) for i, camera_id in enumerate(self.camera_ids)],
             dim=1,
         )
 
-    def camera_features(self, camera_id: str, boxes_px: torch.Tensor, seen: torch.Tensor) -> torch.Tensor:
+    def camera_features(self, camera_id: str, boxes_px: torch.Tensor, detected: torch.Tensor) -> torch.Tensor:
         """(B, 4) px boxes of one camera, (B,) detected -> (B, F); missed rows get the feature of a dummy box
         (finite, so a masked-out slot never turns a loss or a gradient into NaN)."""
         dummy = torch.tensor([0.0, 0.0, 8.0, 8.0], dtype=boxes_px.dtype)
-        return self.calibration[camera_id](torch.where(seen.unsqueeze(-1), boxes_px, dummy))
+        return self.calibration[camera_id](torch.where(detected.unsqueeze(-1), boxes_px, dummy))
 
     def aux_predictions(self, features: torch.Tensor) -> torch.Tensor:
         """(B, N, F) -> (B, N, O) each camera's aux-head prediction (normalised)."""
         return torch.stack([self.aux[camera_id](features[:, i]) for i, camera_id in enumerate(self.camera_ids)], dim=1)
 
-    def forward(self, boxes_px: torch.Tensor, mask: torch.Tensor) -> Outputs:
-        """Features and aux predictions of every detected view; the estimate from the usable ones."""
-        features = self.features(boxes_px, mask)
-        estimate = self.estimator(features, self.usable(boxes_px, mask))
+    def forward(self, boxes_px: torch.Tensor, detected: torch.Tensor) -> Outputs:
+        """Features and aux predictions of every detected view; the estimate from the used ones."""
+        features = self.features(boxes_px, detected)
+        estimate = self.estimator(features, self.usable(boxes_px, detected))
         return Outputs(features=features, aux=self.aux_predictions(features), estimate=estimate)
 
-    def estimate_m(self, boxes_px: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """(B, N, 4), (B, N) -> (B, O) float64 runway-frame metres from the estimator (no aux heads evaluated)."""
-        use = self.usable(boxes_px, mask)
-        return self.target_scaler.to_metres(self.estimator(self.features(boxes_px, use), use))
+    def estimate_m(self, boxes_px: torch.Tensor, used: torch.Tensor) -> torch.Tensor:
+        """(B, N, 4), (B, N) views to use (`usable(boxes_px, detected)`) -> (B, O) float64 runway-frame metres
+        from the estimator (no aux heads evaluated)."""
+        return self.target_scaler.to_metres(self.estimator(self.features(boxes_px, used), used))
 
     def standardisation(self) -> dict[str, dict[str, list[float]]]:
         """The normalisation constants, as plain lists for config.json."""

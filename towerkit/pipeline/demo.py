@@ -204,22 +204,15 @@ def _train(data_dir: Path, run_dir: Path, registry: Any, config: DemoConfig, rep
 
 def bundle_vs_torch(bundle_path: Path, output: Any, method: str) -> float:
     """Largest horizontal distance (m) between the bundle's (onnxruntime) and the evaluated torch model's positions
-    over every test frame-set of the evaluation."""
+    over every test frame-set of the evaluation (both in runway metres, as the positioners give them)."""
     from towerkit.bundle import open_bundle
-    from towerkit.geo import geodesic_inverse
+    from towerkit.evaluate.suite import predict_eval_set
 
     bundle = open_bundle(bundle_path)
-    samples = output.samples
-    slots = [list(samples.camera_ids).index(c) for c in bundle.camera_ids]
-    boxes = np.nan_to_num(np.asarray(samples.boxes_px, np.float32)[:, slots], nan=0.0)
-    mask = np.asarray(samples.detected, bool)[:, slots]
-    metres = bundle.positioner(threads=2).estimate_m(boxes, mask)
-    ok = mask.any(axis=1)
-    up = metres[:, 2] if metres.shape[1] > 2 else samples.runway_m[:, 2]
-    lat, lon, _ = bundle.runway_frame().runway_to_geodetic(np.where(ok, metres[:, 0], 0.0), np.where(ok, metres[:, 1], 0.0),
-                                                           np.where(ok, up, 0.0))
-    torch_result = output.nominal[method]
-    _, distance = geodesic_inverse(torch_result.pred_lat_deg[ok], torch_result.pred_lon_deg[ok], lat[ok], lon[ok])
+    onnx_m = predict_eval_set(bundle.positioner(threads=2), output.samples).runway_m
+    torch_m = output.nominal[method].pred_runway_m
+    ok = np.isfinite(onnx_m).all(axis=1) & np.isfinite(torch_m).all(axis=1)
+    distance = np.hypot(onnx_m[ok, 0] - torch_m[ok, 0], onnx_m[ok, 1] - torch_m[ok, 1])
     return float(np.max(distance, initial=0.0))
 
 

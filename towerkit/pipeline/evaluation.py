@@ -1,6 +1,6 @@
-"""Evaluate trained run directories on a dataset: wrap each `Positioner` as an evaluation Predictor, build the
-geometry the baselines and the bound need from the dataset's manifest and the descriptor tree, run the suite and
-write the report directory (`towerkit evaluate`)."""
+"""Evaluate trained run directories on a dataset: load each as a `TorchPositioner`, build the geometry the baselines
+and the bound need from the dataset's manifest and the descriptor tree, run the suite and write the report directory
+(`towerkit evaluate`)."""
 
 from __future__ import annotations
 
@@ -9,13 +9,11 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from towerkit.descriptors import Registry, descriptor_sha256
 from towerkit.errors import DataError, ModelMismatchError
 from towerkit.evaluate.output import write_report_dir
 from towerkit.evaluate.samples import EvalSet, load_eval_set
-from towerkit.evaluate.suite import Geometry, Predictor, Progress, SuiteOptions, SuiteOutput, run_suite
+from towerkit.evaluate.suite import Geometry, Progress, SuiteOptions, SuiteOutput, run_suite
 from towerkit.geo import RunwayFrame
 from towerkit.sim.aircraft import aircraft_type
 from towerkit.detect.noise import NoiseConfig
@@ -24,27 +22,6 @@ from towerkit.sim.trajectory import ApproachConfig
 from towerkit.track import DEFAULT_MEASUREMENT, TrackerConfig, measurement_noise_from_metrics
 
 REFERENCE = "learned"
-
-
-def positioner_predictor(positioner: Any, camera_ids: Sequence[str]) -> Predictor:
-    """A Predictor over EvalSet slots `camera_ids` from a `towerkit.train.Positioner` (its own cameras may be a
-    subset: the others are ignored; frames none of its cameras detected get NaN)."""
-    slots = [list(camera_ids).index(c) if c in camera_ids else -1 for c in positioner.camera_ids]
-    missing = [c for c, s in zip(positioner.camera_ids, slots) if s < 0]
-    if missing:
-        raise ModelMismatchError(f"model cameras {missing} are not in the dataset (it has {list(camera_ids)})")
-
-    def predict(boxes_px: np.ndarray, detected: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        boxes = np.nan_to_num(np.asarray(boxes_px, np.float32)[:, slots], nan=0.0)
-        mask = np.asarray(detected, bool)[:, slots]
-        batch = positioner.predict_batch(boxes, mask)
-        lat, lon = np.asarray(batch.lat_deg, np.float64), np.asarray(batch.lon_deg, np.float64)
-        none = ~mask.any(axis=1)
-        lat, lon = np.where(none, np.nan, lat), np.where(none, np.nan, lon)
-        h = None if batch.h_ell_m is None else np.where(none, np.nan, np.asarray(batch.h_ell_m, np.float64))
-        return lat, lon, h
-
-    return predict
 
 
 def geometry_of(dataset: Any, registry: Registry) -> Geometry:
@@ -82,8 +59,8 @@ def dataset_info(dataset: Any, samples: EvalSet) -> dict[str, Any]:
 
 
 def load_positioner(run_dir: Path, geometry: Geometry) -> Any:
-    """Positioner of a run directory, verified against the geometry's airport and its cameras' descriptors."""
-    from towerkit.train import Positioner, read_config
+    """TorchPositioner of a run directory, verified against the geometry's airport and its cameras' descriptors."""
+    from towerkit.train import TorchPositioner, read_config
 
     config = read_config(run_dir)
     if config.airport.icao != geometry.airport.icao or config.airport.runway != geometry.frame.runway.designator:
@@ -95,7 +72,7 @@ def load_positioner(run_dir: Path, geometry: Geometry) -> Any:
     missing = [c for c in config.camera_ids if c not in by_id]
     if missing:
         raise ModelMismatchError(f"{run_dir}: model cameras {missing} are not in the dataset (it has {sorted(by_id)})")
-    return Positioner.load(run_dir, cameras=[by_id[c] for c in config.camera_ids], airport=geometry.airport)
+    return TorchPositioner.load(run_dir, cameras=[by_id[c] for c in config.camera_ids], airport=geometry.airport)
 
 
 def tracker_for_run(run_dir: Path, base: TrackerConfig = TrackerConfig()) -> tuple[TrackerConfig, str]:
@@ -143,8 +120,7 @@ def evaluate_runs(
     samples, dataset = load_eval_set(data_dir, split="test")
     samples = samples.with_any_detection()
     geometry = geometry_of(dataset, registry)
-    predictors = {name: positioner_predictor(load_positioner(Path(run), geometry), samples.camera_ids)
-                  for name, run in models.items()}
+    positioners = {name: load_positioner(Path(run), geometry) for name, run in models.items()}
     seeds = {str(s): int(v) for s, v in zip(dataset.scenarios["scenario_id"], dataset.scenarios["seed"])}
     reference = next(iter(models), None)
     model_info = {} if reference is None else {"reference run": str(models[reference])}
@@ -152,11 +128,11 @@ def evaluate_runs(
         tracker, source = tracker_for_run(Path(models[reference]), options.tracker)
         options = options.model_copy(update={"tracker": tracker})
         notes = (*notes, source)
-    output = run_suite(geometry, samples, predictors, options, reference, seeds, dataset_info(dataset, samples),
+    output = run_suite(geometry, samples, positioners, options, reference, seeds, dataset_info(dataset, samples),
                        model_info, progress)
     report = output.report.model_copy(update={"title": title, "notes": tuple(notes)})
     output = replace(output, report=report)
     if out_dir is not None:
         history = read_history(Path(models[reference])) if reference is not None else None
-        write_report_dir(out_dir, output, geometry.frame, history)
+        write_report_dir(out_dir, output, history)
     return output

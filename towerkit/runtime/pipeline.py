@@ -1,12 +1,14 @@
 """The live runtime: frame-sets in, one WGS84 position per frame-set out. onnxruntime + OpenCV; never torch.
 
     feeds (threads, in step) -> detection stage per camera (threads; towerkit.detect.stage) -> one box per camera
-        -> calibration graphs + estimator (onnxruntime) -> runway frame -> track filter (towerkit.track; on by
-        default, the per-frame position kept in raw_*) -> WGS84 (pyproj) -> sinks (+ annotation)
+        -> OnnxPositioner (calibration graphs + estimator; runway-frame metres) -> track filter (towerkit.track,
+        runway metres; on by default, the per-frame position kept in raw_*) -> WGS84, once per frame-set (pyproj)
+        -> sinks (+ annotation)
 
 `run_video` reads camera videos (files or stream URLs); `run_detections` replays a detections CSV through the
-same locator, so both give the same rows. latency_ms of a row is the time from the frame-set being complete
-(every live camera's frame decoded, or the CSV rows read) to its position being computed.
+same positioner and filter (`towerkit.runtime.rows.RowBuilder`), so both give the same rows. latency_ms of a row
+is the time from the frame-set being complete (every live camera's frame decoded, or the CSV rows read) to its
+row being ready (position, filter and WGS84 conversion).
 
 Example::
 
@@ -23,7 +25,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -38,6 +40,7 @@ from towerkit.detect.stage import StageResult, detection_stage
 from towerkit.errors import DataError
 from towerkit.runtime.feeds import FeedSet, FrameSource, ThreadedFeed, open_video, read_detections, video_properties
 from towerkit.runtime.outputs import PositionRow, Sink
+from towerkit.runtime.rows import RowBuilder
 from towerkit.runtime.timing import StageTimes
 from towerkit.runtime.tracking import TrackStage
 from towerkit.track import TrackerConfig
@@ -83,63 +86,6 @@ class RunSummary:
     @property
     def frame_sets_per_s(self) -> float:
         return self.frames / self.wall_s if self.wall_s > 0 else 0.0
-
-
-class Locator:
-    """Chosen boxes of one frame-set -> PositionRow, through the bundle's ONNX models and the runway frame."""
-
-    def __init__(self, bundle: Bundle, threads: int = 1) -> None:
-        self.bundle = bundle
-        self.positioner = bundle.positioner(threads)
-        self.frame = bundle.runway_frame()
-        self.camera_ids = bundle.camera_ids
-        self.with_height = bundle.manifest.output.with_height
-        self._slot = {c: i for i, c in enumerate(self.camera_ids)}
-
-    def locate(self, frame: int, t_s: float, boxes: Mapping[str, np.ndarray], ready_s: float,
-               times: StageTimes | None = None) -> PositionRow:
-        """Position from the boxes present (camera id -> (x, y, w, h)); empty position when there is none."""
-        used = tuple(sorted(boxes))
-        if not used:
-            return PositionRow(frame, t_s, None, None, None, None, None, None, None, (), _ms_since(ready_s))
-        started = time.perf_counter()
-        batch = np.zeros((1, len(self.camera_ids), 4), dtype=np.float32)
-        mask = np.zeros((1, len(self.camera_ids)), dtype=bool)
-        for camera_id in used:
-            batch[0, self._slot[camera_id]] = boxes[camera_id]
-            mask[0, self._slot[camera_id]] = True
-        metres = self.positioner.estimate_m(batch, mask)[0]
-        # The cameras the estimate really used: a camera's usable range (towerkit.camera.usable) may leave one out.
-        usable = self.positioner.usable(batch, mask)[0]
-        used = tuple(c for c in used if usable[self._slot[c]])
-        estimated = time.perf_counter()
-        along, cross = float(metres[0]), float(metres[1])
-        up = float(metres[2]) if self.with_height else 0.0
-        lat, lon, h_ell = (float(np.asarray(v)) for v in self.frame.runway_to_geodetic(along, cross, up))
-        dtt = float(self.frame.distance_to_touchdown_nm(along))
-        if times is not None:
-            times.add("estimate", estimated - started)
-            times.add("geodesy", time.perf_counter() - estimated)
-        h_msl = h_ell - self.bundle.airport.geoid_undulation_m
-        return PositionRow(
-            frame, t_s, lat, lon, h_ell if self.with_height else None, h_msl if self.with_height else None,
-            along, cross, dtt, used, _ms_since(ready_s),
-        )
-
-
-def _tracked(track: TrackStage | None, row: PositionRow, times: StageTimes) -> PositionRow:
-    """The row through the track stage (when on), timed; latency_ms then includes the filter."""
-    if track is None:
-        return row
-    started = time.perf_counter()
-    out = track.apply(row)
-    seconds = time.perf_counter() - started
-    times.add("track", seconds)
-    return replace(out, latency_ms=out.latency_ms + seconds * 1000.0)
-
-
-def _ms_since(start_s: float) -> float:
-    return (time.perf_counter() - start_s) * 1000.0
 
 
 def _camera_fps(bundle: Bundle, camera_ids: Sequence[str]) -> float:
@@ -193,8 +139,7 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
         fps = _camera_fps(bundle, list(sources))
         spec = config.detector_spec(bundle)
         detectors = {camera_id: detection_stage(spec, camera_id) for camera_id in sorted(sources)}
-        locator = Locator(bundle, config.onnx_threads)
-        track = TrackStage(bundle, config.tracker, notify) if config.track else None
+        builder = RowBuilder(bundle, config.onnx_threads, TrackStage(bundle, config.tracker, notify) if config.track else None)
         annotator = None
         if annotate is not None:
             from towerkit.runtime.annotate import Annotator
@@ -239,8 +184,7 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
                 detections[camera_id] = result.detections
                 if result.chosen is not None:
                     chosen[camera_id] = result.chosen_xywh
-            row = locator.locate(frameset.frame, frameset.t_s, chosen, frameset.ready_s, times)
-            row = _tracked(track, row, times)
+            row = builder.build(frameset.frame, frameset.t_s, chosen, frameset.ready_s, times)
             written = time.perf_counter()
             for sink in sinks:
                 sink.write(row)
@@ -307,14 +251,13 @@ def _close_all(sinks: Sequence[Sink], annotator: Any) -> None:
 
 def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], config: RuntimeConfig = RuntimeConfig(),
                    notify: Notify = print, on_row: Callable[[PositionRow], None] | None = None) -> RunSummary:
-    """Replay a detections CSV (docs/RUNTIME.md) through the locator: one row per frame from its first to its
-    last frame; frames without rows are frame-sets nobody detected anything in."""
+    """Replay a detections CSV (docs/RUNTIME.md) through the positioner and filter: one row per frame from its first
+    to its last frame; frames without rows are frame-sets nobody detected anything in."""
     try:
         rows = read_detections(path)
         check_cameras(bundle, list(rows.camera_ids))
         fps = _camera_fps(bundle, list(rows.camera_ids))
-        locator = Locator(bundle, config.onnx_threads)
-        track = TrackStage(bundle, config.tracker, notify) if config.track else None
+        builder = RowBuilder(bundle, config.onnx_threads, TrackStage(bundle, config.tracker, notify) if config.track else None)
         gate_px = config.detector_spec(bundle).roi.gate_px  # the video run's stage chooses with the same gate
     except BaseException:
         _abort_all(sinks)
@@ -331,7 +274,7 @@ def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], conf
                 choice = selectors[camera_id].choose(boxes, scores)
                 if choice is not None:
                     chosen[camera_id] = np.asarray(boxes, dtype=np.float64)[choice].copy()
-            row = _tracked(track, locator.locate(frame, t_s, chosen, ready, times), times)
+            row = builder.build(frame, t_s, chosen, ready, times)
             for sink in sinks:
                 sink.write(row)
             summary.frames += 1

@@ -1,0 +1,90 @@
+"""The positioner: one frame-set's pixel boxes (any subset of the cameras) -> runway-frame metres.
+
+Two implementations do this one job: `towerkit.train.TorchPositioner` (a run directory, torch) and
+`towerkit.bundle.OnnxPositioner` (a bundle, onnxruntime, no torch). This base class holds what they share: input
+checks, the camera's usable range (computed once per frame-set) and the result (`RunwayPositions`); a subclass only
+runs its networks on the views to use (`_estimate_m`).
+
+Example::
+
+    positioner = bundle.positioner()                       # or TorchPositioner.load("runs/wsss")
+    position = positioner.predict({"wsss-cam1": (1010.2, 533.0, 9.1, 3.4), "wsss-cam2": None})
+    position.along_m, position.cross_m, position.cameras_used
+    lat, lon, h_ell = bundle.runway_frame().runway_to_geodetic(position.along_m, position.cross_m, 0.0)
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from towerkit.camera.usable import usable_views
+from towerkit.errors import DataError, ModelMismatchError
+from towerkit.positioning.result import RunwayPosition, RunwayPositions
+
+Box = Sequence[float]
+
+
+class Positioner(ABC):
+    """Pixel boxes in camera slots `camera_ids` (sorted) -> `RunwayPositions` (along, cross[, up] metres)."""
+
+    #: Camera slots, sorted ids.
+    camera_ids: tuple[str, ...]
+    #: Each slot's minimum box width (towerkit.camera.usable); zeros: every detected view is used.
+    min_box_width_px: tuple[float, ...]
+    #: Whether the model regresses height (up_m) besides along and cross.
+    with_height: bool
+
+    @abstractmethod
+    def _estimate_m(self, boxes_px: np.ndarray, used: np.ndarray) -> np.ndarray:
+        """(B, N, 4) float32 boxes (zeros where not detected), (B, N) views to use -> (B, D) float64 metres
+        (rows without any used view may hold anything; they become NaN)."""
+
+    def usable(self, boxes_px: np.ndarray, detected: np.ndarray) -> np.ndarray:
+        """(B, N) the detected views the estimator reads (each camera's usable range, towerkit.camera.usable)."""
+        return usable_views(boxes_px, detected, self.min_box_width_px)
+
+    def predict_batch(self, boxes_px: np.ndarray, detected: np.ndarray) -> RunwayPositions:
+        """(B, N, 4) pixel boxes in `camera_ids` order and (B, N) detected -> RunwayPositions (NaN rows: none)."""
+        boxes = np.asarray(boxes_px, dtype=np.float32)
+        detected = np.asarray(detected, dtype=bool)
+        n = len(self.camera_ids)
+        if boxes.ndim != 3 or boxes.shape[1:] != (n, 4) or detected.shape != boxes.shape[:2]:
+            raise DataError(
+                f"positioner input must be boxes (B, {n}, 4) and detected (B, {n}) for cameras "
+                f"{list(self.camera_ids)}; received {boxes.shape} and {detected.shape}"
+            )
+        boxes = np.where(detected[..., None], boxes, 0.0).astype(np.float32)
+        if not np.isfinite(boxes).all():
+            raise DataError("detected boxes must be finite")
+        used = self.usable(boxes, detected)
+        runway_m = np.array(self._estimate_m(boxes, used), dtype=np.float64)
+        runway_m[~used.any(axis=1)] = np.nan
+        return RunwayPositions(self.camera_ids, runway_m, used)
+
+    def slot_boxes(self, boxes_by_camera: Mapping[str, Box | None]) -> tuple[np.ndarray, np.ndarray]:
+        """One frame-set, camera id -> box (x, y, w, h) or None -> (1, N, 4) float32 boxes and (1, N) detected."""
+        unknown = sorted(set(boxes_by_camera) - set(self.camera_ids))
+        if unknown:
+            raise ModelMismatchError(f"model has no camera {unknown} (its cameras: {list(self.camera_ids)})")
+        boxes = np.zeros((1, len(self.camera_ids), 4), dtype=np.float32)
+        detected = np.zeros((1, len(self.camera_ids)), dtype=bool)
+        for i, camera_id in enumerate(self.camera_ids):
+            box = boxes_by_camera.get(camera_id)
+            if box is not None:
+                boxes[0, i], detected[0, i] = box, True
+        return boxes, detected
+
+    def predict(self, boxes_by_camera: Mapping[str, Box | None]) -> RunwayPosition:
+        """One frame-set: camera id -> box (x, y, w, h) in that camera's full-frame pixels, or None when missed.
+        Boxes must be finite with w, h > 0; a frame-set no camera detected gives a position that is not located."""
+        for camera_id, box in boxes_by_camera.items():
+            if box is None:
+                continue
+            values = tuple(float(v) for v in box)
+            if len(values) != 4 or not all(math.isfinite(v) for v in values) or values[2] <= 0 or values[3] <= 0:
+                raise DataError(f"camera {camera_id}: box must be finite (x, y, w, h) with w, h > 0 (got {box})")
+        return self.predict_batch(*self.slot_boxes(boxes_by_camera))[0]
