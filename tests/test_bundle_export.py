@@ -131,9 +131,11 @@ def test_external_data_is_refused():
         make_session(proto.SerializeToString(), "models/calibration-cam-a.onnx")
 
 
-def test_usable_range_gates_the_same_views_in_torch_and_onnx():
+def test_usable_range_gates_the_same_views_in_torch_and_onnx(monkeypatch):
     """A camera's minimum box width (add-camera's usable range) leaves its small boxes out when another camera saw
-    the aircraft, and keeps them when it is alone: the torch model and the ONNX positioner agree to 1e-5."""
+    the aircraft, and keeps them when it is alone: the torch model and the ONNX positioner agree to 1e-5, and the
+    positioner applies the rule once per batch of frame-sets."""
+    import towerkit.positioning.positioner as positioner_module
     from towerkit.camera.usable import usable_views
 
     model = _model(["cam-a", "cam-b", "cam-c"], SMALL_NETWORK, seed=7)
@@ -142,19 +144,23 @@ def test_usable_range_gates_the_same_views_in_torch_and_onnx():
     gates = [c.min_box_width_px for c in model.cameras]
     positioner = OnnxPositioner(model.camera_ids, exported.calibration, exported.estimator, OUTPUT,
                                 min_box_width_px=gates)
-    boxes, mask = _random_inputs(3, 64, seed=3)
+    boxes, detected = _random_inputs(3, 64, seed=3)
     boxes[:, 2, 2] = np.where(np.arange(64) % 2 == 0, 8.0, 20.0)  # cam-c: half small, half large
-    use = usable_views(boxes, mask, gates)
-    small_c = mask[:, 2] & (boxes[:, 2, 2] < 12.0)
-    assert not use[small_c & mask[:, :2].any(axis=1), 2].any()  # small and not alone: left out
-    assert use[small_c & ~mask[:, :2].any(axis=1), 2].all()  # small but alone: used
-    assert np.array_equal(use[~small_c], mask[~small_c])
+    use = usable_views(boxes, detected, gates)
+    small_c = detected[:, 2] & (boxes[:, 2, 2] < 12.0)
+    assert not use[small_c & detected[:, :2].any(axis=1), 2].any()  # small and not alone: left out
+    assert use[small_c & ~detected[:, :2].any(axis=1), 2].all()  # small but alone: used
+    assert np.array_equal(use[~small_c], detected[~small_c])
     with torch.no_grad():
         gated = model.estimator(model.features(torch.from_numpy(boxes), torch.from_numpy(use)), torch.from_numpy(use))
-        direct = model(torch.from_numpy(boxes), torch.from_numpy(mask)).estimate
-    assert torch.equal(model.usable(torch.from_numpy(boxes), torch.from_numpy(mask)), torch.from_numpy(use))
+        direct = model(torch.from_numpy(boxes), torch.from_numpy(detected)).estimate
+    assert torch.equal(model.usable(torch.from_numpy(boxes), torch.from_numpy(detected)), torch.from_numpy(use))
     assert torch.allclose(gated, direct, atol=1e-6)
-    onnx_out = positioner.estimate_normalised(boxes, mask)
-    assert np.abs(onnx_out - direct.numpy()).max() <= PARITY_ATOL
+    calls = []
+    monkeypatch.setattr(positioner_module, "usable_views", lambda *a: calls.append(1) or usable_views(*a))
+    positions = positioner.predict_batch(boxes, detected)
+    assert len(calls) == 1 and np.array_equal(positions.used, use)
+    np.testing.assert_array_equal(positions.runway_m, positioner.to_metres(positioner.estimate_normalised(boxes, use)))
+    assert np.abs(positioner.estimate_normalised(boxes, use) - direct.numpy()).max() <= PARITY_ATOL
     ungated = OnnxPositioner(model.camera_ids, exported.calibration, exported.estimator, OUTPUT)
-    assert np.abs(ungated.estimate_normalised(boxes, mask) - onnx_out).max() > 1e-4  # the gate changed something
+    assert np.abs(ungated.predict_batch(boxes, detected).runway_m - positions.runway_m).max() > 1e-3  # the gate mattered

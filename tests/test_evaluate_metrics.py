@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from pyproj import Geod
 
-from towerkit.evaluate.metrics import mape_pct, position_errors, score, score_runway
+from towerkit.evaluate.metrics import mape_pct, position_errors, predicted_geodetic, score
 from towerkit.evaluate.result import EvaluationReport, paper_checks, read_report
 from towerkit.evaluate.stats import Summary, distance_bin_index
-from towerkit.geo import RunwayFrame
+from towerkit.geo import RunwayFrame, geodesic_inverse
 
 from .evaluate_helpers import eval_set, registry
 
@@ -38,6 +38,12 @@ def test_summary_matches_hand_arithmetic():
     assert Summary.of(np.array([7.0])).std is None and Summary.of(np.array([])).mean is None
 
 
+def _errors(frame: RunwayFrame, lat, lon, h, pred_lat, pred_lon):
+    """Errors of a prediction given in latitude/longitude: its runway metres are what such a method would report."""
+    along, cross, _ = frame.geodetic_to_runway(np.asarray(pred_lat, float), np.asarray(pred_lon, float), np.asarray(h, float))
+    return position_errors(frame, lat, lon, h, np.column_stack([along, cross]), pred_lat, pred_lon)
+
+
 def _on_centreline(frame: RunwayFrame, dtt_nm: float, cross_m: float = 0.0) -> tuple[float, float, float]:
     along = float(frame.along_for_touchdown_distance_m(dtt_nm))
     lat, lon, h = frame.runway_to_geodetic(along, cross_m, 300.0)
@@ -50,7 +56,7 @@ def test_100_m_along_the_runway_course_is_100_m_along_track_and_no_cross_track(f
     # The geodesic through the threshold, continued from the aircraft towards it: the landing direction there.
     azimuth, _, _ = GEOD.inv(lon, lat, frame.threshold_lon_deg, frame.threshold_lat_deg)
     lon2, lat2, _ = GEOD.fwd(lon, lat, azimuth, 100.0)
-    e = position_errors(frame, [lat], [lon], [h], [lat2], [lon2])
+    e = _errors(frame, [lat], [lon], [h], [lat2], [lon2])
     assert e.along_m[0] == pytest.approx(100.0, abs=1e-3)
     assert e.cross_m[0] == pytest.approx(0.0, abs=1e-3)
     assert e.euclidean_m[0] == pytest.approx(100.0, abs=1e-6)
@@ -60,17 +66,17 @@ def test_100_m_along_the_runway_course_is_100_m_along_track_and_no_cross_track(f
 def test_offset_to_the_right_of_the_course_is_positive_cross_track(frame):
     lat, lon, h = _on_centreline(frame, 6.0, cross_m=40.0)
     lon2, lat2, _ = GEOD.fwd(lon, lat, frame.runway.course_deg + 90.0, 25.0)
-    e = position_errors(frame, [lat], [lon], [h], [lat2], [lon2])
+    e = _errors(frame, [lat], [lon], [h], [lat2], [lon2])
     assert e.cross_m[0] == pytest.approx(25.0, abs=0.01)  # meridian convergence over 11 km: millimetres
     assert abs(e.along_m[0]) < 0.02
     lon3, lat3, _ = GEOD.fwd(lon, lat, frame.runway.course_deg - 90.0, 25.0)
-    assert position_errors(frame, [lat], [lon], [h], [lat3], [lon3]).cross_m[0] == pytest.approx(-25.0, abs=0.01)
+    assert _errors(frame, [lat], [lon], [h], [lat3], [lon3]).cross_m[0] == pytest.approx(-25.0, abs=0.01)
 
 
 def test_degree_errors_and_mape_by_hand(frame):
     truth_lat, truth_lon = np.array([1.0, 2.0]), np.array([100.0, 104.0])
     pred_lat, pred_lon = np.array([1.01, 1.98]), np.array([101.0, 103.0])
-    e = position_errors(frame, truth_lat, truth_lon, np.zeros(2), pred_lat, pred_lon)
+    e = _errors(frame, truth_lat, truth_lon, np.zeros(2), pred_lat, pred_lon)
     assert e.lat_1e5deg == pytest.approx([1000.0, -2000.0])
     assert e.lon_1e5deg == pytest.approx([1e5, -1e5])
     assert mape_pct(pred_lat, truth_lat) == pytest.approx((0.01 / 1.0 + 0.02 / 2.0) / 2 * 100)  # 1.0 %
@@ -80,7 +86,7 @@ def test_degree_errors_and_mape_by_hand(frame):
 
 
 def test_missing_predictions_are_not_scored(frame):
-    e = position_errors(frame, [1.3, 1.31], [103.9, 103.91], [0.0, 0.0], [np.nan, 1.31], [np.nan, 103.91])
+    e = _errors(frame, [1.3, 1.31], [103.9, 103.91], [0.0, 0.0], [np.nan, 1.31], [np.nan, 103.91])
     assert e.predicted.tolist() == [False, True]
     assert np.isnan(e.along_m[0]) and e.euclidean_m[1] == pytest.approx(0.0, abs=1e-6)
 
@@ -90,7 +96,7 @@ def test_score_groups_by_distance_time_of_day_and_camera_count(frame):
     pred = samples.runway_m.copy()
     pred[:, 0] += 30.0  # 30 m further along everywhere
     pred[::7] = np.nan  # every 7th frame unpredicted
-    result = score_runway("shifted", frame, samples, pred[:, :2])
+    result = score("shifted", frame, samples, pred[:, :2])
     m = result.metrics
     predicted = np.isfinite(pred[:, 0])
     assert m.n_frames == len(samples) and m.n_predicted == int(predicted.sum())
@@ -108,13 +114,56 @@ def test_score_groups_by_distance_time_of_day_and_camera_count(frame):
 def test_score_rejects_misaligned_predictions(frame):
     samples = eval_set(seeds=(1,))
     with pytest.raises(ValueError, match="do not match"):
-        score("bad", frame, samples, np.zeros(3), np.zeros(3))
+        score("bad", frame, samples, np.zeros((3, 2)))
+
+
+@pytest.mark.parametrize("with_height", [False, True])
+def test_score_in_runway_metres_equals_the_geodetic_round_trip_it_replaced(frame, monkeypatch, with_height):
+    """`score` reads a method's runway metres directly and converts to WGS84 once; the path it replaced (runway ->
+    WGS84 -> runway for along/cross, predicted ellipsoidal height for up) gives the same errors to 1e-8 m."""
+    samples = eval_set(seeds=(1,)).with_any_detection()
+    rng = np.random.default_rng(3)
+    pred = samples.runway_m + rng.normal(size=(len(samples), 3)) * [60.0, 6.0, 9.0]
+    pred = pred if with_height else pred[:, :2]
+    pred[::9] = np.nan
+    calls = []
+    convert = RunwayFrame.runway_to_geodetic
+    monkeypatch.setattr(RunwayFrame, "runway_to_geodetic", lambda self, *a: calls.append(1) or convert(self, *a))
+    result = score("m", frame, samples, pred)
+    assert len(calls) == 1  # the report's one conversion
+
+    ok = np.isfinite(pred).all(axis=1)
+    up = pred[:, 2] if with_height else samples.runway_m[:, 2]
+    lat, lon, h = (np.asarray(v) for v in convert(frame, np.where(ok, pred[:, 0], 0.0), np.where(ok, pred[:, 1], 0.0),
+                                                   np.where(ok, up, 0.0)))
+    along, cross, _ = frame.geodetic_to_runway(lat, lon, samples.h_ell_m)
+    t_along, t_cross, _ = frame.geodetic_to_runway(samples.lat_deg, samples.lon_deg, samples.h_ell_m)
+    _, distance = geodesic_inverse(samples.lat_deg, samples.lon_deg, lat, lon)
+    e = result.errors
+    assert np.array_equal(e.predicted, ok)
+    np.testing.assert_allclose(e.along_m[ok], (along - t_along)[ok], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(e.cross_m[ok], (cross - t_cross)[ok], rtol=0, atol=1e-8)
+    np.testing.assert_array_equal(e.euclidean_m[ok], distance[ok])
+    np.testing.assert_array_equal(e.lat_1e5deg[ok], ((lat - samples.lat_deg) * 1e5)[ok])
+    if with_height:
+        np.testing.assert_allclose(e.up_m[ok], (h - samples.h_ell_m)[ok], rtol=0, atol=1e-9)
+    else:
+        assert e.up_m is None and result.pred_h_ell_m is None
+    overall = result.metrics.overall
+    assert overall.n == int(ok.sum())
+    assert overall.along_abs_m.mean == pytest.approx(np.abs(along - t_along)[ok].mean(), abs=1e-8)
+    assert overall.cross_m.p95 == pytest.approx(np.percentile((cross - t_cross)[ok], 95.0), abs=1e-8)
+    assert overall.euclidean_m.median == np.median(distance[ok])
+    assert result.metrics.mape_lat_pct == mape_pct(lat[ok], samples.lat_deg[ok])
+    lat2, lon2, _ = predicted_geodetic(frame, pred, samples.runway_m[:, 2])
+    np.testing.assert_array_equal(lat2, result.pred_lat_deg)
+    np.testing.assert_array_equal(result.pred_runway_m, pred)
 
 
 def test_report_json_has_no_nan_and_round_trips(tmp_path, frame):
     samples = eval_set(seeds=(1,)).with_any_detection()
     pred = np.full((len(samples), 2), np.nan)  # nothing predicted: every statistic undefined
-    metrics = score_runway("nothing", frame, samples, pred).metrics
+    metrics = score("nothing", frame, samples, pred).metrics
     report = EvaluationReport(dataset={"n": len(samples)}, noise={}, nominal=(metrics,), reference_method="nothing",
                               paper_checks=paper_checks(metrics, ()))
     text = report.to_json()
@@ -140,7 +189,7 @@ def test_paper_checks_say_which_prior_a_figure_needs(frame):
 
     samples = eval_set(seeds=(1,)).with_any_detection()
     pred = samples.runway_m[:, :2] + [10.0, 0.0]
-    ours = score_runway("ours", frame, samples, pred).metrics
+    ours = score("ours", frame, samples, pred).metrics
     # paper RMS: 32.8, 8.2, 22.4, 84.1, 54.5 m; bounds (no prior, on profile, on path):
     bound = (_bound_row("(0,2]", 25.0, 20.0, 10.0), _bound_row("(2,4]", 20.0, 5.0, 2.0),
              _bound_row("(4,6]", 30.0, 25.0, 10.0), _bound_row("(6,8]", 100.0, 90.0, 85.0),
@@ -164,7 +213,7 @@ def test_acceptance_checks_compare_means_bin_by_bin(frame):
     samples = eval_set(seeds=(1,)).with_any_detection()
 
     def shifted(name: str, metres: float):
-        return score_runway(name, frame, samples, samples.runway_m[:, :2] + [metres, 0.0]).metrics
+        return score(name, frame, samples, samples.runway_m[:, :2] + [metres, 0.0]).metrics
 
     ours, good, bad = shifted("learned", 5.0), shifted("geometric multi-view", 50.0), shifted("monocular", 4.0)
     miscal = ConditionResult(condition="miscalibration 0.5 deg common", kind="miscalibration", methods=(ours, good))

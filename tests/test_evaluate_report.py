@@ -158,3 +158,41 @@ def test_one_bin_label_everywhere():
 
     assert [bin_title(label) for label in bin_labels()] == ["2 NM", "4 NM", "6 NM", "8 NM", "10 NM"]
     assert bin_title(10.0) == bin_title("(8,10]") == "10 NM"
+
+
+def test_trained_run_is_scored_in_runway_metres_with_one_wgs84_conversion_per_method(dataset, run_dir, monkeypatch):
+    """The learned method and its track-filter twin are each converted to WGS84 once (for the latitude/longitude
+    columns, the geodesic error, MAPE); their errors equal the path this replaced (the positioner's WGS84, then
+    along/cross from latitude/longitude), computed here independently from the run's TorchPositioner."""
+    import numpy as np
+
+    from towerkit.evaluate.stats import Summary
+    from towerkit.geo import RunwayFrame, geodesic_inverse
+    from towerkit.train import TorchPositioner
+
+    calls = []
+    convert = RunwayFrame.runway_to_geodetic
+    monkeypatch.setattr(RunwayFrame, "runway_to_geodetic", lambda self, *a: calls.append(1) or convert(self, *a))
+    options = SuiteOptions(baselines=False, bound=False, camera_missing=False, miscalibration_deg=(), noise_factor=None)
+    output = evaluate_runs({"learned": run_dir}, dataset, None, options, registry())
+    assert list(output.nominal) == ["learned", TRACKED] and len(calls) == 2
+    monkeypatch.undo()
+
+    samples, positioner = output.samples, TorchPositioner.load(run_dir)
+    assert positioner.camera_ids == samples.camera_ids
+    positions = positioner.predict_batch(np.nan_to_num(samples.boxes_px, nan=0.0), samples.detected)
+    frame = positioner.frame
+    lat, lon, _ = frame.runway_to_geodetic(positions.along_m, positions.cross_m, np.zeros(len(samples)))
+    along, cross, _ = frame.geodetic_to_runway(lat, lon, samples.h_ell_m)
+    t_along, t_cross, _ = frame.geodetic_to_runway(samples.lat_deg, samples.lon_deg, samples.h_ell_m)
+    _, distance = geodesic_inverse(samples.lat_deg, samples.lon_deg, lat, lon)
+    learned = output.nominal["learned"]
+    np.testing.assert_array_equal(learned.pred_runway_m, positions.runway_m)
+    np.testing.assert_array_equal(learned.pred_lat_deg, lat)
+    np.testing.assert_allclose(learned.errors.along_m, along - t_along, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(learned.errors.cross_m, cross - t_cross, rtol=0, atol=1e-8)
+    np.testing.assert_array_equal(learned.errors.euclidean_m, distance)
+    overall = learned.metrics.overall
+    assert overall.lat_1e5deg == Summary.of((lat - samples.lat_deg) * 1e5)
+    assert overall.euclidean_m == Summary.of(distance)
+    assert overall.along_abs_m.mean == pytest.approx(np.abs(along - t_along).mean(), abs=1e-8)

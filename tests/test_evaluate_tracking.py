@@ -5,12 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from towerkit.evaluate.metrics import score_runway
+from towerkit.evaluate.metrics import score
 from towerkit.evaluate.suite import SuiteOptions, run_suite
 from towerkit.evaluate.tracking import TRACKED, tracked_result
-from towerkit.track import MeasurementNoise, TrackerConfig
+from towerkit.positioning import Positioner
+from towerkit.track import MeasurementNoise, TrackerConfig, track_positions
 
-from .evaluate_helpers import eval_set, wsss_geometry
+from .evaluate_helpers import CAMERAS, eval_set, wsss_geometry
 
 NOISE = MeasurementNoise(bins_nm=(10.0,), along_sigma_m=(40.0,), cross_sigma_m=(4.0,), source="test")
 SIGMA = np.array([40.0, 4.0])
@@ -22,10 +23,24 @@ def noisy_predictions(samples, seed: int = 0) -> np.ndarray:
     return samples.runway_m[:, :2] + rng.normal(size=(len(samples), 2)) * SIGMA
 
 
+class NoisyTruth(Positioner):
+    """A "model" whose per-frame answer (runway metres) is given: the truth plus white noise, one row per frame-set."""
+
+    camera_ids = CAMERAS
+    min_box_width_px = (0.0, 0.0)
+    with_height = False
+
+    def __init__(self, runway_m: np.ndarray) -> None:
+        self.runway_m = runway_m
+
+    def _estimate_m(self, boxes_px: np.ndarray, used: np.ndarray) -> np.ndarray:
+        return self.runway_m
+
+
 def test_track_filter_beats_white_noise_predictions_and_restarts_per_approach():
     geometry = wsss_geometry()
     samples = eval_set(seeds=(1, 2), noise=None).with_any_detection()
-    learned = score_runway("learned", geometry.frame, samples, noisy_predictions(samples))
+    learned = score("learned", geometry.frame, samples, noisy_predictions(samples))
     config = TrackerConfig(measurement=NOISE, process_psd=(1.0, 0.1, 0.1))  # white noise only: smoother than the default
     result, status = tracked_result(geometry.frame, samples, learned, config)
     assert result.method == TRACKED and result.metrics.n_predicted == len(samples)
@@ -35,16 +50,50 @@ def test_track_filter_beats_white_noise_predictions_and_restarts_per_approach():
     np.testing.assert_allclose(result.pred_lat_deg[first], learned.pred_lat_deg[first], atol=1e-9)
 
 
+@pytest.mark.parametrize("with_height", [False, True])
+def test_tracked_method_filters_runway_metres_as_the_geodetic_round_trip_did(with_height, monkeypatch):
+    """The filter reads the learned method's runway metres directly and its output is converted to WGS84 once; the
+    path it replaced (learned lat/lon/height -> runway frame -> filter) gives the same metrics to 1e-6 m."""
+    geometry = wsss_geometry()
+    frame = geometry.frame
+    samples = eval_set(seeds=(1, 2), noise=None).with_any_detection()
+    pred = noisy_predictions(samples)
+    if with_height:
+        pred = np.column_stack([pred, samples.runway_m[:, 2] + np.random.default_rng(1).normal(size=len(samples)) * 5.0])
+    pred[5:9] = np.nan
+    noise = NOISE.model_copy(update={"up_sigma_m": (5.0,)}) if with_height else NOISE
+    config = TrackerConfig(measurement=noise, process_psd=(1.0, 0.1, 0.1))
+    learned = score("learned", frame, samples, pred)
+    calls = []
+    convert = type(frame).runway_to_geodetic
+    monkeypatch.setattr(type(frame), "runway_to_geodetic", lambda self, *a: calls.append(1) or convert(self, *a))
+    result, status = tracked_result(frame, samples, learned, config)
+    assert len(calls) == 1
+    monkeypatch.undo()
+
+    height = learned.pred_h_ell_m if with_height else samples.h_ell_m
+    along, cross, up = frame.geodetic_to_runway(learned.pred_lat_deg, learned.pred_lon_deg, height)
+    z = np.stack([along, cross, up] if with_height else [along, cross], axis=1)
+    z[~np.isfinite(learned.pred_lat_deg)] = np.nan
+    old = np.full(z.shape, np.nan)
+    for scenario in dict.fromkeys(samples.scenario_id.tolist()):
+        rows = np.flatnonzero(samples.scenario_id == scenario)
+        rows = rows[np.argsort(samples.t_s[rows], kind="stable")]
+        old[rows] = track_positions(samples.t_s[rows], z[rows], config, frame.touchdown_along_m).position_m
+    replaced = score("old", frame, samples, old)
+    np.testing.assert_allclose(result.pred_runway_m, old, rtol=0, atol=1e-6)
+    for name in ("along_abs_m", "cross_abs_m", "euclidean_m", "lat_1e5deg"):
+        new_summary, old_summary = getattr(result.metrics.overall, name), getattr(replaced.metrics.overall, name)
+        assert new_summary.mean == pytest.approx(old_summary.mean, abs=1e-6), name
+        assert new_summary.p95 == pytest.approx(old_summary.p95, abs=1e-6), name
+    assert result.metrics.n_predicted == replaced.metrics.n_predicted
+
+
 def test_suite_reports_the_tracked_method_beside_the_reference():
     geometry = wsss_geometry()
     samples = eval_set(seeds=(1,), noise=None)
 
-    def predictor(boxes_px, detected):  # a "model" whose per-frame answer is the truth plus white noise
-        rows = np.flatnonzero(np.asarray(detected).any(axis=1))
-        pred = np.full((len(detected), 2), np.nan)
-        pred[rows] = noisy_predictions(samples.with_any_detection())
-        lat, lon, _ = geometry.frame.runway_to_geodetic(pred[:, 0], pred[:, 1], 0.0)
-        return lat, lon, None
+    predictor = NoisyTruth(noisy_predictions(samples.with_any_detection()))
 
     options = SuiteOptions(baselines=False, bound=False, camera_missing=False, miscalibration_deg=(), noise_factor=None,
                            tracker=TrackerConfig(measurement=NOISE, process_psd=(1.0, 0.1, 0.1)))
@@ -66,6 +115,6 @@ def test_tracked_method_needs_frame_times():
     from dataclasses import replace
 
     timeless = replace(samples, t_s=None)
-    learned = score_runway("learned", geometry.frame, timeless, noisy_predictions(timeless))
+    learned = score("learned", geometry.frame, timeless, noisy_predictions(timeless))
     with pytest.raises(ValueError, match="t_s"):
         tracked_result(geometry.frame, timeless, learned, TrackerConfig(measurement=NOISE))

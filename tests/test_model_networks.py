@@ -17,7 +17,7 @@ from towerkit.model import (
     PositionModel,
     TargetScaler,
     box_features_np,
-    compact_present,
+    compact_used,
     with_cameras,
 )
 
@@ -94,10 +94,10 @@ def test_absent_cameras_are_skipped_not_zero_filled():
 
 @settings(max_examples=40, deadline=None)
 @given(st.lists(st.lists(st.booleans(), min_size=4, max_size=4), min_size=1, max_size=8))
-def test_compact_present_keeps_order_and_counts(rows: list[list[bool]]):
+def test_compact_used_keeps_order_and_counts(rows: list[list[bool]]):
     mask = torch.tensor(rows)
     features = torch.arange(len(rows) * 4 * 2, dtype=torch.float32).reshape(len(rows), 4, 2)
-    compacted, lengths = compact_present(features, mask)
+    compacted, lengths = compact_used(features, mask)
     for i, row in enumerate(rows):
         present = [j for j, m in enumerate(row) if m]
         assert lengths[i] == len(present)

@@ -75,13 +75,13 @@ def setup_airport_n() -> float:
 
 def test_detections_csv_gives_the_same_output_and_matches_torch(setup, tmp_path):
     """`towerkit detect` CSVs of the same clips replayed through the runtime give the video run's positions,
-    and those equal the torch Positioner's for the same boxes (both detect with full tiled passes, so both see
+    and those equal the TorchPositioner's for the same boxes (both detect with full tiled passes, so both see
     exactly the same boxes)."""
     from towerkit.bundle import open_bundle
     from towerkit.detect.run import detect_video
     from towerkit.detect.spec import DetectorSpec
     from towerkit.runtime import RuntimeConfig, open_sink, run_detections
-    from towerkit.train import Positioner
+    from towerkit.train import TorchPositioner
 
     _, video_rows, _ = _run(setup, tmp_path / "video.csv", mode="tiled")
     parts = []
@@ -101,10 +101,12 @@ def test_detections_csv_gives_the_same_output_and_matches_torch(setup, tmp_path)
         assert gap < 1e-6, field  # the CSV keeps boxes to 1e-4 px
     first = boxes[boxes["frame"] == 0]
     chosen = {r.camera_id: (r.x_px, r.y_px, r.w_px, r.h_px) for r in first.sort_values("score").itertuples()}
-    reference = Positioner.load(setup["run"]).predict(chosen)
+    positioner = TorchPositioner.load(setup["run"])
+    reference = positioner.predict(chosen)
+    lat, lon, h_ell = positioner.frame.runway_to_geodetic(reference.along_m, reference.cross_m, reference.up_m)
     row = csv_rows[0]
-    assert abs(reference.lat_deg - row.raw_lat_deg) < 1e-7 and abs(reference.lon_deg - row.raw_lon_deg) < 1e-7
-    assert abs(reference.h_ell_m - row.raw_h_ell_m) < 1e-3
+    assert abs(lat - row.raw_lat_deg) < 1e-7 and abs(lon - row.raw_lon_deg) < 1e-7
+    assert abs(h_ell - row.raw_h_ell_m) < 1e-3
     assert row.track == "init" and abs(row.lat_deg - row.raw_lat_deg) < 1e-9  # a new track starts at the estimate
     assert {r.track for r in csv_rows[1:]} <= {"tracking", "rejected"}
     untracked = []
@@ -200,6 +202,56 @@ def test_detect_and_run_choose_the_same_boxes_on_a_rendered_clip(setup, rendered
         for field in ("lat_deg", "lon_deg", "h_ell_m"):
             gap = max(abs(getattr(a, field) - getattr(b, field)) for a, b in zip(rows, video_rows))
             assert gap < (1e-3 if field == "h_ell_m" else 1e-7), (name, field, gap)  # the CSV keeps 1e-4 px
+
+
+def test_runtime_keeps_runway_metres_until_one_wgs84_conversion_per_frame_set(setup, tmp_path, registry, monkeypatch):
+    """Over a detections CSV on a real bundle: the track filter receives exactly the positioner's runway metres,
+    and each frame-set with a position is converted to WGS84 once (the shown and the raw position together)."""
+    from towerkit.bundle import open_bundle
+    from towerkit.bundle.inference import OnnxPositioner
+    from towerkit.geo import RunwayFrame
+    from towerkit.runtime import RuntimeConfig, open_sink, run_detections
+    from towerkit.track import Tracker
+
+    lines = []
+    for camera_id, n in (("wsss-cam1", 12), ("wsss-cam2", 6)):
+        for frame, (x, y, w, h) in enumerate(approach_boxes(registry, camera_id, n)):
+            if frame not in (4, 5):  # two frame-sets nobody detected: the track coasts through them
+                lines.append({"frame": frame, "t_s": frame / 30.0, "camera_id": camera_id, "x_px": x, "y_px": y,
+                              "w_px": w, "h_px": h, "score": 0.9})
+    pd.DataFrame(lines).to_csv(tmp_path / "boxes.csv", index=False)
+    estimates, measurements, conversions = [], [], []
+    predict_batch, step, convert = OnnxPositioner.predict_batch, Tracker.step, RunwayFrame.runway_to_geodetic
+    monkeypatch.setattr(OnnxPositioner, "predict_batch", lambda self, *a: estimates.append(predict_batch(self, *a)) or estimates[-1])
+    monkeypatch.setattr(Tracker, "step", lambda self, t, z: measurements.append(z) or step(self, t, z))
+    monkeypatch.setattr(RunwayFrame, "runway_to_geodetic",
+                        lambda self, *a: conversions.append(np.size(a[0])) or convert(self, *a))
+    bundle = open_bundle(setup["bundle"])
+    rows = []
+    run_detections(bundle, tmp_path / "boxes.csv", [open_sink(tmp_path / "t.csv", True)], RuntimeConfig(),
+                   lambda m: None, on_row=rows.append)
+    assert len(rows) == len(estimates) == len(measurements) == 12
+    for positions, z, row in zip(estimates, measurements, rows):
+        if row.frame in (4, 5):
+            assert not positions.located[0] and z is None and row.track == "coast" and row.raw_lat_deg is None
+        else:
+            assert z is not None and np.array_equal(z, positions.runway_m[0])  # along, cross, up as estimated
+            assert z.shape == (3,) and row.cameras == positions[0].cameras_used
+    assert conversions == [2 if row.raw_lat_deg is not None else 1 for row in rows]  # one call per frame-set
+    untracked = []
+    conversions.clear()
+    run_detections(bundle, tmp_path / "boxes.csv", [open_sink(tmp_path / "raw.csv", True, with_track=False)],
+                   RuntimeConfig(track=False), lambda m: None, on_row=untracked.append)
+    assert conversions == [1] * 10  # frame-sets without a position are not converted
+    frame = bundle.runway_frame()
+    for positions, row in zip(estimates[-12:], untracked):
+        assert row.located == bool(positions.located[0])
+        if row.located:  # the row is the estimate, converted once
+            lat, lon, h_ell = convert(frame, *positions.runway_m[0])
+            assert (row.along_m, row.cross_m) == (positions.along_m[0], positions.cross_m[0])
+            assert (row.lat_deg, row.lon_deg, row.h_ell_m) == (float(lat), float(lon), float(h_ell))
+            assert row.h_msl_m == row.h_ell_m - bundle.airport.geoid_undulation_m
+            assert row.dtt_nm == float(frame.distance_to_touchdown_nm(row.along_m))
 
 
 class _Frames:
@@ -330,12 +382,12 @@ def test_runtime_and_verify_run_with_torch_blocked(setup):
 
 
 def test_detector_override_oracle_gives_exactly_the_torch_positions(setup, tmp_path, registry):
-    """With the oracle (noise off) on the clips' true boxes, every runtime row equals the torch Positioner's
+    """With the oracle (noise off) on the clips' true boxes, every runtime row equals the TorchPositioner's
     prediction for those boxes: the ONNX bundle, the box choice and the geodesy add nothing."""
     from towerkit.bundle import open_bundle
     from towerkit.detect.spec import DetectorSpec
     from towerkit.runtime import RuntimeConfig, open_sink, run_video
-    from towerkit.train import Positioner
+    from towerkit.train import TorchPositioner
 
     truth_rows, boxes = [], {}
     for camera_id, n in (("wsss-cam1", LONG), ("wsss-cam2", SHORT)):
@@ -350,14 +402,15 @@ def test_detector_override_oracle_gives_exactly_the_torch_positions(setup, tmp_p
     rows = []
     run_video(bundle, setup["clips"], [open_sink(tmp_path / "t.csv", True)], RuntimeConfig(detector=oracle),
               lambda m: None, on_row=rows.append)
-    positioner = Positioner.load(setup["run"])
+    positioner = TorchPositioner.load(setup["run"])
     assert len(rows) == LONG
     for row in rows:
         given = {c: tuple(b[row.frame]) for c, b in boxes.items() if row.frame < len(b)}
         want = positioner.predict(given)
-        assert row.cameras == tuple(sorted(given))
-        assert abs(row.raw_lat_deg - want.lat_deg) < 1e-7 and abs(row.raw_lon_deg - want.lon_deg) < 1e-7
-        assert abs(row.raw_h_ell_m - want.h_ell_m) < 1e-2
+        lat, lon, h_ell = positioner.frame.runway_to_geodetic(want.along_m, want.cross_m, want.up_m)
+        assert row.cameras == tuple(sorted(given)) == want.cameras_used
+        assert abs(row.raw_lat_deg - lat) < 1e-7 and abs(row.raw_lon_deg - lon) < 1e-7
+        assert abs(row.raw_h_ell_m - h_ell) < 1e-2
 
 
 def test_run_failing_before_the_first_frame_leaves_no_output(setup, tmp_path):

@@ -14,7 +14,7 @@ from tests.test_train_fit import FAST, SMALL_NET
 from tests.train_synthetic_data import camera_with, observations_csv, write_dataset
 from towerkit.errors import DataError, ModelMismatchError
 from towerkit.train.camera_ops import with_simulated_camera
-from towerkit.train import AddCameraConfig, PhaseConfig, Positioner, add_camera, load_dataset, load_run, remove_camera, train
+from towerkit.train import AddCameraConfig, PhaseConfig, TorchPositioner, add_camera, load_dataset, load_run, remove_camera, train
 
 NEW_ID = "wsss-cam0"
 QUICK_ADD = AddCameraConfig(threads=1, batch_size=32, val_scenarios=1, samples_per_epoch=None,
@@ -85,7 +85,7 @@ def test_add_camera_trains_the_new_camera(added, base_run: Path, data_dir: Path)
     assert set(config["metrics"]["add_camera"][NEW_ID]) == {
         "without_camera", "with_camera", "with_camera_all_frames", "camera_alone", "min_box_width_px"
     }
-    positioner = Positioner.load(added.run_dir)
+    positioner = TorchPositioner.load(added.run_dir)
     assert positioner.camera_ids == (NEW_ID, "wsss-cam1", "wsss-cam2")
     # The usable range chosen on validation frames is one of the candidates and travels with the checkpoint.
     assert added.min_box_width_px in QUICK_ADD.min_box_width_candidates_px
@@ -140,7 +140,7 @@ def test_remove_camera_keeps_the_rest(added, tmp_path: Path):
     assert set(after) == {name for name in before if ".wsss-cam2." not in name}
     assert all(np.array_equal(after[name].numpy(), before[name].numpy()) for name in after)
     model, _ = load_run(tmp_path / "removed")
-    position = Positioner.load(tmp_path / "removed").predict({"wsss-cam1": (900.0, 540.0, 9.0, 3.0)})
+    position = TorchPositioner.load(tmp_path / "removed").predict({"wsss-cam1": (900.0, 540.0, 9.0, 3.0)})
     assert position.cameras_used == ("wsss-cam1",) and model.camera_ids == (NEW_ID, "wsss-cam1")
     with pytest.raises(ModelMismatchError, match="no camera 'wsss-cam2'"):
         remove_camera(tmp_path / "removed", "wsss-cam2", tmp_path / "again")

@@ -16,7 +16,7 @@ from tests.train_synthetic_data import camera_with, write_dataset
 from towerkit.descriptors import descriptor_sha256
 from towerkit.errors import DataError, ModelMismatchError
 from towerkit.model import NetworkConfig
-from towerkit.train import PhaseConfig, Positioner, TrainConfig, load_dataset, load_run, resolve_airport, train
+from towerkit.train import PhaseConfig, TorchPositioner, TrainConfig, load_dataset, load_run, resolve_airport, train
 from towerkit.train.history import COLUMNS
 
 # One thread: on a shared 2-core machine tiny batches spend more time in OpenMP hand-offs than in maths.
@@ -108,39 +108,39 @@ def test_time_budget_stops_training(data_dir: Path, tmp_path: Path, wsss):
 def test_checkpoint_round_trip_predicts_identically(run, data_dir: Path):
     frames = load_dataset(data_dir).frames.with_any_detection()
     boxes = torch.from_numpy(np.nan_to_num(frames.boxes_px, nan=0.0))
-    mask = torch.from_numpy(frames.detected)
+    detected = torch.from_numpy(frames.detected)
     loaded, config = load_run(run.run_dir)
     with torch.no_grad():
-        assert torch.equal(loaded.estimate_m(boxes, mask), run.model.estimate_m(boxes, mask))
+        used = loaded.usable(boxes, detected)
+        assert torch.equal(loaded.estimate_m(boxes, used), run.model.estimate_m(boxes, used))
     assert config.camera_ids == run.model.camera_ids
 
 
 def test_positioner_single_and_batch_agree(run, data_dir: Path, wsss):
-    from towerkit.geo import RunwayFrame
-
-    positioner = Positioner.load(run.run_dir)
+    positioner = TorchPositioner.load(run.run_dir)
     frames = load_dataset(data_dir).frames.with_any_detection()
     batch = positioner.predict_frame_sets(frames)
+    assert batch.runway_m.shape == (len(frames.frame), 2) and batch.up_m is None and batch.located.all()
+    np.testing.assert_array_equal(batch.n_cameras, frames.detected.sum(axis=1))  # no usable range set: all used
     both = int(np.flatnonzero(frames.detected.all(axis=1))[0])
     boxes = {c: tuple(frames.boxes_px[both, i]) for i, c in enumerate(frames.camera_ids)}
     position = positioner.predict(boxes)
-    assert position.cameras_used == ("wsss-cam1", "wsss-cam2") and position.h_ell_m is None
-    assert position.lat_deg == pytest.approx(batch.lat_deg[both], abs=1e-7)  # 1 cm: batch size changes float sums
-    assert position.lon_deg == pytest.approx(batch.lon_deg[both], abs=1e-7)
-    lat, lon, _ = RunwayFrame.of(wsss, "02L").runway_to_geodetic(batch.along_m[both], batch.cross_m[both], 0.0)
-    assert (float(lat), float(lon)) == pytest.approx((batch.lat_deg[both], batch.lon_deg[both]), abs=1e-9)
+    assert position.cameras_used == ("wsss-cam1", "wsss-cam2") == batch[both].cameras_used and position.up_m is None
+    assert position.along_m == pytest.approx(batch.along_m[both], abs=0.01)  # batch size changes float sums
+    assert position.cross_m == pytest.approx(batch.cross_m[both], abs=0.01)
     one = positioner.predict({"wsss-cam1": boxes["wsss-cam1"], "wsss-cam2": None})
     assert one.cameras_used == ("wsss-cam1",)
     only_cam1 = positioner.predict_frame_sets(frames.take(np.array([both])), cameras=["wsss-cam1"])
-    assert one.lat_deg == pytest.approx(float(only_cam1.lat_deg[0]), abs=1e-7)
+    assert one.along_m == pytest.approx(float(only_cam1.along_m[0]), abs=0.01)
+    assert positioner.frame.runway.designator == "02L"  # the frame its metres are in
 
 
 def test_positioner_rejects_unknown_camera_and_empty_frame(run):
-    positioner = Positioner.load(run.run_dir)
+    positioner = TorchPositioner.load(run.run_dir)
     with pytest.raises(ModelMismatchError, match="no camera \\['cam-x'\\].*wsss-cam1"):
         positioner.predict({"cam-x": (1.0, 2.0, 3.0, 4.0)})
-    with pytest.raises(DataError, match="no camera detected"):
-        positioner.predict({"wsss-cam1": None})
+    nowhere = positioner.predict({"wsss-cam1": None})  # nobody saw it: a position that is not located
+    assert not nowhere.located and nowhere.cameras_used == () and np.isnan(nowhere.along_m)
     with pytest.raises(DataError, match="w, h > 0"):
         positioner.predict({"wsss-cam1": (1.0, 2.0, 0.0, 4.0)})
 
@@ -152,7 +152,7 @@ def test_loading_for_other_cameras_or_airport_is_refused(run, registry, wsss):
         load_run(run.run_dir, cameras=[cam1])
     moved = camera_with("wsss-cam2", base_id="wsss-cam2", azimuth_deg=210.0)
     with pytest.raises(ModelMismatchError, match="\\['wsss-cam2'\\] differ from the ones the model was trained with"):
-        Positioner.load(run.run_dir, cameras=[cam1, moved])
+        TorchPositioner.load(run.run_dir, cameras=[cam1, moved])
     other_airport = wsss.model_copy(update={"geoid_undulation_m": 9.0})
     with pytest.raises(ModelMismatchError, match="airport WSSS descriptor differs"):
         load_run(run.run_dir, airport=other_airport)
@@ -179,14 +179,12 @@ def test_tampered_run_directories_are_refused(run, tmp_path: Path):
         load_run(tmp_path / "nothing")
 
 
-def test_with_height_predicts_ellipsoidal_height(data_dir: Path, tmp_path: Path, wsss):
+def test_with_height_predicts_height_above_the_threshold(data_dir: Path, tmp_path: Path, wsss):
     config = FAST.model_copy(update={"finetune": PhaseConfig(epochs=1, lr=1e-4), "virtual_camera": 0.3})
     result = train(load_dataset(data_dir), wsss, "02L", tmp_path / "h", config, SMALL_NET.model_copy(update={"with_height": True}))
-    positioner = Positioner.load(result.run_dir)
+    positioner = TorchPositioner.load(result.run_dir)
     frames = load_dataset(data_dir).frames.with_any_detection()
     batch = positioner.predict_frame_sets(frames)
-    assert batch.h_ell_m is not None and batch.up_m is not None
-    threshold_h = wsss.ellipsoidal_height_m(wsss.runway("02L").threshold.elevation_m)
-    np.testing.assert_allclose(batch.h_ell_m, batch.up_m + threshold_h, atol=1e-6)
+    assert batch.with_height and batch.up_m is not None and positioner.with_height
     # better than assuming the mean height everywhere
     assert np.abs(batch.up_m - frames.runway_m[:, 2]).mean() < np.abs(frames.runway_m[:, 2] - frames.runway_m[:, 2].mean()).mean()

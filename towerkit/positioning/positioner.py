@@ -50,7 +50,7 @@ class Positioner(ABC):
     def predict_batch(self, boxes_px: np.ndarray, detected: np.ndarray) -> RunwayPositions:
         """(B, N, 4) pixel boxes in `camera_ids` order and (B, N) detected -> RunwayPositions (NaN rows: none)."""
         boxes = np.asarray(boxes_px, dtype=np.float32)
-        detected = np.asarray(detected, dtype=bool)
+        detected = np.array(detected, dtype=bool)  # a copy: `used` may be it, and torch wants writable arrays
         n = len(self.camera_ids)
         if boxes.ndim != 3 or boxes.shape[1:] != (n, 4) or detected.shape != boxes.shape[:2]:
             raise DataError(
