@@ -94,8 +94,8 @@ def ranging_guess(
         enu = rays * range_m[:, None]
         lat, lon, h = enu_to_geodetic(enu[:, 0], enu[:, 1], enu[:, 2], camera.origin)
         point = np.stack(projector.frame.geodetic_to_runway(lat, lon, h), axis=1)
-        seen = projector.project(point, attitude, slots=[slot]).boxes[:, slot, 2]
-        scale = np.where(np.isfinite(seen) & (seen > 0), seen / w, 1.0)
+        projected_w = projector.project(point, attitude, slots=[slot]).boxes[:, slot, 2]
+        scale = np.where(np.isfinite(projected_w) & (projected_w > 0), projected_w / w, 1.0)
         range_m = np.clip(range_m * scale, 50.0, 200_000.0)
     enu = rays * range_m[:, None]
     lat, lon, h = enu_to_geodetic(enu[:, 0], enu[:, 1], enu[:, 2], camera.origin)
@@ -147,25 +147,25 @@ def least_squares_position(
     """
     boxes = np.asarray(boxes_px, np.float64)
     n, n_slots = boxes.shape[0], boxes.shape[1]
-    use = np.asarray(detected, bool).copy()
+    used = np.asarray(detected, bool).copy()
     if slots is not None:
         chosen = np.zeros(n_slots, dtype=bool)
         chosen[list(slots)] = True
-        use &= chosen[None, :]
+        used &= chosen[None, :]
     components = np.array([1.0, 1.0, 1.0, 1.0 if config.use_box_height else 0.0])
-    weight = np.where(use[..., None], components / residual_sigmas(boxes, noise), 0.0)
-    observed = np.where(use[..., None], boxes, 0.0)
+    weight = np.where(used[..., None], components / residual_sigmas(boxes, noise), 0.0)
+    observed = np.where(used[..., None], boxes, 0.0)
     if prior is not None:
-        p = least_squares_position(projector, boxes, use, noise, attitude, config).runway_m
+        p = least_squares_position(projector, boxes, used, noise, attitude, config).runway_m
     else:
-        widths = np.where(use, np.nan_to_num(boxes[..., 2], nan=-1.0), -1.0)
+        widths = np.where(used, np.nan_to_num(boxes[..., 2], nan=-1.0), -1.0)
         best = widths.argmax(axis=1)
         p = np.full((n, 3), np.nan)
         for slot in range(n_slots):
-            rows = (best == slot) & use[:, slot]
+            rows = (best == slot) & used[:, slot]
             if rows.any():
                 p[rows] = ranging_guess(projector, boxes[rows], slot, attitude.take(rows), config.ranging_steps)
-    solvable = use.any(axis=1) & np.isfinite(p).all(axis=1)
+    solvable = used.any(axis=1) & np.isfinite(p).all(axis=1)
     p = np.where(solvable[:, None], p, 0.0)
     def total(boxes: np.ndarray, at: np.ndarray) -> np.ndarray:
         cost = _chi2(boxes, observed, weight)
@@ -201,7 +201,7 @@ def least_squares_position(
     if config.iterations > config.full_iterations:
         cost = total(projector.project(p, attitude).boxes, p)
     p = np.where(solvable[:, None], p, np.nan)
-    return LeastSquaresEstimate(p, np.where(solvable, cost, np.nan), use.sum(axis=1))
+    return LeastSquaresEstimate(p, np.where(solvable, cost, np.nan), used.sum(axis=1))
 
 
 def _merge(old: ProjectedBoxes, new: ProjectedBoxes, take_new: np.ndarray) -> ProjectedBoxes:

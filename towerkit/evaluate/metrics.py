@@ -132,10 +132,10 @@ class GroupMetrics(BaseModel):
 
 def group_metrics(label: str, errors: PositionErrors, rows: np.ndarray) -> GroupMetrics:
     """Summaries over the frames selected by `rows` (bool (S,)) that have a prediction."""
-    use = np.asarray(rows, bool) & errors.predicted
-    values = {name: Summary.of(errors.values(name)[use]) for name in SUMMARY_FIELDS}  # type: ignore[index]
-    up = None if errors.up_m is None else Summary.of(np.abs(errors.up_m[use]))
-    return GroupMetrics(label=label, n=int(use.sum()), up_abs_m=up, **values)
+    selected = np.asarray(rows, bool) & errors.predicted
+    values = {name: Summary.of(errors.values(name)[selected]) for name in SUMMARY_FIELDS}  # type: ignore[index]
+    up = None if errors.up_m is None else Summary.of(np.abs(errors.up_m[selected]))
+    return GroupMetrics(label=label, n=int(selected.sum()), up_abs_m=up, **values)
 
 
 class MethodMetrics(BaseModel):

@@ -43,11 +43,11 @@ class BoxJitter:
 
 
 def insert_slot(
-    features: torch.Tensor, mask: torch.Tensor, extra: torch.Tensor, active: torch.Tensor, position: torch.Tensor
+    features: torch.Tensor, used: torch.Tensor, extra: torch.Tensor, active: torch.Tensor, position: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Insert `extra` (B, F) before slot `position` (B,) in 0..N: (B, N, F), (B, N) -> (B, N + 1, F), (B, N + 1).
 
-    `active` (B,) says whether the inserted slot counts as present; the order of the other slots is kept."""
+    `active` (B,) says whether the inserted slot counts as used; the order of the other slots is kept."""
     n_slots = features.shape[1]
     out_features, out_mask = [], []
     for slot in range(n_slots + 1):
@@ -56,7 +56,7 @@ def insert_slot(
         previous = features[:, min(slot, n_slots - 1)]
         shifted = features[:, max(slot - 1, 0)]
         out_features.append(torch.where(before, previous, torch.where(at, extra, shifted)))
-        m_prev, m_shift = mask[:, min(slot, n_slots - 1)], mask[:, max(slot - 1, 0)]
+        m_prev, m_shift = used[:, min(slot, n_slots - 1)], used[:, max(slot - 1, 0)]
         out_mask.append(torch.where(before[:, 0], m_prev, torch.where(at[:, 0], active, m_shift)))
     return torch.stack(out_features, dim=1), torch.stack(out_mask, dim=1)
 
@@ -65,18 +65,18 @@ def add_virtual_camera(
     model: PositionModel,
     boxes_px: torch.Tensor,
     features: torch.Tensor,
-    mask: torch.Tensor,
+    used: torch.Tensor,
     probability: float,
     jitter: BoxJitter,
     generator: torch.Generator,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """With `probability` per sample (that has a camera), add one virtual view of a detected camera (docstring above).
 
-    boxes (B, N, 4), features (B, N, F), mask (B, N) -> features (B, N + 1, F), mask (B, N + 1). The virtual feature
+    boxes (B, N, 4), features (B, N, F), used (B, N) -> features (B, N + 1, F), used (B, N + 1). The virtual feature
     carries gradients into the source camera's calibration net when the caller's features do."""
-    batch, n_slots = mask.shape
-    active = (torch.rand(batch, generator=generator) < probability) & mask.any(dim=1)
-    scores = torch.rand(batch, n_slots, generator=generator).masked_fill(~mask, -1.0)
+    batch, n_slots = used.shape
+    active = (torch.rand(batch, generator=generator) < probability) & used.any(dim=1)
+    scores = torch.rand(batch, n_slots, generator=generator).masked_fill(~used, -1.0)
     source = scores.argmax(dim=1)
     jittered = jitter.apply(boxes_px[torch.arange(batch), source], generator)
     extra = torch.zeros(batch, features.shape[-1], dtype=features.dtype)
@@ -85,4 +85,4 @@ def add_virtual_camera(
         if bool(chosen.any()):
             extra = torch.where(chosen.unsqueeze(-1), model.calibration[camera_id](jittered), extra)
     position = torch.floor(torch.rand(batch, generator=generator) * (n_slots + 1)).long().clamp_max(n_slots)
-    return insert_slot(features, mask, extra, active, position)
+    return insert_slot(features, used, extra, active, position)

@@ -61,7 +61,7 @@ def _check_new_camera(config: RunConfig, camera: Camera) -> None:
 def _observation_frames(
     path: Path, config: RunConfig, camera: Camera, frame: RunwayFrame, settings: AddCameraConfig
 ) -> tuple[FrameSets, np.ndarray]:
-    """Frame-sets with the new camera's boxes (and the others' where present) and a train/val/test role per row."""
+    """Frame-sets with the new camera's boxes (and the others' where detected) and a train/val/test role per row."""
     if path.is_dir():
         dataset = load_dataset(path)
         where = (dataset.manifest.get("airport"), dataset.manifest.get("runway"))
@@ -106,7 +106,7 @@ def with_simulated_camera(dataset: Dataset, camera: Camera, airport: Airport) ->
 
 def _subset(data: TensorSet, rows: np.ndarray) -> TensorSet:
     index = torch.from_numpy(np.flatnonzero(rows))
-    return TensorSet(data.frames.take(np.flatnonzero(rows)), data.boxes[index], data.mask[index], data.target[index])
+    return TensorSet(data.frames.take(np.flatnonzero(rows)), data.boxes[index], data.detected[index], data.target[index])
 
 
 def add_camera(
@@ -150,8 +150,8 @@ def add_camera(
         model.aux[camera.id].load_state_dict(old_model.aux[config.init_from].state_dict())
     slot = model.camera_ids.index(camera.id)
     frames = frames.select_cameras(model.camera_ids)
-    new_seen = frames.detected[:, slot]
-    train_rows = (roles == "train") & new_seen
+    new_detected = frames.detected[:, slot]
+    train_rows = (roles == "train") & new_detected
     if not train_rows.any():
         raise DataError(f"{observations}: no training frame where camera {camera.id} detected the aircraft")
     fit_normalisation(model, frames.take(np.flatnonzero(train_rows)), cameras=(camera.id,))
@@ -162,67 +162,67 @@ def add_camera(
         parameter.requires_grad_(True)
     data = to_tensors(frames, model)
     train_set = _subset(data, train_rows)
-    val_rows = (roles == "val") & new_seen
+    val_rows = (roles == "val") & new_detected
     val_set = _subset(data, val_rows if val_rows.any() else train_rows)
     kind, beta = config.loss, config.huber_beta
-    alone_mask = torch.zeros(1, len(model.camera_ids), dtype=torch.bool)
-    alone_mask[0, slot] = True
+    alone = torch.zeros(1, len(model.camera_ids), dtype=torch.bool)
+    alone[0, slot] = True
     subset_generator = torch.Generator().manual_seed(config.seed + 1)
 
     def step(index: torch.Tensor) -> torch.Tensor:
-        boxes, mask, target = train_set.boxes[index], train_set.mask[index], train_set.target[index]
-        features = model.features(boxes, mask)
+        boxes, detected, target = train_set.boxes[index], train_set.detected[index], train_set.target[index]
+        features = model.features(boxes, detected)
         aux = model.aux_predictions(features)
-        loss = calibration_loss(aux, target, mask, kind, beta, config.consistency_weight, cameras=[slot])[0]
+        loss = calibration_loss(aux, target, detected, kind, beta, config.consistency_weight, cameras=[slot])[0]
         if config.estimator_weight > 0.0:
             # One estimator pass over a random subset per sample: the new camera always, each other camera with
             # probability others_keep (so "with all", "with some" and "alone" all occur, mostly "with all").
-            keep = torch.rand(mask.shape, generator=subset_generator) < config.others_keep
-            subset = mask & (keep | alone_mask)
+            keep = torch.rand(detected.shape, generator=subset_generator) < config.others_keep
+            subset = detected & (keep | alone)
             estimate = model.estimator(features, subset)
             loss = loss + config.estimator_weight * estimator_loss(estimate, target, subset, kind, beta)
         return loss
 
     def validate() -> tuple[float, list[dict[str, Any]]]:
         rows = []
-        for head, mask in (("estimator", val_set.mask), (f"estimator:{camera.id}", val_set.mask & alone_mask)):
-            estimate, _ = predict(model, val_set.boxes, mask, config.eval_batch_size)
-            loss = float(estimator_loss(estimate, val_set.target, mask, kind, beta))
+        for head, detected in (("estimator", val_set.detected), (f"estimator:{camera.id}", val_set.detected & alone)):
+            estimate, _ = predict(model, val_set.boxes, detected, config.eval_batch_size)
+            loss = float(estimator_loss(estimate, val_set.target, detected, kind, beta))
             pred_m = model.target_scaler.to_metres(estimate).numpy()
-            rows.append(head_row(head, pred_m, val_set, mask.any(dim=1).numpy(), frame, loss))
+            rows.append(head_row(head, pred_m, val_set, detected.any(dim=1).numpy(), frame, loss))
         # Score: the mean of "with all cameras" and "new camera alone", so the kept weights serve both uses.
         scores = [row.get("val_mean_error_m", float("inf")) for row in rows]
         return 0.5 * (scores[0] + scores[1]), rows
 
     # Stage 1 runs only the new camera's net: the frozen cameras' aux outputs (the consistency targets) are
     # computed once, and validation scores the new aux head alone (no estimator pass).
-    def new_aux(boxes: torch.Tensor, seen: torch.Tensor) -> torch.Tensor:
-        return model.aux[camera.id](model.camera_features(camera.id, boxes[:, slot], seen))
+    def new_aux(boxes: torch.Tensor, detected: torch.Tensor) -> torch.Tensor:
+        return model.aux[camera.id](model.camera_features(camera.id, boxes[:, slot], detected))
 
     frozen_aux = torch.zeros(0)
     if config.calibration.epochs > 0:
         with torch.no_grad():
             frozen_aux = torch.cat([
                 model.aux_predictions(model.features(train_set.boxes[i:i + config.eval_batch_size],
-                                                     train_set.mask[i:i + config.eval_batch_size]))
+                                                     train_set.detected[i:i + config.eval_batch_size]))
                 for i in range(0, len(train_set), config.eval_batch_size)
             ])
     reporter.advance()
     reporter.end_phase("prepare")
 
     def calibration_step(index: torch.Tensor) -> torch.Tensor:
-        boxes, mask, target = train_set.boxes[index], train_set.mask[index], train_set.target[index]
+        boxes, detected, target = train_set.boxes[index], train_set.detected[index], train_set.target[index]
         frozen = frozen_aux[index]
-        aux = torch.cat([frozen[:, :slot], new_aux(boxes, mask[:, slot]).unsqueeze(1), frozen[:, slot + 1:]], dim=1)
-        return calibration_loss(aux, target, mask, kind, beta, config.consistency_weight, cameras=[slot])[0]
+        aux = torch.cat([frozen[:, :slot], new_aux(boxes, detected[:, slot]).unsqueeze(1), frozen[:, slot + 1:]], dim=1)
+        return calibration_loss(aux, target, detected, kind, beta, config.consistency_weight, cameras=[slot])[0]
 
     def validate_calibration() -> tuple[float, list[dict[str, Any]]]:
-        seen = val_set.mask[:, slot]
+        detected = val_set.detected[:, slot]
         with torch.no_grad():
-            own = new_aux(val_set.boxes, seen)
-        loss = float(masked_mean(elementwise_loss(own, val_set.target, kind, beta), seen))
+            own = new_aux(val_set.boxes, detected)
+        loss = float(masked_mean(elementwise_loss(own, val_set.target, kind, beta), detected))
         pred_m = model.target_scaler.to_metres(own).numpy()
-        return loss, [head_row(f"aux:{camera.id}", pred_m, val_set, seen.numpy(), frame, loss)]
+        return loss, [head_row(f"aux:{camera.id}", pred_m, val_set, detected.numpy(), frame, loss)]
 
     deadline = None if config.max_minutes is None else started + config.max_minutes * 60.0
     stage_one_deadline = None if deadline is None else started + 0.4 * config.max_minutes * 60.0
@@ -279,7 +279,7 @@ def _choose_min_box_width(
     candidate (used only when alone) changes nothing on these frames, so it is always admissible."""
     slot = model.camera_ids.index(camera_id)
     old_slots = [i for i in range(len(model.camera_ids)) if i != slot]
-    rows = (roles == "val") & data.mask[:, old_slots].any(dim=1).numpy()
+    rows = (roles == "val") & data.detected[:, old_slots].any(dim=1).numpy()
     if not rows.any():
         return 0.0
     reporter = reporter or SilentReporter()
@@ -319,9 +319,9 @@ def _compare(
     """Held-out ('test', else 'val') accuracy without the camera (old model), with it, and of the camera alone."""
     held = roles == "test" if (roles == "test").any() else roles == "val"
     old_slots = [i for i in range(len(model.camera_ids)) if i != slot]
-    old_seen = data.mask[:, old_slots].any(dim=1).numpy()
-    common = _subset(data, held & old_seen)
-    everything = _subset(data, held & data.mask.any(dim=1).numpy())
+    old_detected = data.detected[:, old_slots].any(dim=1).numpy()
+    common = _subset(data, held & old_detected)
+    everything = _subset(data, held & data.detected.any(dim=1).numpy())
     reports: dict[str, Any] = {}
     if len(common):
         old_frames = common.frames.select_cameras(old_model.camera_ids)
@@ -331,8 +331,8 @@ def _compare(
     else:
         reports["without_camera"] = reports["with_camera"] = {"n": 0}
     reports["with_camera_all_frames"] = error_summary(model, everything, batch_size) if len(everything) else {"n": 0}
-    alone = torch.zeros_like(everything.mask)
-    alone[:, slot] = everything.mask[:, slot]
+    alone = torch.zeros_like(everything.detected)
+    alone[:, slot] = everything.detected[:, slot]
     reports["camera_alone"] = error_summary(model, everything, batch_size, alone) if alone.any() else {"n": 0}
     return reports
 

@@ -37,15 +37,15 @@ def head_row(
 
 def validate_estimator(
     model: PositionModel, data: TensorSet, frame: RunwayFrame, kind: LossKind, beta: float, batch_size: int,
-    mask: torch.Tensor | None = None,
+    detected: torch.Tensor | None = None,
 ) -> tuple[float, list[dict[str, Any]]]:
     """Score = mean Euclidean error (m) of the estimator on samples with >= 1 camera; one history row."""
-    use = data.mask if mask is None else mask
-    estimate, _ = predict(model, data.boxes, use, batch_size)
-    present = use.any(dim=1)
-    loss = float(masked_mean(elementwise_loss(estimate, data.target, kind, beta), present))
+    detected = data.detected if detected is None else detected
+    estimate, _ = predict(model, data.boxes, detected, batch_size)
+    located = detected.any(dim=1)
+    loss = float(masked_mean(elementwise_loss(estimate, data.target, kind, beta), located))
     pred_m = model.target_scaler.to_metres(estimate).numpy()
-    row = head_row("estimator", pred_m, data, present.numpy(), frame, loss)
+    row = head_row("estimator", pred_m, data, located.numpy(), frame, loss)
     return row.get("val_mean_error_m", float("inf")), [row]
 
 
@@ -54,22 +54,23 @@ def validate_aux(
     cameras: list[int] | None = None,
 ) -> tuple[float, list[dict[str, Any]]]:
     """Score = mean over cameras of the aux heads' truth loss (Eq. 1, first term); one history row per camera."""
-    _, aux = predict(model, data.boxes, data.mask, batch_size)
+    _, aux = predict(model, data.boxes, data.detected, batch_size)
     slots = list(range(len(model.camera_ids))) if cameras is None else cameras
     rows, losses = [], []
     for i in slots:
-        present = data.mask[:, i]
-        loss = float(masked_mean(elementwise_loss(aux[:, i], data.target, kind, beta), present))
+        detected = data.detected[:, i]
+        loss = float(masked_mean(elementwise_loss(aux[:, i], data.target, kind, beta), detected))
         losses.append(loss)
         pred_m = model.target_scaler.to_metres(aux[:, i]).numpy()
-        rows.append(head_row(f"aux:{model.camera_ids[i]}", pred_m, data, present.numpy(), frame, loss))
+        rows.append(head_row(f"aux:{model.camera_ids[i]}", pred_m, data, detected.numpy(), frame, loss))
     return float(np.mean(losses)), rows
 
 
-def error_summary(model: PositionModel, data: TensorSet, batch_size: int, mask: torch.Tensor | None = None) -> dict:
-    """Per-bin error summary (train.metrics.summarise) of the estimator on samples with >= 1 camera in `mask`."""
-    use = data.mask if mask is None else mask
-    present = use.any(dim=1).numpy()
-    estimate, _ = predict(model, data.boxes, use, batch_size)
+def error_summary(model: PositionModel, data: TensorSet, batch_size: int, detected: torch.Tensor | None = None) -> dict:
+    """Per-bin error summary (train.metrics.summarise) of the estimator on samples with >= 1 camera in `detected`
+    (default: every detection of `data`)."""
+    detected = data.detected if detected is None else detected
+    located = detected.any(dim=1).numpy()
+    estimate, _ = predict(model, data.boxes, detected, batch_size)
     pred_m = model.target_scaler.to_metres(estimate).numpy()
-    return summarise(pred_m[present], data.frames.runway_m[present], data.frames.dtt_nm[present])
+    return summarise(pred_m[located], data.frames.runway_m[located], data.frames.dtt_nm[located])

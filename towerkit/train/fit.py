@@ -45,13 +45,13 @@ class TrainResult:
     seconds: float
 
 
-def _single_camera_masks(data: TensorSet) -> dict[str, torch.Tensor]:
-    masks = {}
+def _single_camera_detections(data: TensorSet) -> dict[str, torch.Tensor]:
+    by_camera = {}
     for i, camera_id in enumerate(data.frames.camera_ids):
-        only = torch.zeros_like(data.mask)
-        only[:, i] = data.mask[:, i]
-        masks[camera_id] = only
-    return masks
+        only = torch.zeros_like(data.detected)
+        only[:, i] = data.detected[:, i]
+        by_camera[camera_id] = only
+    return by_camera
 
 
 def train(
@@ -95,36 +95,36 @@ def train(
         return None if budget_s is None else started + budget_s * used_share
 
     def batch(index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        return train_set.boxes[index], train_set.mask[index], train_set.target[index]
+        return train_set.boxes[index], train_set.detected[index], train_set.target[index]
 
     def calibration_step(index: torch.Tensor) -> torch.Tensor:
-        boxes, mask, target = batch(index)
-        aux = model.aux_predictions(model.features(boxes, mask))
-        return calibration_loss(aux, target, mask, kind, beta, config.consistency_weight)[0]
+        boxes, detected, target = batch(index)
+        aux = model.aux_predictions(model.features(boxes, detected))
+        return calibration_loss(aux, target, detected, kind, beta, config.consistency_weight)[0]
 
-    def dropped(mask: torch.Tensor) -> torch.Tensor:
-        return drop_one_camera(mask, config.camera_dropout, dropout_generator, config.camera_dropout_mode == "batch")
+    def dropped(detected: torch.Tensor) -> torch.Tensor:
+        return drop_one_camera(detected, config.camera_dropout, dropout_generator, config.camera_dropout_mode == "batch")
 
-    def augmented(boxes: torch.Tensor, features: torch.Tensor, use: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def augmented(boxes: torch.Tensor, features: torch.Tensor, used: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         if config.virtual_camera <= 0.0:
-            return features, use
-        return add_virtual_camera(model, boxes, features, use, config.virtual_camera, jitter, dropout_generator)
+            return features, used
+        return add_virtual_camera(model, boxes, features, used, config.virtual_camera, jitter, dropout_generator)
 
     def estimator_step(index: torch.Tensor) -> torch.Tensor:
-        boxes, mask, target = batch(index)
-        use = dropped(mask)
+        boxes, detected, target = batch(index)
+        used = dropped(detected)
         with torch.no_grad():
-            features, use = augmented(boxes, model.features(boxes, mask), use)
-        return estimator_loss(model.estimator(features, use), target, use, kind, beta)
+            features, used = augmented(boxes, model.features(boxes, detected), used)
+        return estimator_loss(model.estimator(features, used), target, used, kind, beta)
 
     def finetune_step(index: torch.Tensor) -> torch.Tensor:
-        boxes, mask, target = batch(index)
-        features = model.features(boxes, mask)
-        sequence, use = augmented(boxes, features, dropped(mask))
-        loss = estimator_loss(model.estimator(sequence, use), target, use, kind, beta)
+        boxes, detected, target = batch(index)
+        features = model.features(boxes, detected)
+        sequence, used = augmented(boxes, features, dropped(detected))
+        loss = estimator_loss(model.estimator(sequence, used), target, used, kind, beta)
         if config.finetune_aux_weight > 0.0:
             aux = model.aux_predictions(features)
-            aux_loss = calibration_loss(aux, target, mask, kind, beta, config.consistency_weight)[0]
+            aux_loss = calibration_loss(aux, target, detected, kind, beta, config.consistency_weight)[0]
             loss = loss + config.finetune_aux_weight * aux_loss
         return loss
 
@@ -188,7 +188,7 @@ def _final_metrics(model: PositionModel, data: dict[str, TensorSet], batch_size:
     if len(test):
         metrics["test"] = error_summary(model, test, batch_size)
         metrics["test_single_camera"] = {
-            camera_id: error_summary(model, test, batch_size, mask)
-            for camera_id, mask in _single_camera_masks(test).items()
+            camera_id: error_summary(model, test, batch_size, detected)
+            for camera_id, detected in _single_camera_detections(test).items()
         }
     return metrics

@@ -43,7 +43,7 @@ def masked_mean(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
 def calibration_loss(
     aux: torch.Tensor,
     target: torch.Tensor,
-    mask: torch.Tensor,
+    detected: torch.Tensor,
     kind: LossKind,
     beta: float,
     consistency_weight: float = 1.0,
@@ -51,7 +51,7 @@ def calibration_loss(
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Sum over `cameras` (slot indices; default all) of Eq. 1.
 
-    aux (B, N, O) normalised aux predictions, target (B, O), mask (B, N) detected.
+    aux (B, N, O) normalised aux predictions, target (B, O), detected (B, N) bool (which cameras gave a box).
     Returns (total, truth part, consistency part), each a scalar summed over the cameras.
     """
     n_slots = aux.shape[1]
@@ -61,44 +61,45 @@ def calibration_loss(
     truth_total = aux.new_zeros(())
     consistency_total = aux.new_zeros(())
     for i in slots:
-        truth_total = truth_total + masked_mean(truth_terms[:, i], mask[:, i])
+        truth_total = truth_total + masked_mean(truth_terms[:, i], detected[:, i])
         others = [j for j in range(n_slots) if j != i]
         if not others or consistency_weight == 0.0:
             continue
         pair = elementwise_loss(aux[:, i : i + 1], detached[:, others], kind, beta)  # (B, N - 1)
-        both = mask[:, i : i + 1] & mask[:, others]
+        both = detected[:, i : i + 1] & detected[:, others]
         consistency_total = consistency_total + masked_mean(pair, both)
     return truth_total + consistency_weight * consistency_total, truth_total, consistency_total
 
 
-def estimator_loss(estimate: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, kind: LossKind, beta: float) -> torch.Tensor:
-    """Mean loss of (B, O) predictions over the samples that have at least one camera in (B, N) mask."""
-    return masked_mean(elementwise_loss(estimate, target, kind, beta), mask.any(dim=1))
+def estimator_loss(estimate: torch.Tensor, target: torch.Tensor, used: torch.Tensor, kind: LossKind, beta: float) -> torch.Tensor:
+    """Mean loss of (B, O) predictions over the samples that use at least one camera ((B, N) used)."""
+    return masked_mean(elementwise_loss(estimate, target, kind, beta), used.any(dim=1))
 
 
 def drop_one_camera(
-    mask: torch.Tensor, probability: float, generator: torch.Generator, per_batch: bool = False
+    detected: torch.Tensor, probability: float, generator: torch.Generator, per_batch: bool = False
 ) -> torch.Tensor:
     """Camera dropout (paper IV.C): remove one detected camera's vector so the estimator learns to do without it.
 
     per_batch=False: each sample with >= 2 detected cameras independently loses one of them (chosen uniformly)
     with `probability`. per_batch=True (the paper's wording): with `probability` the whole mini-batch loses the
-    same randomly chosen camera, except in samples where it is the only one. Returns a new mask; never mutates.
+    same randomly chosen camera, except in samples where it is the only one. Returns the views to use (a new
+    tensor); never mutates.
     """
-    batch, n_slots = mask.shape
+    batch, n_slots = detected.shape
     if probability <= 0.0 or n_slots < 2:
-        return mask.clone()
-    several = mask.sum(dim=1) >= 2
+        return detected.clone()
+    several = detected.sum(dim=1) >= 2
     if per_batch:
         if float(torch.rand((), generator=generator)) >= probability:
-            return mask.clone()
+            return detected.clone()
         chosen = int(torch.randint(n_slots, (), generator=generator))
-        drop = torch.zeros_like(mask)
-        drop[:, chosen] = several & mask[:, chosen]
-        return mask & ~drop
+        drop = torch.zeros_like(detected)
+        drop[:, chosen] = several & detected[:, chosen]
+        return detected & ~drop
     apply = (torch.rand(batch, generator=generator) < probability) & several
-    scores = torch.rand(batch, n_slots, generator=generator).masked_fill(~mask, -1.0)
+    scores = torch.rand(batch, n_slots, generator=generator).masked_fill(~detected, -1.0)
     chosen = scores.argmax(dim=1)
-    drop = torch.zeros_like(mask)
+    drop = torch.zeros_like(detected)
     drop[torch.arange(batch), chosen] = True
-    return mask & ~(drop & apply.unsqueeze(1))
+    return detected & ~(drop & apply.unsqueeze(1))

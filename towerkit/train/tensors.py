@@ -15,15 +15,15 @@ from towerkit.model.normalize import box_features_np
 
 @dataclass(frozen=True)
 class TensorSet:
-    """boxes (S, N, 4) float32 px (0 where missing), mask (S, N) bool, target (S, O) float32 normalised."""
+    """boxes (S, N, 4) float32 px (0 where missing), detected (S, N) bool, target (S, O) float32 normalised."""
 
     frames: FrameSets
     boxes: torch.Tensor
-    mask: torch.Tensor
+    detected: torch.Tensor
     target: torch.Tensor
 
     def __len__(self) -> int:
-        return int(self.mask.shape[0])
+        return int(self.detected.shape[0])
 
 
 def to_tensors(frames: FrameSets, model: PositionModel) -> TensorSet:
@@ -31,10 +31,10 @@ def to_tensors(frames: FrameSets, model: PositionModel) -> TensorSet:
     if frames.camera_ids != model.camera_ids:
         raise ValueError(f"frame-sets have cameras {frames.camera_ids}, the model {model.camera_ids}")
     boxes = torch.from_numpy(np.nan_to_num(frames.boxes_px, nan=0.0).astype(np.float32))
-    mask = torch.from_numpy(frames.detected.copy())
+    detected = torch.from_numpy(frames.detected.copy())
     n_outputs = model.config.n_outputs
     target = model.target_scaler.normalise(torch.from_numpy(frames.runway_m[:, :n_outputs].copy()))
-    return TensorSet(frames, boxes, mask, target)
+    return TensorSet(frames, boxes, detected, target)
 
 
 def fit_normalisation(model: PositionModel, frames: FrameSets, cameras: tuple[str, ...] | None = None) -> None:
@@ -60,14 +60,14 @@ def fit_normalisation(model: PositionModel, frames: FrameSets, cameras: tuple[st
 
 @torch.no_grad()
 def predict(
-    model: PositionModel, boxes: torch.Tensor, mask: torch.Tensor, batch_size: int = 8192
+    model: PositionModel, boxes: torch.Tensor, detected: torch.Tensor, batch_size: int = 8192
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Normalised estimator (S, O) and aux (S, N, O) predictions in batches, eval mode, without gradients."""
     was_training = model.training
     model.eval()
     estimates, auxes = [], []
     for start in range(0, boxes.shape[0], batch_size):
-        out = model(boxes[start : start + batch_size], mask[start : start + batch_size])
+        out = model(boxes[start : start + batch_size], detected[start : start + batch_size])
         estimates.append(out.estimate)
         auxes.append(out.aux)
     model.train(was_training)
