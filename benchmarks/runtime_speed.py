@@ -31,7 +31,7 @@ sys.path.insert(0, str(REPO))  # `benchmarks.untrained_bundle` when run as a scr
 
 def build_random_bundle(work: Path) -> Path:
     from benchmarks.untrained_bundle import make_run
-    from towerkit.bundle import build_bundle
+    from towerkit.export import build_bundle
     from towerkit.descriptors import Registry
 
     out = work / "paper-random.tkb"

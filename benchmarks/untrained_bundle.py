@@ -21,7 +21,7 @@ def make_run(run_dir: Path, registry, camera_ids=("wsss-cam1", "wsss-cam2"), wit
     """Write RUN_DIR (model.safetensors + config.json) for a random model over `camera_ids` of WSSS 02L."""
     import torch
 
-    from towerkit.bundle.build import smoke_inputs
+    from towerkit.export import smoke_inputs
     from towerkit.model import CameraShape, NetworkConfig, PositionModel, box_features_np, fit_standardisation
     from towerkit.train.checkpoint import RunConfig, airport_record, camera_record, save_run
 

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Create or refresh the repo's virtual environment (.venv): torch 2.13.0 (CPU build on local disk) first, then
-# towerkit (editable, with test extras) and every detector plugin under plugins/. A second run only checks a stamp.
+# towerkit (editable, with the train and test extras: the full set) and every detector plugin under plugins/.
+# A second run only checks a stamp. A tower that only runs bundles needs just `pip install towerkit` (no torch).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY="${PYTHON:-python3}"
@@ -18,7 +19,7 @@ PIP=("$VENV/bin/python" -m pip --disable-pip-version-check -q)
 if ! "$VENV/bin/python" -c "import torch, sys; sys.exit(0 if torch.__version__.startswith('2.13.0') else 1)" 2>/dev/null; then
   "${PIP[@]}" install "torch==2.13.0" 2> >(grep -v "^WARNING: Location" >&2)
 fi
-"${PIP[@]}" install -e ".[test]" 2> >(grep -v "^WARNING: Location" >&2)
+"${PIP[@]}" install -e ".[train,test]" 2> >(grep -v "^WARNING: Location" >&2)
 for plugin in "${PLUGINS[@]}"; do
   "${PIP[@]}" install --no-deps -e "$(dirname "$plugin")" 2> >(grep -v "^WARNING: Location" >&2)
 done

@@ -18,7 +18,8 @@ from .conftest import REPO
 
 pytest.importorskip("torch")
 
-from towerkit.bundle import build_bundle, open_bundle, verify_bundle  # noqa: E402
+from towerkit.bundle import open_bundle, verify_bundle  # noqa: E402
+from towerkit.export import build_bundle  # noqa: E402
 from towerkit.detect.spec import DetectorSpec  # noqa: E402
 from towerkit.errors import BundleError, ModelMismatchError  # noqa: E402
 

@@ -11,8 +11,8 @@ from benchmarks.untrained_bundle import SMALL_NETWORK
 
 torch = pytest.importorskip("torch")
 
-from towerkit.bundle.build import smoke_inputs  # noqa: E402
-from towerkit.bundle.export import PARITY_ATOL, export_model, parity, torch_reference  # noqa: E402
+from towerkit.export.build import smoke_inputs  # noqa: E402
+from towerkit.export.graphs import PARITY_ATOL, export_model, parity, torch_reference  # noqa: E402
 from towerkit.bundle.inference import OnnxPositioner  # noqa: E402
 from towerkit.bundle.manifest import OutputSpec  # noqa: E402
 from towerkit.errors import BundleError  # noqa: E402

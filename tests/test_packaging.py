@@ -19,6 +19,31 @@ def test_import_towerkit_loads_no_heavy_library():
     assert out == "[]"
 
 
+def _commands(group, prefix: str = ""):
+    """(name, callback) of every command of a typer app, sub-groups included."""
+    for info in group.registered_commands:
+        yield f"{prefix}{info.name or info.callback.__name__}", info.callback
+    for info in group.registered_groups:
+        yield from _commands(info.typer_instance, f"{prefix}{info.name} ")
+
+
+def test_every_command_outside_the_tower_cli_checks_the_training_extra():
+    """A command defined outside the tower's CLI modules (tests/test_layering.py TOWER_CLI) may import torch when it
+    runs, so it must be registered through towerkit.cli.extras.train_side (one line naming the extra on a tower);
+    the tower's own commands must not be."""
+    from towerkit.cli.main import app
+
+    from .test_layering import TOWER_CLI
+
+    commands = dict(_commands(app))
+    wrong = [name for name, callback in commands.items()
+             if getattr(callback, "needs_train_extra", False) == (getattr(callback, "__wrapped__", callback).__module__ in TOWER_CLI)]
+    assert not wrong, wrong
+    assert {"train", "bundle build", "camera add", "render clip", "benchmark paper"} <= {
+        name for name, callback in commands.items() if getattr(callback, "needs_train_extra", False)}
+    assert {"run", "bundle verify", "detect", "camera validate"} <= set(commands)
+
+
 def run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([str(TOWERKIT), *args], capture_output=True, text=True, cwd=REPO)
 

@@ -23,7 +23,7 @@ LONG, SHORT = 24, 12  # frames of camera 1 and of camera 2 (whose feed ends half
 def setup(tmp_path_factory, registry):
     """A 3-D (height) bundle of a random model, and clips of the nominal approach for both cameras."""
     pytest.importorskip("torch")
-    from towerkit.bundle import build_bundle
+    from towerkit.export import build_bundle
 
     root = tmp_path_factory.mktemp("runtime")
     run_dir = make_run(root / "run", registry, with_height=True)

@@ -1,7 +1,8 @@
 """Per-airport deployment bundles: ONNX models, descriptors, detector choice and a checksummed manifest.
 
-Building (`build_bundle`, `towerkit bundle build`) exports a training run with torch; everything else here
-(`open_bundle`, `verify_bundle`, the `OnnxPositioner`) needs only onnxruntime, so a tower runs without torch.
+This is the tower side: opening, verifying and running a bundle (`open_bundle`, `verify_bundle`, the
+`OnnxPositioner`) needs only onnxruntime, and nothing here imports torch (tests/test_layering.py). Building one from
+a training run (`towerkit.export.build_bundle`, `towerkit bundle build`) is the torch side, in `towerkit.export`.
 
 Example::
 
@@ -18,17 +19,15 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-__all__ = ["Bundle", "DetectorSpec", "Manifest", "OnnxPositioner", "build_bundle", "open_bundle", "verify_bundle"]
+__all__ = ["Bundle", "DetectorSpec", "Manifest", "OnnxPositioner", "open_bundle", "verify_bundle"]
 
 _WHERE = {
     "Bundle": "towerkit.bundle.load", "open_bundle": "towerkit.bundle.load",
     "DetectorSpec": "towerkit.detect.spec", "Manifest": "towerkit.bundle.manifest",
     "OnnxPositioner": "towerkit.bundle.inference", "verify_bundle": "towerkit.bundle.verify",
-    "build_bundle": "towerkit.bundle.build",
 }
 
 if TYPE_CHECKING:
-    from towerkit.bundle.build import build_bundle
     from towerkit.bundle.inference import OnnxPositioner
     from towerkit.bundle.load import Bundle, open_bundle
     from towerkit.bundle.manifest import Manifest
@@ -37,7 +36,7 @@ if TYPE_CHECKING:
 
 
 def __getattr__(name: str) -> Any:
-    """Import on first use, so `import towerkit.bundle` stays cheap and `build_bundle` alone pulls in torch."""
+    """Import on first use, so `import towerkit.bundle` stays cheap (onnxruntime loads with the first bundle)."""
     if name in _WHERE:
         import importlib
 

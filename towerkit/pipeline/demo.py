@@ -152,7 +152,8 @@ def run_demo(
     seconds["evaluate"] = time.perf_counter() - started
 
     started = begin(3)
-    from towerkit.bundle import build_bundle, verify_bundle
+    from towerkit.bundle import verify_bundle
+    from towerkit.export import build_bundle
     from towerkit.detect.spec import DetectorSpec
 
     bundle_path = build_bundle(run_dir, out / f"{airport.icao}-{config.runway}.tkb", DetectorSpec(backend=config.detector),

@@ -1,4 +1,5 @@
-"""Build a per-airport bundle from a training run: descriptors, ONNX models, detector spec and manifest.
+"""Build a per-airport bundle from a training run: descriptors, ONNX models, detector spec and manifest (torch side:
+`towerkit.bundle` reads and runs what this writes, without torch).
 
     RUN_DIR (model.safetensors + config.json)  --export + parity check-->  OUT (directory, or .zip)
 
@@ -106,7 +107,7 @@ def build_bundle(
 ) -> BuildResult:
     """Export RUN_DIR's model and write the bundle `out` (zip when `as_zip`, or by default when out ends .zip)."""
     from towerkit.bundle.archive import write_bundle
-    from towerkit.bundle.export import export_model, parity
+    from towerkit.export.graphs import export_model, parity
     from towerkit.bundle.inference import OnnxPositioner
     from towerkit.train.checkpoint import load_run
 
@@ -134,7 +135,7 @@ def build_bundle(
             f"exported ONNX models differ from torch by {max(gap.features, gap.estimate):.2e} on the smoke batch "
             "(allowed 1e-05); not writing a bundle"
         )
-    from towerkit.bundle.export import torch_reference
+    from towerkit.export.graphs import torch_reference
 
     expected = torch_reference(model, boxes, detected)[1]
 

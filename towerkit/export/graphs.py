@@ -1,7 +1,7 @@
 """ONNX export of a trained PositionModel: one graph per camera's CalibrationNet, one estimator graph for any N.
 
-This module and `towerkit.model`/`towerkit.train` are the only ones that import torch; everything that runs a
-bundle uses onnxruntime alone. Graphs (opset 17, float32, all weights inside the file):
+Only `towerkit.model`, `towerkit.train` and this package (`towerkit.export`) import torch; everything that runs a
+bundle (`towerkit.bundle`, `towerkit.runtime`) uses onnxruntime alone. Graphs (opset 17, float32, all weights inside the file):
 
     calibration-<camera>.onnx   boxes_px (batch, 4) pixel boxes        -> features (batch, F)
     estimator.onnx              features (batch, cameras, F), mask (batch, cameras) bool -> estimate (batch, O)
