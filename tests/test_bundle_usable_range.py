@@ -13,7 +13,8 @@ from benchmarks.untrained_bundle import make_run
 
 pytest.importorskip("torch")
 
-from towerkit.bundle import build_bundle, open_bundle, verify_bundle  # noqa: E402
+from towerkit.bundle import open_bundle, verify_bundle  # noqa: E402
+from towerkit.export import build_bundle  # noqa: E402
 from towerkit.camera.usable import ONLY_WHEN_ALONE_PX  # noqa: E402
 from towerkit.train.checkpoint import load_run, save_run  # noqa: E402
 

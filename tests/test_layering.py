@@ -22,7 +22,8 @@ TRAIN_PACKAGES = ("sim", "model", "train", "export", "evaluate", "pipeline")
 TORCH_ALLOWED = ("towerkit.model", "towerkit.train", "towerkit.export")
 #: The CLI modules a tower runs (their commands need only the base install).
 TOWER_CLI = ("towerkit.cli", "towerkit.cli.main", "towerkit.cli.errors", "towerkit.cli.extras", "towerkit.cli.airport",
-             "towerkit.cli.camera", "towerkit.cli.detect", "towerkit.cli.bundle", "towerkit.cli.run")
+             "towerkit.cli.camera", "towerkit.cli.detect", "towerkit.cli.bundle", "towerkit.cli.run",
+             "towerkit.cli.options")
 
 
 def _modules() -> dict[str, ast.Module]:

@@ -1,7 +1,7 @@
 """`towerkit camera ...`: create, validate, list and check the coverage of camera descriptors.
 
-`camera add` / `camera remove` (towerkit.cli.train) change a trained model's cameras; `camera register` is
-`camera new` followed by `camera add` for a user who has recorded boxes of the new camera.
+`camera add` / `camera remove` / `camera register` (towerkit.cli.train, train-side) change a trained model's cameras;
+`camera register` is `camera new` followed by `camera add` for a user who has recorded boxes of the new camera.
 """
 
 from __future__ import annotations
@@ -194,34 +194,3 @@ def new(
     """Write a camera descriptor aimed at the approach: prints the coverage table and refuses a camera that cannot
     see the approach."""
     new_camera(camera_id, airport, runway, at, hfov, fx, size, aim_nm, roll, fps, root, out, force)
-
-
-@app.command("register")
-def register(
-    camera_id: str = typer.Argument(..., help="New camera id, a lowercase slug"),
-    model: Path = typer.Option(..., "--model", help="Trained run directory to add the camera to"),
-    out: Path = typer.Option(..., "--out", help="New run directory to write"),
-    at: str = AT_OPTION,
-    hfov: float = HFOV_OPTION,
-    fx: float = FX_OPTION,
-    size: str = SIZE_OPTION,
-    aim_nm: float = AIM_OPTION,
-    roll: float = ROLL_OPTION,
-    fps: float = FPS_OPTION,
-    observations: Path = typer.Option(None, "--observations", help="Recorded detections + truth CSV of the camera"),
-    data: Path = typer.Option(None, "--data", help="Or a dataset directory (the camera's boxes are simulated)"),
-    epochs: int = typer.Option(None, "--epochs", help="Max add-camera epochs (default 6)"),
-    seed: int = typer.Option(0, "--seed", help="Seed of the add-camera training (same seed + data -> same weights)"),
-    threads: int = typer.Option(2, "--threads", help="torch CPU threads"),
-    root: Path = root_option(),
-    descriptor: Path = typer.Option(None, "--descriptor", help="Camera YAML to write (default: ROOT/cameras/<ICAO>/<ID>.yaml)"),
-    force: bool = typer.Option(False, "--force", help="Replace an existing camera YAML"),
-) -> None:
-    """`camera new` + validate + `camera add` in one step: the model's airport and runway, recorded boxes."""
-    from towerkit.cli.train import camera_add
-    from towerkit.train import read_config
-
-    config = read_config(model)
-    path = new_camera(camera_id, config.airport.icao, config.airport.runway, at, hfov, fx, size, aim_nm, roll, fps,
-                      root, descriptor, force, Registry.discover(root).with_run(model))
-    camera_add(str(path), model, out, data, observations, epochs, seed, None, threads, root)

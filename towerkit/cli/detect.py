@@ -89,7 +89,7 @@ def detect_eval(
     from towerkit.detect.metrics import score_files
 
     scores = score_files(detections, truth, camera, scenario, min_gate_px)
-    from towerkit.evaluate.stats import bin_title
+    from towerkit.geo.bins import bin_title
 
     table = Table("to touchdown", "frames", "visible", "found", "recall", "precision", "centre err med px",
                   "p95 px", "w err med px", "h err med px", "false / 100 frames")

@@ -12,7 +12,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 from towerkit.cli.options import root_option
-from towerkit.evaluate.stats import bin_title
+from towerkit.geo.bins import bin_title
 
 console = Console()
 benchmark_app = typer.Typer(no_args_is_help=True, help="Benchmarks with a fixed protocol (DESIGN.md section 6).")

@@ -1,4 +1,5 @@
-"""`towerkit train` and the `camera add` / `camera remove` commands: parse, call towerkit.train, print.
+"""`towerkit train` and the `camera add` / `camera remove` / `camera register` commands: parse, call towerkit.train,
+print.
 
 torch loads only when one of these commands runs (the imports are inside the functions).
 """
@@ -13,8 +14,10 @@ from rich.console import Console
 from rich.table import Table
 
 from towerkit.camera.usable import ONLY_WHEN_ALONE_PX
+from towerkit.cli.camera import AIM_OPTION, AT_OPTION, FPS_OPTION, FX_OPTION, HFOV_OPTION, ROLL_OPTION, SIZE_OPTION, new_camera
 from towerkit.cli.options import SEED_HELP, root_option
-from towerkit.evaluate.stats import bin_title
+from towerkit.descriptors import Registry
+from towerkit.geo.bins import bin_title
 
 console = Console()
 
@@ -158,3 +161,32 @@ def camera_remove(
 
     config = remove_camera(model, camera_id, out)
     console.print(f"wrote {out}: cameras {list(config.camera_ids)}")
+
+
+def camera_register(
+    camera_id: str = typer.Argument(..., help="New camera id, a lowercase slug"),
+    model: Path = typer.Option(..., "--model", help="Trained run directory to add the camera to"),
+    out: Path = typer.Option(..., "--out", help="New run directory to write"),
+    at: str = AT_OPTION,
+    hfov: float = HFOV_OPTION,
+    fx: float = FX_OPTION,
+    size: str = SIZE_OPTION,
+    aim_nm: float = AIM_OPTION,
+    roll: float = ROLL_OPTION,
+    fps: float = FPS_OPTION,
+    observations: Path = typer.Option(None, "--observations", help="Recorded detections + truth CSV of the camera"),
+    data: Path = typer.Option(None, "--data", help="Or a dataset directory (the camera's boxes are simulated)"),
+    epochs: int = typer.Option(None, "--epochs", help="Max add-camera epochs (default 6)"),
+    seed: int = typer.Option(0, "--seed", help="Seed of the add-camera training (same seed + data -> same weights)"),
+    threads: int = typer.Option(2, "--threads", help="torch CPU threads"),
+    root: Path = root_option(),
+    descriptor: Path = typer.Option(None, "--descriptor", help="Camera YAML to write (default: ROOT/cameras/<ICAO>/<ID>.yaml)"),
+    force: bool = typer.Option(False, "--force", help="Replace an existing camera YAML"),
+) -> None:
+    """`camera new` + validate + `camera add` in one step: the model's airport and runway, recorded boxes."""
+    from towerkit.train import read_config
+
+    config = read_config(model)
+    path = new_camera(camera_id, config.airport.icao, config.airport.runway, at, hfov, fx, size, aim_nm, roll, fps,
+                      root, descriptor, force, Registry.discover(root).with_run(model))
+    camera_add(str(path), model, out, data, observations, epochs, seed, None, threads, root)

@@ -17,10 +17,9 @@ import numpy as np
 import pandas as pd
 
 from towerkit.errors import DataError
+from towerkit.geo.bins import BIN_EDGES_NM, bin_labels, distance_bin_index
 
 __all__ = ["BIN_EDGES_NM", "DetectionScores", "match_frame", "score_detections", "score_files"]
-
-BIN_EDGES_NM = (0.0, 2.0, 4.0, 6.0, 8.0, 10.0)
 
 
 @dataclass(frozen=True)
@@ -50,10 +49,8 @@ def match_frame(true_xywh: np.ndarray, det_xywh: np.ndarray, min_gate_px: float)
 
 
 def _bin_label(dtt_nm: float) -> str | None:
-    for lo, hi in zip(BIN_EDGES_NM[:-1], BIN_EDGES_NM[1:]):
-        if lo < dtt_nm <= hi:
-            return f"({lo:g},{hi:g}]"
-    return None
+    index = int(distance_bin_index(np.array([dtt_nm]))[0])
+    return bin_labels()[index] if index >= 0 else None
 
 
 def score_detections(detections: pd.DataFrame, truth: pd.DataFrame, min_gate_px: float = 3.0) -> DetectionScores:
@@ -81,8 +78,7 @@ def score_detections(detections: pd.DataFrame, truth: pd.DataFrame, min_gate_px:
         errors = [float(np.linalg.norm(d_xywh[j, :2] - t_xywh[i, :2])) for i, j in pairs]
         size = [d_xywh[j, 2:] - t_xywh[i, 2:] for i, j in pairs]
         records.append((_bin_label(float(dtt)), len(t_xywh), len(pairs), len(d_xywh) - len(pairs), errors, size))
-    labels = [f"({lo:g},{hi:g}]" for lo, hi in zip(BIN_EDGES_NM[:-1], BIN_EDGES_NM[1:])]
-    rows = [_summary(label, [r for r in records if r[0] == label]) for label in labels]
+    rows = [_summary(label, [r for r in records if r[0] == label]) for label in bin_labels()]
     rows.append(_summary("all", records))
     return DetectionScores(pd.DataFrame(rows), ignored)
 

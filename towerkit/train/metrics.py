@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-#: DESIGN.md section 6: rows "2, 4, 6, 8, 10 NM" are the bins (0,2], (2,4], (4,6], (6,8], (8,10].
-BIN_EDGES_NM: tuple[float, ...] = (0.0, 2.0, 4.0, 6.0, 8.0, 10.0)
+from towerkit.geo.bins import BIN_EDGES_NM
 
 
 def mape_pct(pred: np.ndarray, truth: np.ndarray) -> float:
