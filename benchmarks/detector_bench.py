@@ -168,7 +168,7 @@ def score_live(times: Sequence[str] | None = None, every: int = 15, codec: str =
     over each scored frame and the 2 x temporal - 1 consecutive frames before it (a fresh stage per scored
     frame). Returns one row per (time, camera) and the per-bin table of every stream pooled per time of day."""
     from towerkit.detect.io import detections_frame
-    from towerkit.detect.metrics import score_detections
+    from towerkit.detect.scores import score_detections
     from towerkit.detect.registry import create_detector
     from towerkit.detect.spec import DetectorSpec
     from towerkit.detect.stage import DetectionStage, temporal_frames_for
@@ -217,7 +217,7 @@ def score_clips(clip_dir: Path, detector: str = "contrast", settings: dict[str, 
     """Detect on every clip under `clip_dir` and score it; one row per (time, camera) with the "all" bin's
     figures plus recall per distance bin."""
     from towerkit.detect.io import read_detections_csv, read_truth_csv
-    from towerkit.detect.metrics import score_detections
+    from towerkit.detect.scores import score_detections
     from towerkit.detect.run import detect_video
     from towerkit.detect.spec import DetectorSpec
 

@@ -49,7 +49,7 @@ def make_run(run_dir: Path, registry, camera_ids=("wsss-cam1", "wsss-cam2"), wit
     return run_dir
 
 
-#: Per-bin validation rows as towerkit.train.metrics.summarise writes them: the track filter's sigma table.
+#: Per-bin validation rows as towerkit.train.scoring.summarise writes them: the track filter's sigma table.
 VAL_BINS = [{"bin_nm": float(e), "n": 100, "along_m_mean": 10.0 * e, "along_m_std": 8.0 * e, "cross_m_mean": 1.0 + e / 2,
              "cross_m_std": 1.0, "euclidean_m_mean": 12.0 * e, "euclidean_m_std": 9.0 * e} for e in (2, 4, 6, 8, 10)]
 

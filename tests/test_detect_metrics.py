@@ -10,7 +10,7 @@ import pytest
 
 from towerkit.detect import Detections
 from towerkit.detect.io import detections_frame, read_detections_csv, read_truth_csv, write_csv_atomic
-from towerkit.detect.metrics import match_frame, score_detections, score_files
+from towerkit.detect.scores import match_frame, score_detections, score_files
 from towerkit.errors import DataError
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from pyproj import Geod
 
-from towerkit.evaluate.metrics import mape_pct, position_errors, predicted_geodetic, score
+from towerkit.evaluate.accuracy import mape_pct, position_errors, predicted_geodetic, score
 from towerkit.evaluate.result import EvaluationReport, paper_checks, read_report
 from towerkit.evaluate.stats import Summary, distance_bin_index
 from towerkit.geo import RunwayFrame, geodesic_inverse

@@ -12,7 +12,7 @@ import pytest
 from towerkit.evaluate.result import read_report
 from towerkit.evaluate.suite import GEOMETRIC, GEOMETRIC_PRIOR, SuiteOptions
 from towerkit.evaluate.tracking import TRACKED
-from towerkit.pipeline.evaluation import evaluate_runs
+from towerkit.workflows.evaluate_runs import evaluate_runs
 from towerkit.sim.dataset import DatasetConfig, generate_dataset
 from towerkit.sim.trajectory import ApproachConfig
 
@@ -127,7 +127,7 @@ def test_evaluate_cli_checks_extra_runs(dataset, run_dir, tmp_path, monkeypatch,
 
 
 def test_benchmark_reuses_a_dataset_and_a_run_and_reports_its_stages(dataset, run_dir, tmp_path):
-    from towerkit.pipeline.benchmark import BenchmarkConfig, run_paper_benchmark
+    from towerkit.workflows.benchmark import BenchmarkConfig, run_paper_benchmark
 
     stages: list[tuple[str, int, int]] = []
     config = BenchmarkConfig.quick_config(
@@ -145,7 +145,7 @@ def test_benchmark_reuses_a_dataset_and_a_run_and_reports_its_stages(dataset, ru
 
 def test_benchmark_reuse_refuses_a_dataset_of_another_protocol(dataset):
     from towerkit.errors import DataError
-    from towerkit.pipeline.benchmark import BenchmarkConfig, _check_reusable
+    from towerkit.workflows.benchmark import BenchmarkConfig, _check_reusable
 
     _check_reusable(dataset, BenchmarkConfig.quick_config())  # 10 scenarios, seed 0, the two paper cameras
     with pytest.raises(DataError, match="10 scenarios.*needs 25"):

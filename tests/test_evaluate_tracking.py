@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from towerkit.evaluate.metrics import score
+from towerkit.evaluate.accuracy import score
 from towerkit.evaluate.suite import SuiteOptions, run_suite
 from towerkit.evaluate.tracking import TRACKED, tracked_result
 from towerkit.positioning import Positioner

@@ -16,9 +16,9 @@ from towerkit.cli.extras import TRAIN_EXTRA_MODULES
 
 PACKAGE = Path(__file__).resolve().parents[1] / "towerkit"
 ORDER = ["errors", "files", "descriptors", "geo", "camera", "positioning", "track", "data", "detect", "bundle", "runtime",
-         "sim", "model", "train", "export", "evaluate", "pipeline", "cli"]
+         "sim", "model", "train", "export", "evaluate", "workflows", "cli"]
 TOWER_PACKAGES = tuple(ORDER[:ORDER.index("runtime") + 1])
-TRAIN_PACKAGES = ("sim", "model", "train", "export", "evaluate", "pipeline")
+TRAIN_PACKAGES = ("sim", "model", "train", "export", "evaluate", "workflows")
 TORCH_ALLOWED = ("towerkit.model", "towerkit.train", "towerkit.export")
 #: The CLI modules a tower runs (their commands need only the base install).
 TOWER_CLI = ("towerkit.cli", "towerkit.cli.main", "towerkit.cli.errors", "towerkit.cli.extras", "towerkit.cli.airport",

@@ -153,7 +153,7 @@ def test_chosen_usable_range_leaves_no_validation_bin_worse(added, base_run: Pat
     """The acceptance rule of add-camera's usable range, re-checked from the saved runs: on the validation frames
     the old cameras saw, the new model (with its chosen minimum box width) is no worse in any distance bin."""
     from towerkit.train.camera_ops import _subset
-    from towerkit.train.evaluation import error_summary
+    from towerkit.train.validation import error_summary
     from towerkit.train.split import split_scenarios
     from towerkit.train.tensors import to_tensors
 

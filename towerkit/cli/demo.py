@@ -1,5 +1,5 @@
 """`towerkit demo`: the main job on the embedded default airport (Changi): simulate, train, evaluate, bundle, render
-a clip and run the bundle on it (towerkit.pipeline.demo), then print a Table II-style summary and where things are."""
+a clip and run the bundle on it (towerkit.workflows.demo), then print a Table II-style summary and where things are."""
 
 from __future__ import annotations
 
@@ -29,8 +29,8 @@ def demo(
     from rich.markup import escape
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from towerkit.pipeline.demo import PAPER_CAMERAS, STEPS, DemoConfig, run_demo, table_ii_rows
-    from towerkit.pipeline.evaluation import REFERENCE
+    from towerkit.workflows.demo import PAPER_CAMERAS, STEPS, DemoConfig, run_demo, table_ii_rows
+    from towerkit.workflows.evaluate_runs import REFERENCE
     from towerkit.train import RichReporter
 
     chosen = tuple(c.strip() for c in cameras.split(",") if c.strip()) if cameras else (

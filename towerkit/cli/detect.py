@@ -86,7 +86,7 @@ def detect_eval(
 ) -> None:
     """Recall, precision, centre error and false detections per distance bin (0,2], ..., (8,10] NM."""
     from towerkit.detect.io import write_csv_atomic
-    from towerkit.detect.metrics import score_files
+    from towerkit.detect.scores import score_files
 
     scores = score_files(detections, truth, camera, scenario, min_gate_px)
     from towerkit.geo.bins import bin_title

@@ -4,12 +4,8 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Callable
-from typing import TypeVar
 
 from towerkit.errors import TowerkitError
-
-T = TypeVar("T")
 
 
 def report_and_exit(error: BaseException) -> None:
@@ -22,12 +18,3 @@ def report_and_exit(error: BaseException) -> None:
         raise error
     print(f"internal error: {type(error).__name__}: {error} (set TOWERKIT_DEBUG=1 for the traceback)", file=sys.stderr)
     raise SystemExit(1)
-
-
-def guarded(call: Callable[[], T]) -> T:
-    """Run a CLI body, turning errors into exit codes (used by commands that are also called in-process)."""
-    try:
-        return call()
-    except (TowerkitError, Exception) as error:  # noqa: BLE001 - the CLI boundary
-        report_and_exit(error)
-        raise

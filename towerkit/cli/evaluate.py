@@ -1,4 +1,4 @@
-"""`towerkit evaluate` and `towerkit benchmark paper`: parse, call towerkit.pipeline, print the headline table.
+"""`towerkit evaluate` and `towerkit benchmark paper`: parse, call towerkit.workflows, print the headline table.
 
 torch loads only when a command runs (imports are inside the functions).
 """
@@ -78,7 +78,7 @@ def evaluate(
     from towerkit.descriptors import Registry
     from towerkit.errors import DataError
     from towerkit.evaluate.suite import SuiteOptions
-    from towerkit.pipeline.evaluation import REFERENCE, evaluate_runs
+    from towerkit.workflows.evaluate_runs import REFERENCE, evaluate_runs
 
     models = {REFERENCE: model}
     for item in extra:
@@ -114,7 +114,7 @@ def paper(
 ) -> None:
     """Run the paper protocol (DESIGN.md section 6): simulate, train, evaluate, baselines, bound, robustness."""
     from towerkit.descriptors import Registry
-    from towerkit.pipeline.benchmark import BenchmarkConfig, run_paper_benchmark
+    from towerkit.workflows.benchmark import BenchmarkConfig, run_paper_benchmark
     from towerkit.train import RichReporter
 
     overrides: dict[str, Any] = {"data_dir": data, "model_dir": model, "reuse": reuse, "threads": threads}

@@ -71,7 +71,7 @@ def run(
     from towerkit.detect.settings import parse_settings
     from towerkit.runtime import RuntimeConfig, open_sink, run_detections, run_video
     from towerkit.runtime.feeds import open_video, video_properties
-    from towerkit.runtime.pipeline import check_cameras
+    from towerkit.runtime.loop import check_cameras
 
     if bool(video) == (detections is not None):
         raise DataError("give either --video CAMERA_ID=PATH (one per camera) or --detections boxes.csv")

@@ -1,6 +1,6 @@
 """Evaluation: the paper's metrics (Table II, MAPE), classical baselines, the per-frame Cramer-Rao bound, robustness
 runs, and the report directory (report.md, metrics.json, PNG figures). No torch: learned models enter as
-`towerkit.positioning.Positioner`s (boxes, detected -> runway metres); `towerkit.pipeline.evaluation` loads a trained
+`towerkit.positioning.Positioner`s (boxes, detected -> runway metres); `towerkit.workflows.evaluate_runs` loads a trained
 run. Every method is scored on its runway metres; WGS84 is computed once per method, for the report's latitude and
 longitude columns, the Euclidean (geodesic) error and MAPE.
 
@@ -8,7 +8,7 @@ Example (baselines and the bound on a dataset's test scenarios)::
 
     from towerkit.descriptors import Registry
     from towerkit.evaluate import SuiteOptions, load_eval_set, run_suite, write_report_dir
-    from towerkit.pipeline.evaluation import geometry_of
+    from towerkit.workflows.evaluate_runs import geometry_of
 
     samples, dataset = load_eval_set("data/wsss", split="test")
     geometry = geometry_of(dataset, Registry.default())
@@ -36,7 +36,7 @@ matplotlib when a figure is drawn.
 
 from towerkit.evaluate.baselines import LeastSquaresConfig, LeastSquaresEstimate, least_squares_position
 from towerkit.evaluate.bound import BoundBin, FrameBound, cramer_rao_bound, summarise_bound
-from towerkit.evaluate.metrics import (
+from towerkit.evaluate.accuracy import (
     GroupMetrics,
     MethodMetrics,
     MethodResult,

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from towerkit.evaluate.bound import BoundBin
-from towerkit.evaluate.metrics import MethodResult
+from towerkit.evaluate.accuracy import MethodResult
 from towerkit.evaluate.paper import PAPER_TABLE_II
 from towerkit.evaluate.samples import EvalSet
 from towerkit.evaluate.stats import BIN_EDGES_NM, bin_title, distance_bin_index

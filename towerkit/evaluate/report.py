@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 
 from towerkit.evaluate.bound import BoundBin
-from towerkit.evaluate.metrics import GroupMetrics, MethodMetrics
+from towerkit.evaluate.accuracy import GroupMetrics, MethodMetrics
 from towerkit.evaluate.paper import PAPER_TABLE_II
 from towerkit.evaluate.result import EvaluationReport, PaperCheck
 from towerkit.evaluate.stats import Summary, bin_title

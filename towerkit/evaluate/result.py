@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict
 
 from towerkit import __version__
 from towerkit.evaluate.bound import BoundBin
-from towerkit.evaluate.metrics import MethodMetrics
+from towerkit.evaluate.accuracy import MethodMetrics
 from towerkit.evaluate.paper import PAPER_MAPE_PCT, PAPER_TABLE_II, paper_row
 from towerkit.evaluate.stats import BIN_EDGES_NM, bin_labels
 
@@ -202,15 +202,6 @@ def _beyond_bound(check: PaperCheck) -> str:
     if check.paper_below_bound is False:
         return " (reachable per frame: the bound is below the paper)"
     return ""
-
-
-def paper_table() -> list[dict[str, Any]]:
-    """The paper's Table II as JSON rows."""
-    return [
-        {"bin_nm": r.bin_nm, "lat_1e5deg": r.lat_1e5deg, "lon_1e5deg": r.lon_1e5deg, "along_m": r.along_m,
-         "cross_m": r.cross_m, "euclidean_m": r.euclidean_m}
-        for r in PAPER_TABLE_II
-    ]
 
 
 def read_report(path: Path | str) -> EvaluationReport:

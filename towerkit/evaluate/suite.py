@@ -1,7 +1,7 @@
 """The evaluation protocol on one test set: every method, the bound and the robustness conditions -> one report.
 
 Learned models enter as `towerkit.positioning.Positioner`s (boxes, detected -> runway metres), so this package never
-imports torch; the pipeline loads `towerkit.train.TorchPositioner`s, and a bundle's `OnnxPositioner` would do as
+imports torch; towerkit.workflows.evaluate_runs loads `towerkit.train.TorchPositioner`s, and a bundle's `OnnxPositioner` would do as
 well. Everything else (geometric and monocular baselines, the Cramer-Rao bound, the perturbations) is computed here
 from the camera descriptors. Every method is scored on its runway metres (`score`).
 """
@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from towerkit.descriptors import Airport, Camera
 from towerkit.evaluate.baselines import LeastSquaresConfig, ProfilePrior, assumed_attitude, least_squares_position
 from towerkit.evaluate.bound import BoundBin, FrameBound, cramer_rao_bound, summarise_bound
-from towerkit.evaluate.metrics import MethodMetrics, MethodResult, score
+from towerkit.evaluate.accuracy import MethodMetrics, MethodResult, score
 from towerkit.evaluate.projection import Attitude, BoxProjector
 from towerkit.evaluate.result import ConditionResult, EvaluationReport, acceptance_checks, paper_checks
 from towerkit.evaluate.robustness import PATTERNS, miscalibrated, miscalibration_offsets, redraw_detections
@@ -58,7 +58,7 @@ class SuiteOptions(BaseModel):
     #: ~2 km, where the random start altitude (+-60 m) is being captured, violate a 3 m prior.
     profile_prior_sigma_m: Annotated[float, Field(gt=0.0)] | None = 3.0
     #: Also score the reference model through the causal track filter (method "learned + track filter"); it runs
-    #: when `tracker.measurement` is set (the pipeline fills it from the model's validation metrics).
+    #: when `tracker.measurement` is set (towerkit.workflows.evaluate_runs fills it from the model's validation metrics).
     track: bool = True
     tracker: TrackerConfig = TrackerConfig()
 

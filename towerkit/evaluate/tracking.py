@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from towerkit.evaluate.metrics import MethodResult, score
+from towerkit.evaluate.accuracy import MethodResult, score
 from towerkit.evaluate.samples import EvalSet
 from towerkit.geo import RunwayFrame
 from towerkit.track import TrackerConfig, track_positions

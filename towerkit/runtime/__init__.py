@@ -14,7 +14,7 @@ Nothing here imports torch (a test runs a bundle with torch blocked); OpenCV and
 """
 
 from towerkit.runtime.outputs import PositionRow, open_sink
-from towerkit.runtime.pipeline import RunSummary, RuntimeConfig, run_detections, run_sources, run_video
+from towerkit.runtime.loop import RunSummary, RuntimeConfig, run_detections, run_sources, run_video
 from towerkit.runtime.rows import RowBuilder
 
 __all__ = ["PositionRow", "RowBuilder", "RunSummary", "RuntimeConfig", "open_sink", "run_detections", "run_sources",

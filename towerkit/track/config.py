@@ -102,7 +102,7 @@ SigmaStatistic = Literal["rms", "mean_abs"]
 
 
 def _bin_sigma(row: Mapping[str, Any], name: str, statistic: SigmaStatistic) -> float:
-    """Sigma of one error component from a bin's mean and std of |e| (towerkit.train.metrics.summarise).
+    """Sigma of one error component from a bin's mean and std of |e| (towerkit.train.scoring.summarise).
 
     'rms': sqrt(mean^2 + std^2) = sqrt(E e^2), exact but inflated by the heavy tail the gate removes anyway;
     'mean_abs': E|e| * sqrt(pi/2), the Gaussian sigma with the same mean absolute error (robust to the tail)."""

@@ -19,7 +19,7 @@ from towerkit.geo import RunwayFrame
 from towerkit.model import CameraShape, PositionModel, with_cameras
 from towerkit.train.checkpoint import RunConfig, camera_record, load_run, run_cameras, save_run
 from towerkit.train.config import AddCameraConfig
-from towerkit.train.evaluation import error_summary, head_row
+from towerkit.train.validation import error_summary, head_row
 from towerkit.train.history import read_history, write_history
 from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed
 from towerkit.train.losses import calibration_loss, elementwise_loss, estimator_loss, masked_mean

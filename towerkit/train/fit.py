@@ -23,7 +23,7 @@ from towerkit.model import CameraShape, NetworkConfig, PositionModel
 from towerkit.train.augment import BoxJitter, add_virtual_camera
 from towerkit.train.checkpoint import CameraRecord, RunConfig, airport_record, save_run
 from towerkit.train.config import TrainConfig
-from towerkit.train.evaluation import error_summary, validate_aux, validate_estimator
+from towerkit.train.validation import error_summary, validate_aux, validate_estimator
 from towerkit.train.history import write_history
 from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed
 from towerkit.train.losses import calibration_loss, drop_one_camera, estimator_loss

@@ -25,7 +25,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from towerkit.descriptors import Registry
 from towerkit.evaluate.suite import Progress, SuiteOptions, SuiteOutput
-from towerkit.pipeline.evaluation import REFERENCE, evaluate_runs
+from towerkit.workflows.evaluate_runs import REFERENCE, evaluate_runs
 from towerkit.sim.dataset import DatasetConfig
 from towerkit.train.config import PhaseConfig, TrainConfig
 

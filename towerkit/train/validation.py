@@ -10,7 +10,7 @@ import torch
 from towerkit.geo import RunwayFrame
 from towerkit.model import PositionModel
 from towerkit.train.losses import LossKind, elementwise_loss, masked_mean
-from towerkit.train.metrics import mape_pct, position_errors, summarise
+from towerkit.train.scoring import mape_pct, position_errors, summarise
 from towerkit.train.tensors import TensorSet, predict
 
 

@@ -2,7 +2,7 @@
 
 1. simulate the scenario grid of DESIGN.md section 6 (both WSSS cameras, B738, 30 fps; box level, fast);
 2. train a model on it with a short schedule (a wall-clock budget, not the paper's hours);
-3. evaluate it on the test scenarios (`towerkit.pipeline.evaluation`: Table II, baselines, Cramer-Rao bound) and
+3. evaluate it on the test scenarios (`towerkit.workflows.evaluate_runs`: Table II, baselines, Cramer-Rao bound) and
    write the report directory;
 4. build the airport's bundle (ONNX, checked against torch) and verify it;
 5. check the bundle against the evaluated torch model on every test frame-set (what is deployed is what was scored);
@@ -142,7 +142,7 @@ def run_demo(
 
     started = begin(2)
     from towerkit.evaluate.suite import SuiteOptions
-    from towerkit.pipeline.evaluation import REFERENCE, evaluate_runs
+    from towerkit.workflows.evaluate_runs import REFERENCE, evaluate_runs
 
     options = SuiteOptions(camera_missing=True, miscalibration_deg=(), noise_factor=None)
     output = evaluate_runs({REFERENCE: run_dir}, data_dir, out / "report", options, registry,
