@@ -86,13 +86,13 @@ def benchmark_streams(times: Sequence[str] | None = None, camera_ids: Sequence[s
     detectors that integrate over time). Frames are rendered on demand (~10 ms each)."""
     from towerkit.camera import CameraModel
     from towerkit.descriptors import Registry
-    from towerkit.sim.aircraft import aircraft_type
-    from towerkit.sim.frame import FrameRenderer, Pose
-    from towerkit.sim.look import aircraft_look
-    from towerkit.sim.observe import camera_poses, observe_boxes
-    from towerkit.sim.render import RenderConfig, camera_background
-    from towerkit.sim.scenarios import PAPER_TIMES_OF_DAY, scenario_grid, trajectory_rng
-    from towerkit.sim.trajectory import ApproachConfig, simulate_approach
+    from towerkit.sim.flight.aircraft import aircraft_type
+    from towerkit.sim.rendering.frame import FrameRenderer, Pose
+    from towerkit.sim.rendering.look import aircraft_look
+    from towerkit.sim.observation.observe import camera_poses, observe_boxes
+    from towerkit.sim.rendering.render import RenderConfig, camera_background
+    from towerkit.sim.flight.scenarios import PAPER_TIMES_OF_DAY, scenario_grid, trajectory_rng
+    from towerkit.sim.flight.trajectory import ApproachConfig, simulate_approach
 
     registry = Registry.default()
     airport = registry.airport("WSSS")
@@ -130,9 +130,9 @@ def benchmark_streams(times: Sequence[str] | None = None, camera_ids: Sequence[s
 def render_clips(out_dir: Path, times: Sequence[str] | None = None, every: int = 15, video: str = "mp4v"
                  ) -> list[Path]:
     """Write every benchmark stream as `<HHMM>/<camera_id>.<suffix>` in the renderer's `video` format (mp4v,
-    mjpg or ffv1, see `towerkit.sim.video`) plus `<HHMM>/truth.csv`."""
+    mjpg or ffv1, see `towerkit.sim.rendering.video`) plus `<HHMM>/truth.csv`."""
     from towerkit.detect.io import write_csv_atomic
-    from towerkit.sim.video import AtomicVideoWriter, video_format
+    from towerkit.sim.rendering.video import AtomicVideoWriter, video_format
 
     suffix = video_format(video).suffix
     truths: dict[Path, list[pd.DataFrame]] = {}

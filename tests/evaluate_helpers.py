@@ -13,11 +13,11 @@ from towerkit.evaluate.projection import Attitude, BoxProjector
 from towerkit.evaluate.samples import EvalSet
 from towerkit.evaluate.suite import Geometry
 from towerkit.geo import RunwayFrame
-from towerkit.sim.aircraft import aircraft_type
+from towerkit.sim.flight.aircraft import aircraft_type
 from towerkit.detect.noise import DetectorNoise, NoiseConfig
-from towerkit.sim.observe import observe_boxes
-from towerkit.sim.profile import vertical_profile
-from towerkit.sim.trajectory import ApproachConfig, Trajectory, simulate_approach
+from towerkit.sim.observation.observe import observe_boxes
+from towerkit.sim.flight.profile import vertical_profile
+from towerkit.sim.flight.trajectory import ApproachConfig, Trajectory, simulate_approach
 
 from .conftest import REPO
 

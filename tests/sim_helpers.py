@@ -24,7 +24,7 @@ def independent_boxes(
     lat: np.ndarray, lon: np.ndarray, h_ell: np.ndarray, track: np.ndarray, pitch: np.ndarray, bank: np.ndarray,
     points_body: np.ndarray, camera: CameraModel,
 ) -> np.ndarray:
-    """Boxes by another route than towerkit.sim.observe: every shape point of every sample is turned into WGS84
+    """Boxes by another route than towerkit.sim.observation.observe: every shape point of every sample is turned into WGS84
     through pyproj (ENU at the aircraft -> geodetic), then projected with CameraModel.geodetic_to_pixel (pyproj ENU at
     the camera + cv2.projectPoints). The body -> ENU rotation is written out here from the 3-2-1 Euler definition."""
     boxes = np.empty((len(lat), 4))

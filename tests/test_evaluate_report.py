@@ -13,8 +13,8 @@ from towerkit.evaluate.result import read_report
 from towerkit.evaluate.suite import GEOMETRIC, GEOMETRIC_PRIOR, SuiteOptions
 from towerkit.evaluate.tracking import TRACKED
 from towerkit.workflows.evaluate_runs import evaluate_runs
-from towerkit.sim.dataset import DatasetConfig, generate_dataset
-from towerkit.sim.trajectory import ApproachConfig
+from towerkit.sim.observation.dataset import DatasetConfig, generate_dataset
+from towerkit.sim.flight.trajectory import ApproachConfig
 
 from .evaluate_helpers import CAMERAS, registry
 

@@ -160,3 +160,26 @@ def test_the_walk_sees_lazy_and_transitive_imports():
     assert "torch" not in _reach(("towerkit.cli.train",), top_level_only=frozenset({"towerkit.cli.train"}))
     assert _reach(("towerkit.export.build",))["towerkit.export.graphs"] == "towerkit.export.build"
     assert "towerkit.train.checkpoint" in _reach(("towerkit.cli.bundle_build",))
+
+
+SIM_ORDER = ["flight", "observation", "rendering"]
+
+
+def test_sim_subpackages_import_only_downwards():
+    """Inside the simulator: flight (what the aircraft does) <- observation (what cameras measure) <- rendering
+    (images); every simulator module lives in one of them."""
+    violations, loose = [], []
+    for name, tree in MODULES.items():
+        parts = name.split(".")
+        if parts[:2] != ["towerkit", "sim"] or len(parts) == 2:
+            continue
+        if parts[2] not in SIM_ORDER:
+            loose.append(name)
+            continue
+        for imported in _imports(name, tree):
+            target = imported.split(".")
+            if target[:2] == ["towerkit", "sim"] and len(target) > 2 and target[2] in SIM_ORDER \
+                    and SIM_ORDER.index(target[2]) > SIM_ORDER.index(parts[2]):
+                violations.append(f"{name} imports {imported}")
+    assert not loose and not violations, (loose, violations)
+

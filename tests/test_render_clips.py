@@ -7,9 +7,9 @@ import pandas as pd
 import pytest
 
 from towerkit.errors import DataError
-from towerkit.sim.clips import render_benchmark_clips, segment_start_indices
-from towerkit.sim.render import RenderConfig
-from towerkit.sim.video import probe_video
+from towerkit.sim.rendering.clips import render_benchmark_clips, segment_start_indices
+from towerkit.sim.rendering.render import RenderConfig
+from towerkit.sim.rendering.video import probe_video
 
 from .test_render_video import reduced
 

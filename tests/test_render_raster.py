@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from towerkit.sim.frame import composite_sprite
-from towerkit.sim.look import LANDING_BEAM_DEG, aircraft_look, light_flux_rgb
-from towerkit.sim.raster import (
+from towerkit.sim.rendering.frame import composite_sprite
+from towerkit.sim.rendering.look import LANDING_BEAM_DEG, aircraft_look, light_flux_rgb
+from towerkit.sim.rendering.raster import (
     Sprite,
     add_point_lights,
     face_normals,
@@ -16,14 +16,14 @@ from towerkit.sim.raster import (
     shade_faces,
     sprite_supersample,
 )
-from towerkit.sim.sky import lighting_for
+from towerkit.sim.rendering.sky import lighting_for
 
 SQUARE_FACES = np.array([[0, 1, 2], [0, 2, 3]])
 
 
 @pytest.fixture(scope="module")
 def b738():
-    from towerkit.sim.aircraft import aircraft_type
+    from towerkit.sim.flight.aircraft import aircraft_type
 
     return aircraft_type("B738")
 

@@ -10,8 +10,8 @@ import pytest
 
 from towerkit.camera import CameraModel
 from towerkit.descriptors import Camera
-from towerkit.sim.frame import camera_rays_enu, prepare_background
-from towerkit.sim.sky import (
+from towerkit.sim.rendering.frame import camera_rays_enu, prepare_background
+from towerkit.sim.rendering.sky import (
     EARTH_RADIUS_M,
     background_rgb,
     ground_distance_m,
@@ -20,7 +20,7 @@ from towerkit.sim.sky import (
     lighting_for,
     transmittance,
 )
-from towerkit.sim.tone import SRGB8_TO_LINEAR, auto_exposure, encode_8bit, linear_to_srgb, noise_gain, shoulder, srgb_to_linear
+from towerkit.sim.rendering.tone import SRGB8_TO_LINEAR, auto_exposure, encode_8bit, linear_to_srgb, noise_gain, shoulder, srgb_to_linear
 
 
 def tiny_camera(wsss, roll_deg=0.0, elevation_deg=0.5, height_m=24.9, size=(240, 135), fx=600.0) -> CameraModel:

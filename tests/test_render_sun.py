@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from towerkit.errors import DataError
-from towerkit.sim.sun import (
+from towerkit.sim.rendering.sun import (
     DEFAULT_DATE,
     parse_time_of_day,
     sun_position,

@@ -10,11 +10,11 @@ import pytest
 from towerkit.camera import CameraModel
 from towerkit.descriptors import Camera
 from towerkit.errors import DataError
-from towerkit.sim.aircraft import aircraft_type
-from towerkit.sim.observe import observe_boxes
-from towerkit.sim.render import TRUTH_COLUMNS, RenderConfig, camera_background, render_frames, render_scenario
-from towerkit.sim.trajectory import ApproachConfig, simulate_approach
-from towerkit.sim.video import AtomicVideoWriter, probe_video
+from towerkit.sim.flight.aircraft import aircraft_type
+from towerkit.sim.observation.observe import observe_boxes
+from towerkit.sim.rendering.render import TRUTH_COLUMNS, RenderConfig, camera_background, render_frames, render_scenario
+from towerkit.sim.flight.trajectory import ApproachConfig, simulate_approach
+from towerkit.sim.rendering.video import AtomicVideoWriter, probe_video
 
 QUIET = RenderConfig(noise_sigma_levels=0.0)
 

@@ -130,9 +130,9 @@ def rendered(setup, registry):
     import cv2
 
     from towerkit.camera import CameraModel
-    from towerkit.sim.aircraft import aircraft_type
-    from towerkit.sim.render import render_scenario
-    from towerkit.sim.trajectory import ApproachConfig, simulate_approach
+    from towerkit.sim.flight.aircraft import aircraft_type
+    from towerkit.sim.rendering.render import render_scenario
+    from towerkit.sim.flight.trajectory import ApproachConfig, simulate_approach
 
     wsss = registry.airport("WSSS")
     trajectory = simulate_approach(wsss, "02L", ApproachConfig(), np.random.default_rng(3))

@@ -14,9 +14,9 @@ import pytest
 from towerkit.camera import CameraModel
 from towerkit.data import BOX_COLUMNS, SCENARIO_COLUMNS, TRUTH_COLUMNS, load_dataset, quantise_values
 from towerkit.errors import DataError
-from towerkit.sim.aircraft import aircraft_type
-from towerkit.sim.dataset import DatasetConfig, generate_dataset, observe_new_camera, stored_trajectory
-from towerkit.sim.scenarios import PAPER_TIMES_OF_DAY, scenario_grid
+from towerkit.sim.flight.aircraft import aircraft_type
+from towerkit.sim.observation.dataset import DatasetConfig, generate_dataset, observe_new_camera, stored_trajectory
+from towerkit.sim.flight.scenarios import PAPER_TIMES_OF_DAY, scenario_grid
 
 from .sim_helpers import independent_boxes, small_camera
 
@@ -155,7 +155,7 @@ def test_missing_pieces(tmp_path, small_dataset, wsss, cameras):
 
 
 def test_dataset_trajectory_is_the_projected_truth(small_dataset, registry, wsss):
-    from towerkit.sim.observe import observe_boxes
+    from towerkit.sim.observation.observe import observe_boxes
 
     dataset = load_dataset(small_dataset)
     trajectory = stored_trajectory(dataset, "s01")
@@ -170,7 +170,7 @@ def test_dataset_trajectory_is_the_projected_truth(small_dataset, registry, wsss
 def test_videos_render_from_the_dataset(tmp_path, wsss, cameras):
     import cv2
 
-    from towerkit.sim.dataset_video import render_dataset_videos
+    from towerkit.sim.rendering.dataset_video import render_dataset_videos
 
     small = [small_camera(c, scale=1 / 6) for c in cameras]  # 320 x 180 (video codecs want even sizes)
     config = DatasetConfig(n_scenarios=2, seed=0, max_seconds=0.2)

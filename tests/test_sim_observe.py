@@ -9,9 +9,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from towerkit.camera import CameraModel
-from towerkit.sim.aircraft import aircraft_type
-from towerkit.sim.observe import boxes_from_pixels, camera_poses, lens_pixels, observe_boxes, project_shape
-from towerkit.sim.trajectory import ApproachConfig, simulate_approach
+from towerkit.sim.flight.aircraft import aircraft_type
+from towerkit.sim.observation.observe import boxes_from_pixels, camera_poses, lens_pixels, observe_boxes, project_shape
+from towerkit.sim.flight.trajectory import ApproachConfig, simulate_approach
 
 from .sim_helpers import independent_boxes
 

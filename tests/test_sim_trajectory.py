@@ -16,9 +16,9 @@ from towerkit.errors import DataError
 from pyproj import Geod
 
 from towerkit.geo import METRES_PER_FT, METRES_PER_NM, RunwayFrame
-from towerkit.sim.aircraft import KNOTS_PER_MPS, aircraft_type
-from towerkit.sim.profile import vertical_profile
-from towerkit.sim.trajectory import ApproachConfig, Trajectory, simulate_approach
+from towerkit.sim.flight.aircraft import KNOTS_PER_MPS, aircraft_type
+from towerkit.sim.flight.profile import vertical_profile
+from towerkit.sim.flight.trajectory import ApproachConfig, Trajectory, simulate_approach
 
 from .sim_helpers import without_fixes
 

@@ -37,11 +37,11 @@ def write_dataset(
     extra_cameras: tuple = (),
     times_of_day: tuple[str, ...] = ("06:00", "12:00"),
 ) -> Path:
-    """A small dataset from the real simulator (towerkit.sim.dataset.generate_dataset) at a low frame rate:
+    """A small dataset from the real simulator (towerkit.sim.observation.dataset.generate_dataset) at a low frame rate:
     full 10 NM approaches, the two WSSS cameras (plus `extra_cameras`), the benchmark noise model. With the default
     two times of day and 6 scenarios it has 4 train and 2 test scenarios."""
-    from towerkit.sim.dataset import DatasetConfig, generate_dataset
-    from towerkit.sim.trajectory import ApproachConfig
+    from towerkit.sim.observation.dataset import DatasetConfig, generate_dataset
+    from towerkit.sim.flight.trajectory import ApproachConfig
 
     registry = _registry()
     cameras = [registry.camera("wsss-cam1"), registry.camera("wsss-cam2"), *extra_cameras]

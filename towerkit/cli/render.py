@@ -9,7 +9,7 @@ from rich.console import Console
 
 from towerkit.cli.options import root_option
 
-app = typer.Typer(no_args_is_help=True, help="Rendered camera video of simulated approaches (towerkit.sim.render).")
+app = typer.Typer(no_args_is_help=True, help="Rendered camera video of simulated approaches (towerkit.sim.rendering.render).")
 console = Console()
 
 FORMATS = "mp4v (.mp4, plays anywhere), mjpg (.avi, keeps faint targets), ffv1 (.mkv, lossless, slow)"
@@ -36,9 +36,9 @@ def _setup(registry, airport: str, runway: str, camera_ids: list[str] | None):  
 
 def _config(video_format: str, *times: str):  # type: ignore[no-untyped-def]
     """Check the cheap arguments before any work: the video format and the times of day."""
-    from towerkit.sim.render import RenderConfig
-    from towerkit.sim.sun import parse_time_of_day
-    from towerkit.sim.video import video_format as check_format
+    from towerkit.sim.rendering.render import RenderConfig
+    from towerkit.sim.rendering.sun import parse_time_of_day
+    from towerkit.sim.rendering.video import video_format as check_format
 
     check_format(video_format)
     for value in times:
@@ -71,9 +71,9 @@ def clip(
     """Fly one seeded approach and render it from every camera; prints files, sizes and the render speed."""
     import numpy as np
 
-    from towerkit.sim.aircraft import aircraft_type
-    from towerkit.sim.render import render_scenario
-    from towerkit.sim.trajectory import ApproachConfig, simulate_approach
+    from towerkit.sim.flight.aircraft import aircraft_type
+    from towerkit.sim.rendering.render import render_scenario
+    from towerkit.sim.flight.trajectory import ApproachConfig, simulate_approach
 
     config = _config(video_format, time)
     airport_descriptor, models = _setup(_registry(root), airport, runway, camera)
@@ -112,7 +112,7 @@ def benchmark(
 ) -> None:
     """Short clips from 10 NM to 2 NM for each time of day, for tuning and scoring detectors."""
     from towerkit.errors import DataError
-    from towerkit.sim.clips import render_benchmark_clips
+    from towerkit.sim.rendering.clips import render_benchmark_clips
 
     time_list = [t.strip() for t in times.split(",") if t.strip()]
     config = _config(video_format, *time_list)
@@ -153,9 +153,9 @@ def preview(
     import numpy as np
 
     from towerkit.files import write_png_atomic
-    from towerkit.sim.aircraft import aircraft_type
-    from towerkit.sim.preview import preview_image
-    from towerkit.sim.trajectory import ApproachConfig, simulate_approach
+    from towerkit.sim.flight.aircraft import aircraft_type
+    from towerkit.sim.rendering.preview import preview_image
+    from towerkit.sim.flight.trajectory import ApproachConfig, simulate_approach
 
     _config("mp4v", time)
     registry = _registry(root)

@@ -31,9 +31,9 @@ def simulate(
 
     from towerkit.descriptors import Registry
     from towerkit.errors import DataError
-    from towerkit.sim.aircraft import aircraft_type
-    from towerkit.sim.dataset import DatasetConfig, generate_dataset
-    from towerkit.sim.trajectory import ApproachConfig
+    from towerkit.sim.flight.aircraft import aircraft_type
+    from towerkit.sim.observation.dataset import DatasetConfig, generate_dataset
+    from towerkit.sim.flight.trajectory import ApproachConfig
 
     registry = Registry.discover(root)
     airport_descriptor = registry.airport(airport)
@@ -78,10 +78,10 @@ def simulate(
 
 
 def _render(dataset_dir: Path, airport, cameras, max_seconds: float | None) -> None:  # type: ignore[no-untyped-def]
-    """Render every scenario's video per camera (towerkit.sim.render) from the dataset just written."""
+    """Render every scenario's video per camera (towerkit.sim.rendering.render) from the dataset just written."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from towerkit.sim.dataset_video import render_dataset_videos
+    from towerkit.sim.rendering.dataset_video import render_dataset_videos
 
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, transient=True) as bar:

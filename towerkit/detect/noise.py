@@ -1,7 +1,7 @@
 """Detector error model (docs/CONVENTIONS.md section 6): what a real detector does to a true box.
 
 It belongs with detection: the `oracle` backend reports true boxes through it, and the simulator
-(`towerkit.sim.dataset`) and the evaluation's robustness runs draw their detections from it.
+(`towerkit.sim.observation.dataset`) and the evaluation's robustness runs draw their detections from it.
 
 Default: centre jitter N(0, 0.5 px) per axis; width/height jitter N(0, 0.5 px + 3 %); miss probability 2 % for boxes
 >= 20 px wide, rising linearly to 15 % at 4 px; no detection below 3 px or outside the image. Optional false

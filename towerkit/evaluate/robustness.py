@@ -15,7 +15,7 @@ import numpy as np
 from towerkit.descriptors import Camera
 from towerkit.evaluate.samples import EvalSet
 from towerkit.detect.noise import DetectorNoise, NoiseConfig
-from towerkit.sim.scenarios import noise_rng
+from towerkit.sim.flight.scenarios import noise_rng
 
 #: Sign patterns of a miscalibration: every camera off the same way, or alternating cameras off opposite ways.
 PATTERNS: tuple[str, ...] = ("common", "opposed")

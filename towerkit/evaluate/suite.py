@@ -28,7 +28,7 @@ from towerkit.evaluate.tracking import TRACKED, tracked_result
 from towerkit.errors import ModelMismatchError
 from towerkit.geo import RunwayFrame
 from towerkit.positioning import Positioner, RunwayPositions
-from towerkit.sim.aircraft import AircraftType
+from towerkit.sim.flight.aircraft import AircraftType
 from towerkit.detect.noise import NoiseConfig
 from towerkit.track import TrackerConfig
 

@@ -95,9 +95,9 @@ def _observation_frames(
 
 
 def with_simulated_camera(dataset: Dataset, camera: Camera, airport: Airport) -> Dataset:
-    """The dataset plus the boxes the simulator would have written for `camera` (towerkit.sim.observe_new_camera:
+    """The dataset plus the boxes the simulator would have written for `camera` (towerkit.sim.observation.dataset.observe_new_camera:
     the same truth, the same noise model, the camera's own noise stream)."""
-    from towerkit.sim.dataset import observe_new_camera
+    from towerkit.sim.observation.dataset import observe_new_camera
 
     record = {"id": camera.id, "sha256": descriptor_sha256(camera), "width_px": camera.intrinsics.width_px,
               "height_px": camera.intrinsics.height_px}

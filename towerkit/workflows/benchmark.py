@@ -26,7 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from towerkit.descriptors import Registry
 from towerkit.evaluate.suite import Progress, SuiteOptions, SuiteOutput
 from towerkit.workflows.evaluate_runs import REFERENCE, evaluate_runs
-from towerkit.sim.dataset import DatasetConfig
+from towerkit.sim.observation.dataset import DatasetConfig
 from towerkit.train.config import PhaseConfig, TrainConfig
 
 #: Stage callback: (stage description, stages done, stages in all).
@@ -126,7 +126,7 @@ def run_paper_benchmark(
 ) -> BenchmarkOutcome:
     """Run the protocol into `out_dir` (module docstring). `train_reporter()` makes a towerkit.train Reporter (a
     context manager) for each training run; `stage` reports the stages, `suite_progress` the evaluation steps."""
-    from towerkit.sim.dataset import generate_dataset
+    from towerkit.sim.observation.dataset import generate_dataset
 
     registry = registry or Registry.default()
     out = Path(out_dir)

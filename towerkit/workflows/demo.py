@@ -180,7 +180,7 @@ def run_demo(
 
 
 def _simulate(data_dir: Path, airport: Any, cameras: list[Any], config: DemoConfig) -> Path:
-    from towerkit.sim.dataset import DatasetConfig, generate_dataset
+    from towerkit.sim.observation.dataset import DatasetConfig, generate_dataset
 
     generate_dataset(airport, config.runway, cameras, DatasetConfig(n_scenarios=config.scenarios, seed=config.seed), data_dir)
     return data_dir
@@ -221,10 +221,10 @@ def _render_clip(clip_dir: Path, data_dir: Path, airport: Any, cameras: list[Any
                  progress: ProgressCallback | None = None) -> tuple[Path, dict[str, Path], Path]:
     """Render clip_seconds of the first test approach from clip_start_nm, for every camera."""
     from towerkit.camera import CameraModel
-    from towerkit.sim.aircraft import aircraft_type
+    from towerkit.sim.flight.aircraft import aircraft_type
     from towerkit.data import load_dataset
-    from towerkit.sim.dataset import stored_trajectory
-    from towerkit.sim.render import render_scenario
+    from towerkit.sim.observation.dataset import stored_trajectory
+    from towerkit.sim.rendering.render import render_scenario
 
     dataset = load_dataset(data_dir)
     tests = dataset.scenarios[dataset.scenarios["split"] == "test"]

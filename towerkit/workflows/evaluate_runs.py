@@ -15,10 +15,10 @@ from towerkit.evaluate.output import write_report_dir
 from towerkit.evaluate.samples import EvalSet, load_eval_set
 from towerkit.evaluate.suite import Geometry, Progress, SuiteOptions, SuiteOutput, run_suite
 from towerkit.geo import RunwayFrame
-from towerkit.sim.aircraft import aircraft_type
+from towerkit.sim.flight.aircraft import aircraft_type
 from towerkit.detect.noise import NoiseConfig
-from towerkit.sim.profile import vertical_profile
-from towerkit.sim.trajectory import ApproachConfig
+from towerkit.sim.flight.profile import vertical_profile
+from towerkit.sim.flight.trajectory import ApproachConfig
 from towerkit.track import DEFAULT_MEASUREMENT, TrackerConfig, measurement_noise_from_metrics
 
 REFERENCE = "learned"

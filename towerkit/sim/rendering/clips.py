@@ -6,13 +6,13 @@ Layout under `out_dir`::
 
     clips.csv                          one row per clip (the index below)
     <HHMM>/<NN>nm/<camera_id>.<ext>    the videos (ext by video format: .avi for the default "mjpg")
-    <HHMM>/<NN>nm/truth.csv            per frame and camera: exact projected boxes (towerkit.sim.render)
+    <HHMM>/<NN>nm/truth.csv            per frame and camera: exact projected boxes (towerkit.sim.rendering.render)
 
 clips.csv: time_of_day, segment_nm, directory (relative to out_dir), frames, start_dtt_nm, end_dtt_nm,
 sun_elevation_deg, sun_azimuth_deg, video_format, scenario_seed, noise_seed.
 
 The default video format is "mjpg" (intra-only, keeps ~85 % of a 10 NM target's contrast); "mp4v" plays
-everywhere but its fixed quantiser erases most of that contrast (`towerkit.sim.video`).
+everywhere but its fixed quantiser erases most of that contrast (`towerkit.sim.rendering.video`).
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ from towerkit.camera import CameraModel
 from towerkit.descriptors.models import Airport, Camera
 from towerkit.errors import DataError
 from towerkit.files import write_csv_atomic
-from towerkit.sim.aircraft import aircraft_type
-from towerkit.sim.render import (
+from towerkit.sim.flight.aircraft import aircraft_type
+from towerkit.sim.rendering.render import (
     CSV_FLOAT_FORMAT,
     Progress,
     RenderConfig,
@@ -37,8 +37,8 @@ from towerkit.sim.render import (
     camera_background,
     render_scenario,
 )
-from towerkit.sim.sun import parse_time_of_day
-from towerkit.sim.trajectory import ApproachConfig, Trajectory, simulate_approach
+from towerkit.sim.rendering.sun import parse_time_of_day
+from towerkit.sim.flight.trajectory import ApproachConfig, Trajectory, simulate_approach
 
 DEFAULT_SEGMENTS_NM = (10.0, 8.0, 6.0, 4.0, 2.0)
 BENCHMARK_RENDER = RenderConfig(video_format="mjpg")

@@ -14,10 +14,10 @@ import numpy as np
 
 from towerkit.camera import CameraModel
 from towerkit.errors import DataError
-from towerkit.sim.aircraft import AircraftType
-from towerkit.sim.observe import observe_boxes
-from towerkit.sim.render import RenderConfig, camera_background, render_frames, scene_sun
-from towerkit.sim.trajectory import Trajectory
+from towerkit.sim.flight.aircraft import AircraftType
+from towerkit.sim.observation.observe import observe_boxes
+from towerkit.sim.rendering.render import RenderConfig, camera_background, render_frames, scene_sun
+from towerkit.sim.flight.trajectory import Trajectory
 
 _WHITE = (255, 255, 255)
 _FONT = 0  # cv2.FONT_HERSHEY_SIMPLEX

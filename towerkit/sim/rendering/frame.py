@@ -4,7 +4,7 @@ Everything static is done once per clip (`CameraBackground`: rays through the ca
 exposure; `NoiseBank`: sensor noise fields). A frame is then the background plus noise (two saturating OpenCV ops), and
 the aircraft composited into a small region, which keeps 1920x1080 rendering well above 40 frames/s.
 
-The aircraft follows the same geometric chain as `towerkit.sim.observe`: mesh vertices rotated from body axes to ENU
+The aircraft follows the same geometric chain as `towerkit.sim.observation.observe`: mesh vertices rotated from body axes to ENU
 at the aircraft, then to ENU at the camera (exact, through ECEF), placed at the aircraft's position converted by
 pyproj, and projected with the camera model. Compositing is in display-linear light: the sky behind the aircraft is
 also the airlight in front of it, so with transmittance T the aircraft's opacity is coverage x T (Koschmieder).
@@ -19,10 +19,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from towerkit.camera import CameraModel
-from towerkit.sim.look import AircraftLook, light_flux_rgb
-from towerkit.sim.raster import Sprite, add_point_lights, light_reach_px, rasterise_mesh, shade_faces
-from towerkit.sim.sky import GroundStyle, Lighting, background_rgb, transmittance
-from towerkit.sim.tone import (
+from towerkit.sim.rendering.look import AircraftLook, light_flux_rgb
+from towerkit.sim.rendering.raster import Sprite, add_point_lights, light_reach_px, rasterise_mesh, shade_faces
+from towerkit.sim.rendering.sky import GroundStyle, Lighting, background_rgb, transmittance
+from towerkit.sim.rendering.tone import (
     SRGB8_TO_LINEAR,
     auto_exposure,
     encode_8bit,

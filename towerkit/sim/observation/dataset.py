@@ -31,11 +31,11 @@ from towerkit.data import (
 )
 from towerkit.descriptors import Airport, Camera, descriptor_sha256
 from towerkit.errors import DataError
-from towerkit.sim.aircraft import KNOTS_PER_MPS, aircraft_type
+from towerkit.sim.flight.aircraft import KNOTS_PER_MPS, aircraft_type
 from towerkit.detect.noise import DetectorNoise, NoiseConfig
-from towerkit.sim.observe import observe_boxes
-from towerkit.sim.scenarios import PAPER_TIMES_OF_DAY, ScenarioSpec, noise_rng, scenario_grid, trajectory_rng, valid_time_of_day
-from towerkit.sim.trajectory import TRAJECTORY_FIELDS, ApproachConfig, Trajectory, simulate_approach
+from towerkit.sim.observation.observe import observe_boxes
+from towerkit.sim.flight.scenarios import PAPER_TIMES_OF_DAY, ScenarioSpec, noise_rng, scenario_grid, trajectory_rng, valid_time_of_day
+from towerkit.sim.flight.trajectory import TRAJECTORY_FIELDS, ApproachConfig, Trajectory, simulate_approach
 
 Progress = Callable[[int, int, str], None]
 

@@ -52,14 +52,14 @@ def _signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
 
 def aircraft_look(aircraft: object) -> AircraftLook:
     """The look of an aircraft type: anything with `.mesh() -> (vertices, faces)` and `span_m`, `length_m`
-    (optionally `.mesh_face_parts()` indexing `towerkit.sim.mesh.PART_NAMES`, for paint per part)."""
+    (optionally `.mesh_face_parts()` indexing `towerkit.sim.flight.mesh.PART_NAMES`, for paint per part)."""
     vertices, faces = aircraft.mesh()  # type: ignore[attr-defined]
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     albedo = np.tile(np.asarray(DEFAULT_ALBEDO_RGB), (faces.shape[0], 1))
     parts_of = getattr(aircraft, "mesh_face_parts", None)
     if callable(parts_of):
-        from towerkit.sim.mesh import PART_NAMES
+        from towerkit.sim.flight.mesh import PART_NAMES
 
         parts = np.asarray(parts_of())
         for code, name in enumerate(PART_NAMES):

@@ -1,4 +1,4 @@
-"""Videos for a box-level dataset: every scenario rendered per camera by `towerkit.sim.render.render_scenario`,
+"""Videos for a box-level dataset: every scenario rendered per camera by `towerkit.sim.rendering.render.render_scenario`,
 from the dataset's stored truth, so the videos and boxes.csv show the same flight.
 
 Layout: DATA/video/<scenario_id>/<camera_id>.mp4 and the renderer's truth.csv beside them. Each scenario is rendered
@@ -15,8 +15,8 @@ from towerkit.camera import CameraModel
 from towerkit.data import load_dataset
 from towerkit.descriptors import Airport, Camera, descriptor_sha256
 from towerkit.errors import DataError
-from towerkit.sim.aircraft import aircraft_type
-from towerkit.sim.dataset import stored_trajectory
+from towerkit.sim.flight.aircraft import aircraft_type
+from towerkit.sim.observation.dataset import stored_trajectory
 
 ScenarioProgress = Callable[[str, int, int], None]
 
@@ -42,7 +42,7 @@ def render_dataset_videos(
 
     `progress(scenario_id, frames_done, frames_total)` is called after each frame.
     """
-    from towerkit.sim.render import camera_background, render_scenario
+    from towerkit.sim.rendering.render import camera_background, render_scenario
 
     dataset = load_dataset(dataset_dir)
     expected = {str(c["id"]): str(c.get("sha256", "")) for c in dataset.manifest["cameras"]}

@@ -31,9 +31,9 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from towerkit.descriptors.models import Airport
 from towerkit.errors import DataError
 from towerkit.geo import METRES_PER_NM, RunwayFrame, geodetic_to_ecef
-from towerkit.sim.aircraft import KNOTS_PER_MPS, aircraft_type
-from towerkit.sim.attitude import ecef_to_enu_rotations
-from towerkit.sim.profile import (
+from towerkit.sim.flight.aircraft import KNOTS_PER_MPS, aircraft_type
+from towerkit.sim.flight.attitude import ecef_to_enu_rotations
+from towerkit.sim.flight.profile import (
     SMOOTHSTEP_MAX_SLOPE,
     SpeedSchedule,
     Wander,

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from towerkit.sim.sky import Lighting
+from towerkit.sim.rendering.sky import Lighting
 
 NEAR_M = 1.0  # faces with a vertex closer than this (or behind the camera) are not drawn
 MAX_CANVAS_PX = 2_000_000  # cap on the supersampled canvas (the supersampling drops for very close aircraft)

@@ -1,9 +1,9 @@
 """Rendered video of an approach: one MP4 per camera plus `truth.csv`, the exact projected boxes of every frame.
 
 Frame k of every video shows trajectory sample k (the trajectory is sampled at the cameras' frame rate). Each frame
-is the camera's precomputed sky/horizon/ground at the scene's time of day (sun from `towerkit.sim.sun`), the aircraft
+is the camera's precomputed sky/horizon/ground at the scene's time of day (sun from `towerkit.sim.rendering.sun`), the aircraft
 mesh projected through the camera model and drawn anti-aliased with Lambertian shading, haze and lights
-(`towerkit.sim.frame`), and seeded sensor noise. The truth boxes come from `towerkit.sim.observe.observe_boxes`, so
+(`towerkit.sim.rendering.frame`), and seeded sensor noise. The truth boxes come from `towerkit.sim.observation.observe.observe_boxes`, so
 rendered video and box-level datasets agree on every box.
 
 truth.csv (one row per frame and camera; the `visible` and `true_*` columns follow boxes.csv):
@@ -12,7 +12,7 @@ truth.csv (one row per frame and camera; the `visible` and `true_*` columns foll
 
 Example::
 
-    from towerkit.sim.render import render_scenario
+    from towerkit.sim.rendering.render import render_scenario
     result = render_scenario(trajectory, [cam1, cam2], aircraft_type("B738"), "12:00", "out/clip", max_seconds=10)
     print(result.videos, result.render_fps)
 """
@@ -33,14 +33,14 @@ from pydantic import BaseModel, ConfigDict, Field
 from towerkit.camera import CameraModel
 from towerkit.errors import DataError
 from towerkit.files import write_csv_atomic
-from towerkit.sim.aircraft import AircraftType
-from towerkit.sim.frame import CameraBackground, FrameRenderer, Pose, prepare_background
-from towerkit.sim.look import aircraft_look
-from towerkit.sim.observe import camera_poses, observe_boxes
-from towerkit.sim.sky import lighting_for
-from towerkit.sim.sun import DEFAULT_DATE, SunPosition, parse_time_of_day, sun_position, utc_offset_for
-from towerkit.sim.trajectory import Trajectory
-from towerkit.sim.video import AtomicVideoWriter, video_format
+from towerkit.sim.flight.aircraft import AircraftType
+from towerkit.sim.rendering.frame import CameraBackground, FrameRenderer, Pose, prepare_background
+from towerkit.sim.rendering.look import aircraft_look
+from towerkit.sim.observation.observe import camera_poses, observe_boxes
+from towerkit.sim.rendering.sky import lighting_for
+from towerkit.sim.rendering.sun import DEFAULT_DATE, SunPosition, parse_time_of_day, sun_position, utc_offset_for
+from towerkit.sim.flight.trajectory import Trajectory
+from towerkit.sim.rendering.video import AtomicVideoWriter, video_format
 
 CSV_FLOAT_FORMAT = "%.10g"  # truth.csv and clips.csv beside the videos: floats to 10 significant digits
 
@@ -54,7 +54,7 @@ Progress = Callable[[int, int], None]
 class RenderConfig(BaseModel):
     """How scenes look and are stored. Defaults: the paper's clear weather (visibility 60 km, well over its
     "> 10 NM"), ~1.2 8-bit levels of sensor noise at daylight gain, 4x supersampling (8x for targets under 48 px),
-    lights on, and "mp4v" video (see `towerkit.sim.video` for what each format keeps of faint targets)."""
+    lights on, and "mp4v" video (see `towerkit.sim.rendering.video` for what each format keeps of faint targets)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
