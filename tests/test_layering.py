@@ -77,7 +77,7 @@ def _with_parents(module: str) -> list[str]:
     return [".".join(parts[:i]) for i in range(1, len(parts) + 1)]
 
 
-def _stage(module: str) -> str | None:
+def _package(module: str) -> str | None:
     parts = module.split(".")
     return parts[1] if len(parts) > 1 and parts[0] == "towerkit" else None
 
@@ -101,21 +101,21 @@ def _reach(roots: tuple[str, ...], top_level_only: frozenset[str] = frozenset())
     return seen
 
 
-def test_every_package_is_in_the_pipeline_order():
-    stages = {_stage(name) for name in MODULES} - {None}
-    assert stages <= set(ORDER), f"unknown stage packages: {stages - set(ORDER)}"
+def test_every_package_is_in_the_package_order():
+    packages = {_package(name) for name in MODULES} - {None}
+    assert packages <= set(ORDER), f"unknown packages: {packages - set(ORDER)}"
     assert set(ORDER) == set(TOWER_PACKAGES) | set(TRAIN_PACKAGES) | {"cli"}
 
 
-def test_packages_import_only_earlier_stages():
+def test_packages_import_only_earlier_packages():
     violations = []
     for name, tree in MODULES.items():
-        stage = _stage(name)
-        if stage is None:
+        package = _package(name)
+        if package is None:
             continue
         for imported in _imports(name, tree):
-            target = _stage(imported)
-            if target and target in ORDER and ORDER.index(target) > ORDER.index(stage):
+            target = _package(imported)
+            if target and target in ORDER and ORDER.index(target) > ORDER.index(package):
                 violations.append(f"{name} imports {imported}")
     assert not violations, violations
 
@@ -131,8 +131,8 @@ def test_only_model_train_and_export_import_torch():
 def test_detect_imports_nothing_from_sim():
     """Detection (the tower side) must not need the simulator: the detector error model lives in detect/."""
     offenders = [
-        f"{name} imports {imported}" for name, tree in MODULES.items() if _stage(name) == "detect"
-        for imported in _imports(name, tree) if _stage(imported) == "sim"
+        f"{name} imports {imported}" for name, tree in MODULES.items() if _package(name) == "detect"
+        for imported in _imports(name, tree) if _package(imported) == "sim"
     ]
     assert not offenders, offenders
 
@@ -140,15 +140,15 @@ def test_detect_imports_nothing_from_sim():
 def _train_side_hits(reached: dict[str, str]) -> list[str]:
     return sorted(
         f"{by} imports {name}" for name, by in reached.items()
-        if _stage(name) in TRAIN_PACKAGES or name.split(".")[0] in TRAIN_EXTRA_MODULES
+        if _package(name) in TRAIN_PACKAGES or name.split(".")[0] in TRAIN_EXTRA_MODULES
     )
 
 
 def test_tower_side_needs_nothing_of_the_training_side():
     """The tower packages and the tower's CLI modules, with everything they import (also inside functions), import
     no training-side package and no module of the `train` extra (torch, safetensors, matplotlib, openap, scipy)."""
-    tower = tuple(name for name in MODULES if _stage(name) in TOWER_PACKAGES) + TOWER_CLI
-    train_cli = frozenset(name for name in MODULES if _stage(name) == "cli" and name not in TOWER_CLI)
+    tower = tuple(name for name in MODULES if _package(name) in TOWER_PACKAGES) + TOWER_CLI
+    train_cli = frozenset(name for name in MODULES if _package(name) == "cli" and name not in TOWER_CLI)
     hits = _train_side_hits(_reach(tower, top_level_only=train_cli))
     assert not hits, hits
 

@@ -47,7 +47,7 @@ def test_feedset_drops_a_failing_camera_and_goes_on_with_the_other():
     feeds = FeedSet({"a": ThreadedFeed("a", good), "b": ThreadedFeed("b", bad)}, fps=25.0,
                     sizes={"a": (8, 6), "b": (8, 6)}, notify=messages.append)
     sets = list(feeds)
-    assert [s.frame for s in sets] == list(range(6))
+    assert [s.frame_index for s in sets] == list(range(6))
     assert set(sets[0].images) == {"a", "b"} and set(sets[-1].images) == {"a"}
     assert "b" in feeds.dropped and "decoder broke" in feeds.dropped["b"]
     assert any("camera b dropped at frame 2" in m for m in messages)

@@ -12,7 +12,7 @@ Example::
     from towerkit.detect import DetectorSpec, detection_stage
 
     stage = detection_stage(DetectorSpec(backend="contrast", mode="tiled"), "wsss-cam1")
-    result = stage(frame_bgr)             # every detection, and which one is the aircraft
+    result = stage(image_bgr)             # every detection, and which one is the aircraft
     for (x, y, w, h), score in zip(result.detections.xywh, result.detections.score):
         print(f"box at ({x:.1f}, {y:.1f}) px, {w:.1f} x {h:.1f} px, score {score:.2f}")
     print("aircraft:", result.chosen_xywh)
@@ -20,7 +20,7 @@ Example::
 
 from towerkit.detect.detections import Detections
 from towerkit.detect.nms import nms
-from towerkit.detect.protocol import Detector, DetectorFactory, DetectorInfo, check_frame
+from towerkit.detect.protocol import Detector, DetectorFactory, DetectorInfo, check_image
 from towerkit.detect.registry import DetectorEntry, DetectorRegistry, create_detector, list_detectors
 from towerkit.detect.roi import BoxSelector, RoiConfig
 from towerkit.detect.spec import DetectorSpec
@@ -31,5 +31,5 @@ from towerkit.detect.tiling import TiledDetector, TilingConfig
 __all__ = [
     "BoxSelector", "DetectionStage", "Detections", "Detector", "DetectorEntry", "DetectorFactory", "DetectorInfo",
     "DetectorRegistry", "DetectorSpec", "RoiConfig", "RunningMean", "StageResult", "TiledDetector", "TilingConfig",
-    "check_frame", "create_detector", "detection_stage", "list_detectors", "nms",
+    "check_image", "create_detector", "detection_stage", "list_detectors", "nms",
 ]

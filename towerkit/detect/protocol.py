@@ -1,6 +1,6 @@
 """The `Detector` protocol: the whole contract between towerkit and a detection backend.
 
-A backend is any object with `__call__(frame) -> Detections` and an `info` attribute; towerkit never subclasses
+A backend is any object with `__call__(image) -> Detections` and an `info` attribute; towerkit never subclasses
 or inspects it further, so a plugin needs nothing but this file and `Detections`. Backends are built by factories,
 `factory(**settings) -> Detector`, registered under the entry-point group `towerkit.detectors`; the settings come
 from the command line (`--setting k=v`) or a bundle, so a factory validates them (a frozen pydantic model is the
@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from towerkit.detect.detections import Detections
 from towerkit.errors import DetectorError
 
-__all__ = ["Detector", "DetectorFactory", "DetectorInfo", "check_frame"]
+__all__ = ["Detector", "DetectorFactory", "DetectorInfo", "check_image"]
 
 
 class DetectorInfo(BaseModel):
@@ -35,15 +35,16 @@ class DetectorInfo(BaseModel):
 
 @runtime_checkable
 class Detector(Protocol):
-    """Finds aircraft in one frame: `frame` is H x W x 3 uint8 BGR (OpenCV order); boxes in that frame's pixels.
+    """Finds aircraft in one image (one video frame or a tile of it): `image` is H x W x 3 uint8 BGR (OpenCV order);
+    boxes in that image's pixels.
 
-    A detector must not modify `frame` and may keep state between calls (the oracle counts frames, a motion
+    A detector must not modify `image` and may keep state between calls (the oracle counts frames, a motion
     detector keeps a background model), so give each video stream its own instance.
     """
 
     info: DetectorInfo
 
-    def __call__(self, frame: np.ndarray) -> Detections: ...
+    def __call__(self, image: np.ndarray) -> Detections: ...
 
 
 class DetectorFactory(Protocol):
@@ -52,11 +53,11 @@ class DetectorFactory(Protocol):
     def __call__(self, **settings: Any) -> Detector: ...
 
 
-def check_frame(frame: Any) -> np.ndarray:
-    """Return `frame` unchanged if it is an H x W x 3 uint8 array, else raise DetectorError saying what it was."""
-    if not isinstance(frame, np.ndarray) or frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
-        got = f"{type(frame).__name__} {getattr(frame, 'dtype', '')} {getattr(frame, 'shape', '')}".strip()
-        raise DetectorError(f"a frame must be an H x W x 3 uint8 BGR numpy array; received {got}")
-    if frame.shape[0] == 0 or frame.shape[1] == 0:
-        raise DetectorError(f"a frame must not be empty; received shape {frame.shape}")
-    return frame
+def check_image(image: Any) -> np.ndarray:
+    """Return `image` unchanged if it is an H x W x 3 uint8 array, else raise DetectorError saying what it was."""
+    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+        got = f"{type(image).__name__} {getattr(image, 'dtype', '')} {getattr(image, 'shape', '')}".strip()
+        raise DetectorError(f"an image must be an H x W x 3 uint8 BGR numpy array; received {got}")
+    if image.shape[0] == 0 or image.shape[1] == 0:
+        raise DetectorError(f"an image must not be empty; received shape {image.shape}")
+    return image

@@ -1,4 +1,4 @@
-"""The detection stage of one camera: frame -> the frame's detections and the aircraft's box.
+"""The detection stage of one camera: one video frame's image -> its detections and the aircraft's box.
 
 One stage, built from a `DetectorSpec`, serves `towerkit detect`, the detector benchmark and the runtime, so a clip
 detected on the command line and the same clip run through a bundle give the same boxes. Per frame it
@@ -16,7 +16,7 @@ Example::
     from towerkit.detect.stage import detection_stage
 
     stage = detection_stage(DetectorSpec(backend="contrast", mode="roi"), "wsss-cam1")
-    result = stage(frame_bgr)             # StageResult: every detection, and the aircraft's box or None
+    result = stage(image_bgr)             # StageResult: every detection, and the aircraft's box or None
     print(len(result.detections), result.chosen_xywh, stage.last_pass)
 """
 
@@ -94,16 +94,16 @@ class DetectionStage:
         self.selector.reset()
         self._frames = 0
 
-    def __call__(self, frame: np.ndarray) -> StageResult:
+    def __call__(self, image: np.ndarray) -> StageResult:
         if self.temporal is not None:
-            frame = self.temporal(frame)
+            image = self.temporal(image)
         if self.tiled is None:
-            found, self.last_pass = self.backend(frame), "direct"
+            found, self.last_pass = self.backend(image), "direct"
         else:
             hint = self.selector.predict() if self.mode == "roi" else None
             every = self.spec.roi.full_every_n_frames
             periodic = every > 0 and self._frames % every == 0
-            found = self.tiled.detect(frame, hints=None if hint is None or periodic else [tuple(hint)])
+            found = self.tiled.detect(image, hints=None if hint is None or periodic else [tuple(hint)])
             self.last_pass = self.tiled.last_pass
         self._frames += 1
         return StageResult(found, self.selector.choose(found.xywh, found.score))

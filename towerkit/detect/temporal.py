@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from towerkit.detect.protocol import check_frame
+from towerkit.detect.protocol import check_image
 from towerkit.errors import DetectorError
 
 __all__ = ["RunningMean"]
@@ -33,14 +33,14 @@ class RunningMean:
         """Forget the past frames (a new clip, a camera move)."""
         self._mean: np.ndarray | None = None
 
-    def __call__(self, frame: np.ndarray) -> np.ndarray:
-        """Fold `frame` into the running mean and return the mean (uint8, a new array)."""
+    def __call__(self, image: np.ndarray) -> np.ndarray:
+        """Fold `image` into the running mean and return the mean (uint8, a new array)."""
         import cv2
 
-        check_frame(frame)
-        if self._mean is None or self._mean.shape != frame.shape:
-            self._mean = frame.astype(np.float32)
+        check_image(image)
+        if self._mean is None or self._mean.shape != image.shape:
+            self._mean = image.astype(np.float32)
         else:
-            cv2.accumulateWeighted(frame, self._mean, 2.0 / (self.frames + 1))
+            cv2.accumulateWeighted(image, self._mean, 2.0 / (self.frames + 1))
         return cv2.convertScaleAbs(self._mean)
 

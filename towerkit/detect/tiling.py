@@ -13,12 +13,12 @@ each row and column ending on the frame's edge; an aircraft narrower than the ov
 `max_windows` caps the second pass at the strongest coarse hits; a backend with `detect_batch` gets all tiles of
 a frame in one call.
 
-ROI mode (`TiledDetector.detect(frame, hints=[(x, y), ...])`) runs the detector only on small tiles centred on
+ROI mode (`TiledDetector.detect(image, hints=[(x, y), ...])`) runs the detector only on small tiles centred on
 the positions predicted from the previous frame and falls back to full tiling when any hint finds nothing;
 the detection stage (`towerkit.detect.stage`) makes the prediction (`towerkit.detect.roi.BoxSelector`).
 
 The geometry helpers are pure numpy functions; `TiledDetector` is the one wrapper, around any callable
-`frame -> Detections`. Neither ever writes to the caller's frame.
+`image -> Detections`. Neither ever writes to the caller's image.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from towerkit.detect.detections import Detections
 from towerkit.detect.nms import nms, stable_order
-from towerkit.detect.protocol import DetectorInfo, check_frame
+from towerkit.detect.protocol import DetectorInfo, check_image
 from towerkit.errors import DetectorError
 
 __all__ = [
@@ -69,17 +69,17 @@ class TilingConfig(BaseModel):
 
 
 # pure geometry ------------------------------------------------------------------------------------------------
-def pad_to_multiple(frame: np.ndarray, tile_px: int) -> np.ndarray:
-    """`frame` grown with black rows/columns at the bottom/right to a multiple of `tile_px` (a new array), or a
-    read-only view of `frame` itself when it already is one."""
-    h, w = frame.shape[:2]
+def pad_to_multiple(image: np.ndarray, tile_px: int) -> np.ndarray:
+    """`image` grown with black rows/columns at the bottom/right to a multiple of `tile_px` (a new array), or a
+    read-only view of `image` itself when it already is one."""
+    h, w = image.shape[:2]
     ph, pw = -(-h // tile_px) * tile_px, -(-w // tile_px) * tile_px
     if (ph, pw) == (h, w):
-        view = frame.view()
+        view = image.view()
         view.setflags(write=False)
         return view
-    out = np.zeros((ph, pw, *frame.shape[2:]), dtype=frame.dtype)
-    out[:h, :w] = frame
+    out = np.zeros((ph, pw, *image.shape[2:]), dtype=image.dtype)
+    out[:h, :w] = image
     return out
 
 
@@ -118,19 +118,19 @@ def centred_origin(cx: float, cy: float, window_px: int, width_px: int, height_p
     return min(max(x0, 0), max(width_px - window_px, 0)), min(max(y0, 0), max(height_px - window_px, 0))
 
 
-def crop_window(frame: np.ndarray, x0: int, y0: int, window_px: int) -> np.ndarray:
-    """The `window_px` square at (x0, y0): a read-only view when it lies inside `frame`, else a copy with the
+def crop_window(image: np.ndarray, x0: int, y0: int, window_px: int) -> np.ndarray:
+    """The `window_px` square at (x0, y0): a read-only view when it lies inside `image`, else a copy with the
     part outside the frame black (frames smaller than the window)."""
-    h, w = frame.shape[:2]
+    h, w = image.shape[:2]
     if x0 >= 0 and y0 >= 0 and x0 + window_px <= w and y0 + window_px <= h:
-        view = frame[y0:y0 + window_px, x0:x0 + window_px]
+        view = image[y0:y0 + window_px, x0:x0 + window_px]
         view.setflags(write=False)
         return view
-    out = np.zeros((window_px, window_px, *frame.shape[2:]), dtype=frame.dtype)
+    out = np.zeros((window_px, window_px, *image.shape[2:]), dtype=image.dtype)
     xs, ys = max(x0, 0), max(y0, 0)
     xe, ye = min(x0 + window_px, w), min(y0 + window_px, h)
     if xe > xs and ye > ys:
-        out[ys - y0:ye - y0, xs - x0:xe - x0] = frame[ys:ye, xs:xe]
+        out[ys - y0:ye - y0, xs - x0:xe - x0] = image[ys:ye, xs:xe]
     return out
 
 
@@ -167,7 +167,7 @@ def drop_outside(dets: Detections, width_px: int, height_px: int) -> Detections:
 
 # the wrapper ------------------------------------------------------------------------------------------------
 class TiledDetector:
-    """Runs any `frame -> Detections` callable tile by tile (full pass) or on ROI tiles (hints)."""
+    """Runs any `image -> Detections` callable tile by tile (full pass) or on ROI tiles (hints)."""
 
     def __init__(self, detector: DetectFn, config: TilingConfig | None = None) -> None:
         self.detector = detector
@@ -177,29 +177,29 @@ class TiledDetector:
         self.info = DetectorInfo(name=f"tiled-{name}", version=inner.version if inner else "0")
         self.last_pass = "none"  # "full" or "roi": which path the latest call took (benchmarks, trackers)
 
-    def __call__(self, frame: np.ndarray) -> Detections:
-        return self.detect(frame)
+    def __call__(self, image: np.ndarray) -> Detections:
+        return self.detect(image)
 
-    def detect(self, frame: np.ndarray, hints: Sequence[Sequence[float]] | None = None) -> Detections:
+    def detect(self, image: np.ndarray, hints: Sequence[Sequence[float]] | None = None) -> Detections:
         """Boxes in frame pixels. `hints`: predicted (x, y) or (x, y, w, h) of aircraft; ROI mode when given."""
-        check_frame(frame)
+        check_image(image)
         if hints:
-            found, misses = self._windows(frame, np.asarray([_as_box(h) for h in hints]),
+            found, misses = self._windows(image, np.asarray([_as_box(h) for h in hints]),
                                           self.config.roi_tile_px, refine=False)
             if not misses:
                 self.last_pass = "roi"
                 return self._merge(found)
         self.last_pass = "full"
-        return self._full(frame)
+        return self._full(image)
 
-    def _full(self, frame: np.ndarray) -> Detections:
-        cfg, (h, w) = self.config, frame.shape[:2]
+    def _full(self, image: np.ndarray) -> Detections:
+        cfg, (h, w) = self.config, image.shape[:2]
         coarse_parts, cut_parts = [], []
         if cfg.overlap_frac > 0.0:
-            grid = [(x0, y0, crop_window(frame, x0, y0, cfg.tile_px))
+            grid = [(x0, y0, crop_window(image, x0, y0, cfg.tile_px))
                     for x0, y0 in overlapping_origins(h, w, cfg.tile_px, cfg.overlap_frac)]
         else:
-            grid = list(tiles(pad_to_multiple(frame, cfg.tile_px), cfg.tile_px))
+            grid = list(tiles(pad_to_multiple(image, cfg.tile_px), cfg.tile_px))
         batch = getattr(self.detector, "detect_batch", None)  # one model call for every tile when the backend can
         found = batch([view for _, _, view in grid]) if callable(batch) else [self.detector(view) for _, _, view in grid]
         for (x0, y0, _), result in zip(grid, found):
@@ -218,12 +218,12 @@ class TiledDetector:
         if not cfg.second_pass or len(coarse) == 0:
             return self._merge(coarse)
         opened = coarse.xywh if cfg.max_windows is None else coarse.xywh[:cfg.max_windows]  # strongest first
-        refined, _ = self._windows(frame, opened, cfg.tile_px, refine=True)
+        refined, _ = self._windows(image, opened, cfg.tile_px, refine=True)
         # a coarse hit the second pass saw again is replaced by it; one cut by a seam is never final on its own
         covered = _centres_in(coarse.xywh, refined.xywh, cfg.edge_margin_px)
         return self._merge(Detections.concatenate([refined, coarse.filter(~covered & ~cut)]))
 
-    def _windows(self, frame: np.ndarray, boxes: np.ndarray, side: int, refine: bool) -> tuple[Detections, int]:
+    def _windows(self, image: np.ndarray, boxes: np.ndarray, side: int, refine: bool) -> tuple[Detections, int]:
         """Look again around each box, in the order given; returns the boxes found (frame pixels) and the number
         of boxes whose window found nothing. In the second pass (`refine`) a window reports only the aircraft it
         was opened for, and a hit already inside a box found whole by an earlier window is not looked at again
@@ -233,23 +233,23 @@ class TiledDetector:
         for box in boxes:
             if refine and parts and _centres_in(box[None], Detections.concatenate(parts).xywh, 0.0)[0]:
                 continue
-            local = self._look(frame, box, side)
+            local = self._look(image, box, side)
             if refine:
                 local = local.filter(_about(local.xywh, box, self.config.edge_margin_px))
             misses += len(local) == 0
             parts.append(local)
         return Detections.concatenate(parts), misses
 
-    def _look(self, frame: np.ndarray, box: np.ndarray, side: int) -> Detections:
+    def _look(self, image: np.ndarray, box: np.ndarray, side: int) -> Detections:
         """Detect on a window centred on `box`; boxes cut by the window are dropped, and when the one cut is
         `box`'s own object it is looked at again on the next larger window (tile, then 2 x tile downsampled),
         centred on the cut box."""
-        cfg, (h, w) = self.config, frame.shape[:2]
+        cfg, (h, w) = self.config, image.shape[:2]
         window_side, scale = self._window_for(max(box[2], box[3]), side)
         centre = box[:2]
         while True:
             x0, y0 = centred_origin(centre[0], centre[1], window_side, w, h)
-            local = self.detector(downsample(crop_window(frame, x0, y0, window_side), scale))
+            local = self.detector(downsample(crop_window(image, x0, y0, window_side), scale))
             if scale != 1:  # downsampled pixel u covers frame pixels scale*u .. scale*u + scale - 1
                 local = local.scaled(scale).shifted((scale - 1) / 2, (scale - 1) / 2)
             local = local.shifted(x0, y0)

@@ -48,7 +48,7 @@ class Annotator:
             raise DataError(f"--annotate {self.path}: use a .mp4 (or .avi) file name")
         self.camera_ids = tuple(camera_ids)
         self.models = {c: CameraModel.from_descriptor(bundle.camera(c), bundle.airport) for c in self.camera_ids}
-        self.frame = bundle.runway_frame()
+        self.runway_frame = bundle.runway_frame()
         self.with_height = bundle.manifest.output.with_height
         self.truth = dict(truth or {})
         first = bundle.camera(self.camera_ids[0]).intrinsics
@@ -72,7 +72,7 @@ class Annotator:
     def _height(self, row: PositionRow) -> float:
         if row.h_ell_m is not None:
             return row.h_ell_m
-        return float(self.frame.glide_path_up_m(row.along_m)) + self.frame.threshold_h_ell_m
+        return float(self.runway_frame.glide_path_up_m(row.along_m)) + self.runway_frame.threshold_h_ell_m
 
     def add(self, images: Mapping[str, np.ndarray], detections: Mapping[str, Detections],
             chosen: Mapping[str, np.ndarray], row: PositionRow) -> None:

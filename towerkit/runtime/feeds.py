@@ -132,9 +132,9 @@ class ThreadedFeed:
 
 @dataclass(frozen=True)
 class FrameSet:
-    """Frame `frame` of every camera still live (`images`), taken at `t_s`; `ready_s` = perf_counter when complete."""
+    """Frame `frame_index` of every camera still live (`images`), taken at `t_s`; `ready_s` = perf_counter when complete."""
 
-    frame: int
+    frame_index: int
     t_s: float
     images: dict[str, np.ndarray]
     ready_s: float
@@ -153,21 +153,21 @@ class FeedSet:
     notify: Callable[[str], None] = print
     dropped: dict[str, str] = field(default_factory=dict)
 
-    def drop(self, camera_id: str, frame: int, reason: str) -> None:
+    def drop(self, camera_id: str, frame_index: int, reason: str) -> None:
         """Stop reading `camera_id` (its feed ended, stalled or errored, or its detector failed) and say so."""
         if camera_id not in self.feeds:
             return
         self.feeds.pop(camera_id).close(join_timeout_s=0.5)  # a stalled reader may never return: don't wait on it
-        self.dropped[camera_id] = f"frame {frame}: {reason}"
-        self.notify(f"camera {camera_id} dropped at frame {frame}: {reason}; continuing with "
+        self.dropped[camera_id] = f"frame {frame_index}: {reason}"
+        self.notify(f"camera {camera_id} dropped at frame {frame_index}: {reason}; continuing with "
                     f"{', '.join(sorted(self.feeds)) or 'no camera'}")
 
     def __iter__(self) -> Iterator[FrameSet]:
-        frame = 0
+        frame_index = 0
         try:
             while self.feeds:
                 started = time.perf_counter()
-                timeout = self.first_frame_timeout_s if frame == 0 else self.stall_timeout_s
+                timeout = self.first_frame_timeout_s if frame_index == 0 else self.stall_timeout_s
                 results = {camera_id: self.feeds[camera_id].next(timeout) for camera_id in sorted(self.feeds)}
                 if all(kind == "end" for kind, _ in results.values()):
                     self.close()  # every feed ended together: the normal end of a clip, nothing to warn about
@@ -180,20 +180,20 @@ class FeedSet:
                         if problem is None:
                             images[camera_id] = item
                             continue
-                        if frame == 0:
+                        if frame_index == 0:
                             raise DataError(f"camera {camera_id}: {problem}")
-                        self.drop(camera_id, frame, problem)
+                        self.drop(camera_id, frame_index, problem)
                     elif kind == "end":
-                        self.drop(camera_id, frame, "feed ended")
+                        self.drop(camera_id, frame_index, "feed ended")
                     elif kind == "stall":
-                        self.drop(camera_id, frame, f"no frame for {timeout:g} s (feed stalled)")
+                        self.drop(camera_id, frame_index, f"no frame for {timeout:g} s (feed stalled)")
                     else:
-                        self.drop(camera_id, frame, f"feed error: {type(item).__name__}: {item}")
+                        self.drop(camera_id, frame_index, f"feed error: {type(item).__name__}: {item}")
                 if not images:
                     return
                 ready = time.perf_counter()
-                yield FrameSet(frame, frame / self.fps, images, ready, ready - started)
-                frame += 1
+                yield FrameSet(frame_index, frame_index / self.fps, images, ready, ready - started)
+                frame_index += 1
         finally:
             self.close()
 

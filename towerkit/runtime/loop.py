@@ -175,7 +175,7 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
             chosen: dict[str, np.ndarray] = {}
             for camera_id, (found, error) in sorted(outcomes.items()):
                 if error is not None:
-                    feeds.drop(camera_id, frameset.frame, f"detector error: {type(error).__name__}: {error}")
+                    feeds.drop(camera_id, frameset.frame_index, f"detector error: {type(error).__name__}: {error}")
                     continue
                 result, seconds = found
                 kind = detectors[camera_id].last_pass
@@ -184,7 +184,7 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
                 detections[camera_id] = result.detections
                 if result.chosen is not None:
                     chosen[camera_id] = result.chosen_xywh
-            row = builder.build(frameset.frame, frameset.t_s, chosen, frameset.ready_s, times)
+            row = builder.build(frameset.frame_index, frameset.t_s, chosen, frameset.ready_s, times)
             written = time.perf_counter()
             for sink in sinks:
                 sink.write(row)
@@ -266,15 +266,15 @@ def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], conf
     summary, times = RunSummary(), StageTimes()
     started = time.perf_counter()
     try:
-        for frame in range(rows.first_frame, rows.last_frame + 1):
+        for frame_index in range(rows.first_frame, rows.last_frame + 1):
             ready = time.perf_counter()
-            t_s, per_camera = rows.frames.get(frame, (frame / fps, {}))
+            t_s, per_camera = rows.frames.get(frame_index, (frame_index / fps, {}))
             chosen = {}
             for camera_id, (boxes, scores) in per_camera.items():
                 choice = selectors[camera_id].choose(boxes, scores)
                 if choice is not None:
                     chosen[camera_id] = np.asarray(boxes, dtype=np.float64)[choice].copy()
-            row = builder.build(frame, t_s, chosen, ready, times)
+            row = builder.build(frame_index, t_s, chosen, ready, times)
             for sink in sinks:
                 sink.write(row)
             summary.frames += 1

@@ -29,12 +29,12 @@ class RowBuilder:
 
     def __init__(self, bundle: Bundle, threads: int = 1, track: TrackStage | None = None) -> None:
         self.positioner = bundle.positioner(threads)
-        self.frame = bundle.runway_frame()
+        self.runway_frame = bundle.runway_frame()
         self.with_height = bundle.manifest.output.with_height
         self.geoid_m = bundle.airport.geoid_undulation_m
         self.track = track
 
-    def build(self, frame: int, t_s: float, boxes: Mapping[str, np.ndarray], ready_s: float,
+    def build(self, frame_index: int, t_s: float, boxes: Mapping[str, np.ndarray], ready_s: float,
               times: StageTimes) -> PositionRow:
         """Row of one frame-set from its chosen boxes (camera id -> (x, y, w, h)); latency_ms counts from `ready_s`
         (the frame-set complete) to the row being ready, filter and conversion included."""
@@ -45,16 +45,16 @@ class RowBuilder:
             times.add("estimate", estimated - started)
         tracked = None
         if self.track is not None:
-            tracked = self.track.apply(frame, t_s, position)
+            tracked = self.track.apply(frame_index, t_s, position)
             times.add("track", time.perf_counter() - estimated)
         converting = time.perf_counter()
-        row = self.row(frame, t_s, position, tracked)
+        row = self.row(frame_index, t_s, position, tracked)
         done = time.perf_counter()
         if row.located or row.raw_lat_deg is not None:
             times.add("geodesy", done - converting)
         return replace(row, latency_ms=(done - ready_s) * 1000.0)
 
-    def row(self, frame: int, t_s: float, raw: RunwayPosition, tracked: TrackEstimate | None) -> PositionRow:
+    def row(self, frame_index: int, t_s: float, raw: RunwayPosition, tracked: TrackEstimate | None) -> PositionRow:
         """The row of the position shown (the track's with the filter on, else the raw estimate) and the raw one."""
         raw_m = raw.runway_m if raw.located else None
         shown_m = raw_m if tracked is None else (tracked.position_m if tracked.has_position else None)
@@ -64,7 +64,7 @@ class RowBuilder:
         if shown_m is not None and shown is not None:
             along = float(shown_m[0])
             fields.update(lat_deg=shown[0], lon_deg=shown[1], along_m=along, cross_m=float(shown_m[1]),
-                          dtt_nm=float(self.frame.distance_to_touchdown_nm(along)))
+                          dtt_nm=float(self.runway_frame.distance_to_touchdown_nm(along)))
             if self.with_height:
                 fields.update(h_ell_m=shown[2], h_msl_m=shown[2] - self.geoid_m)
         if tracked is not None:
@@ -72,7 +72,7 @@ class RowBuilder:
             if kept is not None:
                 fields.update(raw_lat_deg=kept[0], raw_lon_deg=kept[1], raw_h_ell_m=kept[2] if self.with_height else None)
         empty = dict.fromkeys(("lat_deg", "lon_deg", "h_ell_m", "h_msl_m", "along_m", "cross_m", "dtt_nm"))
-        return PositionRow(frame=frame, t_s=t_s, cameras=raw.cameras_used, latency_ms=0.0, **{**empty, **fields})
+        return PositionRow(frame=frame_index, t_s=t_s, cameras=raw.cameras_used, latency_ms=0.0, **{**empty, **fields})
 
     def geodetic(self, positions: Sequence[np.ndarray | None]) -> list[Geodetic | None]:
         """(lat_deg, lon_deg, h_ell_m) of each runway position (D,) given (None stays None), in one conversion.
@@ -83,6 +83,6 @@ class RowBuilder:
         along = np.array([p[0] for p in given], dtype=np.float64)
         cross = np.array([p[1] for p in given], dtype=np.float64)
         up = np.array([p[2] if len(p) > 2 else 0.0 for p in given], dtype=np.float64)
-        lat, lon, h_ell = self.frame.runway_to_geodetic(along, cross, up)
+        lat, lon, h_ell = self.runway_frame.runway_to_geodetic(along, cross, up)
         values = iter(zip(np.asarray(lat).tolist(), np.asarray(lon).tolist(), np.asarray(h_ell).tolist()))
         return [None if p is None else next(values) for p in positions]

@@ -35,15 +35,15 @@ class TrackStage:
         resolved, warning = bundle_tracker_config(bundle, config)
         if warning is not None:
             notify(warning)
-        frame = bundle.runway_frame()
+        runway_frame = bundle.runway_frame()
         self.notify = notify
-        self.tracker = Tracker(resolved, frame.touchdown_along_m, 3 if bundle.manifest.output.with_height else 2)
+        self.tracker = Tracker(resolved, runway_frame.touchdown_along_m, 3 if bundle.manifest.output.with_height else 2)
         self._last_t_s: float | None = None
 
-    def apply(self, frame: int, t_s: float, position: RunwayPosition) -> TrackEstimate:
+    def apply(self, frame_index: int, t_s: float, position: RunwayPosition) -> TrackEstimate:
         """The filter's estimate at `t_s` (runway metres) with this frame-set's position as the measurement."""
         if self._last_t_s is not None and t_s < self._last_t_s:
-            self.notify(f"frame {frame}: time {t_s:g} s is before the previous frame's; the track restarts")
+            self.notify(f"frame {frame_index}: time {t_s:g} s is before the previous frame's; the track restarts")
             self.tracker.reset()
         self._last_t_s = t_s
         return self.tracker.step(t_s, position.runway_m if position.located else None)

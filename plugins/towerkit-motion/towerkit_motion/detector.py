@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from towerkit.detect import Detections, DetectorInfo, check_frame
+from towerkit.detect import Detections, DetectorInfo, check_image
 
 __all__ = ["MotionDetector", "MotionSettings", "create"]
 
@@ -37,7 +37,7 @@ class MotionSettings(BaseModel):
 
 
 class MotionDetector:
-    """Stateful `frame -> Detections` (the background model lives in the instance)."""
+    """Stateful `image -> Detections` (the background model lives in the instance)."""
 
     def __init__(self, settings: MotionSettings) -> None:
         import cv2
@@ -50,12 +50,12 @@ class MotionDetector:
         self._dilate = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * settings.dilate_px + 1,) * 2)
         self._frames = 0
 
-    def __call__(self, frame: np.ndarray) -> Detections:
+    def __call__(self, image: np.ndarray) -> Detections:
         import cv2
 
-        check_frame(frame)
+        check_image(image)
         s = self.settings
-        mask = self._subtractor.apply(frame, learningRate=s.learning_rate)
+        mask = self._subtractor.apply(image, learningRate=s.learning_rate)
         self._frames += 1
         if self._frames <= s.warmup_frames:
             return Detections.empty()

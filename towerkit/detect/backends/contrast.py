@@ -35,7 +35,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from towerkit.detect.detections import Detections
-from towerkit.detect.protocol import DetectorInfo, check_frame
+from towerkit.detect.protocol import DetectorInfo, check_image
 
 __all__ = ["ContrastDetector", "ContrastSettings", "create"]
 
@@ -83,7 +83,7 @@ class ContrastSettings(BaseModel):
 
 
 class ContrastDetector:
-    """Callable `frame -> Detections`; stateless, so one instance may serve several cameras."""
+    """Callable `image -> Detections`; stateless, so one instance may serve several cameras."""
 
     def __init__(self, settings: ContrastSettings) -> None:
         import cv2
@@ -98,12 +98,12 @@ class ContrastDetector:
         gap = settings.merge_gap_px
         self._dilate = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * gap + 1, 2 * gap + 1)) if gap else None
 
-    def __call__(self, frame: np.ndarray) -> Detections:
+    def __call__(self, image: np.ndarray) -> Detections:
         import cv2
 
         s = self.settings
-        check_frame(frame)
-        gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        check_image(image)
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         h, w = gray.shape
         sky_end = self._sky_rows(gray)  # first ground row per band
         if sky_end.max() <= 0:

@@ -24,7 +24,7 @@ from towerkit.detect.backends.letterbox import letterbox, unletterbox_xywh
 from towerkit.detect.backends.yolo_decode import decode, detect_layout
 from towerkit.detect.backends.yolo_metadata import model_metadata, resolve_classes
 from towerkit.detect.detections import Detections
-from towerkit.detect.protocol import DetectorInfo, check_frame
+from towerkit.detect.protocol import DetectorInfo, check_image
 from towerkit.errors import DetectorError
 
 __all__ = ["OnnxYoloDetector", "OnnxYoloSettings", "create"]
@@ -151,7 +151,7 @@ class OnnxYoloDetector:
         return tensor, box
 
     def __call__(self, image: np.ndarray) -> Detections:
-        check_frame(image)
+        check_image(image)
         tensor, box = self.preprocess(image)
         (raw,) = self.session.run([self._output], {self._input.name: tensor})
         return self._postprocess(raw, box)
@@ -161,7 +161,7 @@ class OnnxYoloDetector:
         the same boxes as calling the detector on each image."""
         if not self.batched or len(images) < 2:
             return [self(image) for image in images]
-        prepared = [self.preprocess(check_frame(image)) for image in images]
+        prepared = [self.preprocess(check_image(image)) for image in images]
         batch = np.concatenate([tensor for tensor, _ in prepared])
         (raw,) = self.session.run([self._output], {self._input.name: batch})
         if raw.ndim == 2:  # end-to-end rows carry their batch index

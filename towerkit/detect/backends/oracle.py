@@ -19,7 +19,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from towerkit.detect.detections import Detections
-from towerkit.detect.protocol import DetectorInfo, check_frame
+from towerkit.detect.protocol import DetectorInfo, check_image
 from towerkit.errors import DetectorError
 
 __all__ = ["OracleDetector", "OracleSettings", "create"]
@@ -49,8 +49,8 @@ def _truth_from_csv(settings: OracleSettings) -> TruthFn:
         raise DetectorError(f"oracle: {settings.truth_csv} holds several cameras; set camera_id")
     frames: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     cols = ["true_x_px", "true_y_px", "true_w_px", "true_h_px"]
-    for frame, rows in table.groupby("frame", sort=True):
-        frames[int(frame)] = (rows[cols].to_numpy(np.float64), rows["visible"].to_numpy(bool))
+    for frame_index, rows in table.groupby("frame", sort=True):
+        frames[int(frame_index)] = (rows[cols].to_numpy(np.float64), rows["visible"].to_numpy(bool))
     empty = (np.zeros((0, 4)), np.zeros(0, dtype=bool))
     return lambda i: frames.get(i, empty)
 
@@ -89,9 +89,9 @@ class OracleDetector:
         self.frame_index = settings.start_frame
         self.info = DetectorInfo(name="oracle", version="1", input_size_px=None, wants_tiling=False)
 
-    def __call__(self, frame: np.ndarray) -> Detections:
-        check_frame(frame)
-        height, width = frame.shape[:2]
+    def __call__(self, image: np.ndarray) -> Detections:
+        check_image(image)
+        height, width = image.shape[:2]
         dets = self.detect_index(self.frame_index, (width, height))
         self.frame_index += 1
         return dets

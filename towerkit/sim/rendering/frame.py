@@ -133,14 +133,14 @@ class NoiseBank:
         return noisy
 
 
-def composite_sprite(frame_bgr: np.ndarray, sprite: Sprite, exposure: float, transmittance_: float) -> None:
+def composite_sprite(image_bgr: np.ndarray, sprite: Sprite, exposure: float, transmittance_: float) -> None:
     """Blend a scene-linear RGB sprite into a BGR uint8 frame region in place (display-linear light).
 
     out = sky (1 - a T) + a T shoulder(colour x exposure) + lights, with a the pixel coverage and T the
     transmittance: the sky behind the aircraft stands in for the airlight in front of it.
     """
     h, w = sprite.shape
-    region = frame_bgr[sprite.y0 : sprite.y0 + h, sprite.x0 : sprite.x0 + w]
+    region = image_bgr[sprite.y0 : sprite.y0 + h, sprite.x0 : sprite.x0 + w]
     sky = SRGB8_TO_LINEAR[region]
     coverage = sprite.alpha[..., None]
     colour = np.divide(sprite.premult, coverage, out=np.zeros_like(sprite.premult), where=coverage > 1e-6)
@@ -242,11 +242,11 @@ class FrameRenderer:
         return frame
 
 
-def draw_box(frame_bgr: np.ndarray, xywh: np.ndarray, colour: tuple[int, int, int] = (0, 255, 0)) -> None:
+def draw_box(image_bgr: np.ndarray, xywh: np.ndarray, colour: tuple[int, int, int] = (0, 255, 0)) -> None:
     """Draw a centre/size box (full-frame pixels) one pixel outside its edges, in place."""
     import cv2
 
     x, y, w, h = (float(value) for value in xywh)
     top_left = (int(math.floor(x - w / 2.0)) - 1, int(math.floor(y - h / 2.0)) - 1)
     bottom_right = (int(math.ceil(x + w / 2.0)) + 1, int(math.ceil(y + h / 2.0)) + 1)
-    cv2.rectangle(frame_bgr, top_left, bottom_right, colour, 1, cv2.LINE_8)
+    cv2.rectangle(image_bgr, top_left, bottom_right, colour, 1, cv2.LINE_8)

@@ -30,12 +30,12 @@ def _index_at(trajectory: Trajectory, dtt_nm: float) -> int:
     return int(inside[0])
 
 
-def _crop(frame: np.ndarray, centre: tuple[float, float], size: tuple[int, int]) -> tuple[np.ndarray, tuple[int, int]]:
-    """A (h, w) crop centred near `centre`, shifted to stay inside the frame; returns it and its top-left corner."""
+def _crop(image: np.ndarray, centre: tuple[float, float], size: tuple[int, int]) -> tuple[np.ndarray, tuple[int, int]]:
+    """A (h, w) crop centred near `centre`, shifted to stay inside the image; returns it and its top-left corner."""
     h, w = size
-    x0 = int(np.clip(round(centre[0] - w / 2), 0, frame.shape[1] - w))
-    y0 = int(np.clip(round(centre[1] - h / 2), 0, frame.shape[0] - h))
-    return frame[y0 : y0 + h, x0 : x0 + w], (x0, y0)
+    x0 = int(np.clip(round(centre[0] - w / 2), 0, image.shape[1] - w))
+    y0 = int(np.clip(round(centre[1] - h / 2), 0, image.shape[0] - h))
+    return image[y0 : y0 + h, x0 : x0 + w], (x0, y0)
 
 
 def _label(image: np.ndarray, text: str, origin: tuple[int, int], scale: float = 0.4) -> None:

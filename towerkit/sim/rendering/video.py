@@ -87,14 +87,14 @@ class AtomicVideoWriter:
                 f"{self.size_px[1]} at {fps} fps (this OpenCV build lacks the codec; try video format 'mp4v')"
             )
 
-    def write(self, frame_bgr: np.ndarray) -> None:
-        height, width = frame_bgr.shape[:2]
-        if (width, height) != self.size_px or frame_bgr.dtype != np.uint8 or frame_bgr.ndim != 3:
+    def write(self, image_bgr: np.ndarray) -> None:
+        height, width = image_bgr.shape[:2]
+        if (width, height) != self.size_px or image_bgr.dtype != np.uint8 or image_bgr.ndim != 3:
             raise DataError(
-                f"{self.path}: frame {self.frames} is {width}x{height} {frame_bgr.dtype} with shape {frame_bgr.shape}; "
+                f"{self.path}: frame {self.frames} is {width}x{height} {image_bgr.dtype} with shape {image_bgr.shape}; "
                 f"the video is {self.size_px[0]}x{self.size_px[1]} uint8 BGR"
             )
-        self._writer.write(frame_bgr)
+        self._writer.write(image_bgr)
         self.frames += 1
 
     def close(self) -> Path:
@@ -129,11 +129,11 @@ def probe_video(path: Path) -> VideoInfo:
         fps = float(capture.get(cv2.CAP_PROP_FPS))
         frames, width, height = 0, 0, 0
         while True:
-            ok, frame = capture.read()
+            ok, image = capture.read()
             if not ok:
                 break
             frames += 1
-            height, width = frame.shape[:2]
+            height, width = image.shape[:2]
         return VideoInfo(frames=frames, width_px=width, height_px=height, fps=fps)
     finally:
         capture.release()
