@@ -87,6 +87,14 @@ class RunSummary:
     def frame_sets_per_s(self) -> float:
         return self.frames / self.wall_s if self.wall_s > 0 else 0.0
 
+    def count(self, row: PositionRow, on_row: Callable[[PositionRow], None] | None, max_frames: int | None) -> bool:
+        """Count one written row and hand it to `on_row`; True once `max_frames` frame-sets are done (stop)."""
+        self.frames += 1
+        self.located += row.located
+        if on_row is not None:
+            on_row(row)
+        return max_frames is not None and self.frames >= max_frames
+
 
 def _camera_fps(bundle: Bundle, camera_ids: Sequence[str]) -> float:
     rates = {bundle.camera(c).fps for c in camera_ids}
@@ -194,11 +202,7 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
                 annotator.add(frameset.images, detections, chosen, row)
                 times.add("annotate", time.perf_counter() - drawn)
             times.add("latency", row.latency_ms / 1000.0)
-            summary.frames += 1
-            summary.located += row.located
-            if on_row is not None:
-                on_row(row)
-            if config.max_frames is not None and summary.frames >= config.max_frames:
+            if summary.count(row, on_row, config.max_frames):
                 break
     except BaseException:
         _finish(feeds, workers)
@@ -277,11 +281,7 @@ def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], conf
             row = builder.build(frame_index, t_s, chosen, ready, times)
             for sink in sinks:
                 sink.write(row)
-            summary.frames += 1
-            summary.located += row.located
-            if on_row is not None:
-                on_row(row)
-            if config.max_frames is not None and summary.frames >= config.max_frames:
+            if summary.count(row, on_row, config.max_frames):
                 break
     finally:
         _close_all(sinks, None)
