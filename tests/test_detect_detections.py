@@ -122,3 +122,18 @@ def test_input_is_not_mutated_by_nms():
     copy = dets.xywh.copy()
     nms(dets, 0.3)
     np.testing.assert_array_equal(dets.xywh, copy)
+
+
+def test_the_old_check_frame_name_still_works_for_plugins_but_warns():
+    import numpy as np
+    import pytest
+
+    from towerkit.detect.protocol import check_frame, check_image
+    from towerkit.errors import DetectorError
+
+    image = np.zeros((4, 6, 3), np.uint8)
+    with pytest.warns(DeprecationWarning, match="check_image"):
+        assert check_frame(image) is image
+    with pytest.warns(DeprecationWarning), pytest.raises(DetectorError, match="uint8"):
+        check_frame(np.zeros((4, 6), np.float32))
+    assert check_image(image) is image

@@ -61,3 +61,12 @@ def check_image(image: Any) -> np.ndarray:
     if image.shape[0] == 0 or image.shape[1] == 0:
         raise DetectorError(f"an image must not be empty; received shape {image.shape}")
     return image
+
+
+def check_frame(frame: Any) -> np.ndarray:
+    """Deprecated name of `check_image` (towerkit 0.1 plugins call it); warns once per call site and forwards."""
+    import warnings
+
+    warnings.warn("towerkit.detect.protocol.check_frame is deprecated; use check_image", DeprecationWarning,
+                  stacklevel=2)
+    return check_image(frame)
