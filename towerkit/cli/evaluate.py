@@ -106,7 +106,12 @@ def paper(
     quick: bool = typer.Option(False, "--quick", help="Reduced protocol (10 scenarios, short training): minutes"),
     data: Path = typer.Option(None, "--data", help="Reuse this dataset directory instead of simulating"),
     model: Path = typer.Option(None, "--model", help="Reuse this trained run instead of training the two-view model"),
-    one_view: bool = typer.Option(True, "--one-view/--no-one-view", help="Also train the one-camera model"),
+    one_view: bool = typer.Option(True, "--one-view/--no-one-view",
+                                  help="Also train the one-camera model and the two-camera model of the same budget"),
+    robustness: bool = typer.Option(True, "--robustness/--no-robustness",
+                                    help="The retrained robustness rows (wrong descriptors in training, a bumped camera)"),
+    development_seed: bool = typer.Option(False, "--development-seed",
+                                          help="Run on the development seed the defaults were chosen on (not held out)"),
     reuse: bool = typer.Option(False, "--reuse", help="Reuse OUT/data and OUT/runs/* of an earlier run (re-score only)"),
     root: Path = root_option(),
     threads: int = typer.Option(2, "--threads", min=1, max=64,
@@ -118,8 +123,12 @@ def paper(
     from towerkit.train import RichReporter
 
     overrides: dict[str, Any] = {"data_dir": data, "model_dir": model, "reuse": reuse, "threads": threads}
+    if development_seed:
+        overrides.update(BenchmarkConfig.development_seed_overrides(quick))
     if not one_view:
-        overrides["one_view_cameras"] = ()
+        overrides.update(one_view_cameras=(), same_budget_two_view=False)
+    if not robustness:
+        overrides["robustness"] = None
     config = BenchmarkConfig.quick_config(**overrides) if quick else BenchmarkConfig.paper(**overrides)
     registry = Registry.discover(root)
 

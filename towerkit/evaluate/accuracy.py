@@ -23,7 +23,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from towerkit.evaluate.samples import EvalSet
-from towerkit.evaluate.stats import BIN_EDGES_NM, Summary, bin_labels, distance_bin_index
+from towerkit.evaluate.stats import BIN_EDGES_NM, Summary, bin_labels, distance_bin_index, label_of_bin
 from towerkit.geo import RunwayFrame, geodesic_inverse
 
 DEG_TO_1E5 = 1e5
@@ -156,11 +156,8 @@ class MethodMetrics(BaseModel):
 
     def bin(self, bin_nm: float) -> GroupMetrics | None:
         """The distance-bin row whose upper edge is `bin_nm`."""
-        labels = bin_labels(BIN_EDGES_NM)
-        for edge, label in zip(BIN_EDGES_NM[1:], labels):
-            if abs(edge - bin_nm) < 1e-9:
-                return next((g for g in self.by_distance if g.label == label), None)
-        return None
+        label = label_of_bin(bin_nm)
+        return next((g for g in self.by_distance if g.label == label), None)
 
 
 @dataclass(frozen=True)

@@ -192,6 +192,44 @@ def robustness_section(report: EvaluationReport) -> list[str]:
     return lines
 
 
+INTERVALS_NOTE = (
+    "Mean Euclidean error (m) with its 95 % bootstrap interval over test approaches: each resample draws the test "
+    "approaches with replacement and keeps all of each one's frames (frames of one approach are not independent). "
+    "'minus reference' is the paired difference (same resamples) to the reference method: an interval that "
+    "excludes 0 is a difference these approaches support. With few approaches the intervals are coarse."
+)
+
+
+def intervals_section(report: EvaluationReport) -> list[str]:
+    if not report.intervals:
+        return []
+    first = report.intervals[0]
+    headers = ["method", "condition"] + [bin_title(g.label) for g in first.by_distance] + ["all", "approaches"]
+    rows = []
+    for item in report.intervals:
+        rows.append([item.method, item.condition or "nominal"] + [g.text() for g in item.by_distance]
+                    + [item.overall.text(), str(item.overall.n_approaches)])
+        if item.versus is not None and item.difference_overall is not None:
+            rows.append([f"{item.method} minus {item.versus}", item.condition or "nominal"]
+                        + [g.text() for g in item.difference_by_distance] + [item.difference_overall.text(), ""])
+    return ["## Intervals (approach bootstrap)", "", INTERVALS_NOTE, "", _table(headers, rows), ""]
+
+
+def protocol_lines(report: EvaluationReport) -> list[str]:
+    lines = []
+    if report.protocol.get("note"):
+        lines.append(f"Protocol: {report.protocol['note']}.")
+    if report.tracker_sigma_source:
+        lines.append(f"Track filter sigma table: {report.tracker_sigma_source} (validation or the default; never the "
+                     "test split).")
+    for name, run in report.runs.items():
+        if run.get("frame_sets_drawn") is not None:
+            epochs = ", ".join(f"{k} {v}" for k, v in run.get("epochs_run", {}).items())
+            lines.append(f"Training budget of '{name}': {run['frame_sets_drawn']:,} frame-sets drawn ({epochs} epochs x "
+                         f"{run.get('samples_per_epoch'):,}), {run.get('training_minutes')} min.")
+    return lines + ([""] if lines else [])
+
+
 def render_markdown(report: EvaluationReport, figures: Sequence[tuple[str, str]] = ()) -> str:
     """The whole report.md; `figures` are (file name, caption) pairs next to it."""
     ref = report.method(report.reference_method) if report.reference_method else None
@@ -202,6 +240,7 @@ def render_markdown(report: EvaluationReport, figures: Sequence[tuple[str, str]]
     if report.model:
         lines.append("Model: " + ", ".join(f"{k} {v}" for k, v in report.model.items()) + ".")
     lines += ["Detector noise model: " + ", ".join(f"{k} {v}" for k, v in report.noise.items()) + ".", ""]
+    lines += protocol_lines(report)
     lines += checks_section(report)
     if ref is not None:
         lines += [f"## Table II: {ref.method}, test scenarios", "", table_ii(ref), "",
@@ -225,6 +264,7 @@ def render_markdown(report: EvaluationReport, figures: Sequence[tuple[str, str]]
         for label, bins in report.bound_by_camera_count.items():
             lines += [f"Frames detected by {label}:", "", bound_table(bins), ""]
     lines += robustness_section(report)
+    lines += intervals_section(report)
     if ref is not None:
         lines += [f"## Breakdowns ({ref.method})", "", "By time of day:", "", breakdown_table(ref.by_time_of_day, "time"), "",
                   "By number of cameras that detected the aircraft:", "",

@@ -14,6 +14,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict
 
 from towerkit import __version__
+from towerkit.evaluate.bootstrap import MethodIntervals
 from towerkit.evaluate.bound import BoundBin
 from towerkit.evaluate.accuracy import MethodMetrics
 from towerkit.evaluate.paper import PAPER_MAPE_PCT, PAPER_TABLE_II, paper_row
@@ -21,7 +22,7 @@ from towerkit.evaluate.stats import BIN_EDGES_NM, bin_labels
 
 SCHEMA_VERSION = 1
 
-ConditionKind = Literal["camera_missing", "miscalibration", "noise"]
+ConditionKind = Literal["camera_missing", "miscalibration", "noise", "pose_drift"]
 
 
 class _Frozen(BaseModel):
@@ -89,12 +90,23 @@ class EvaluationReport(_Frozen):
     tracked_method: str | None = None
     tracked_paper_checks: tuple[PaperCheck, ...] = ()
     checks: tuple[Check, ...] = ()
+    #: Approach-bootstrap 95 % intervals of the mean Euclidean error per bin (towerkit.evaluate.bootstrap).
+    intervals: tuple[MethodIntervals, ...] = ()
+    #: Where the track filter's sigma table came from (validation metrics of the run, or the default; never test).
+    tracker_sigma_source: str | None = None
+    #: The benchmark protocol: seed, its role ("master": no choice was made on it; "development"), and so on.
+    protocol: dict[str, Any] = {}
+    #: Per training run: its directory, planned schedule, epochs run and frame-sets seen (the training budget).
+    runs: dict[str, dict[str, Any]] = {}
     paper_mape_pct: float = PAPER_MAPE_PCT
     timings_s: dict[str, float] = {}
     notes: tuple[str, ...] = ()
 
     def method(self, name: str) -> MethodMetrics | None:
         return next((m for m in self.nominal if m.method == name), None)
+
+    def interval(self, method: str, condition: str = "") -> MethodIntervals | None:
+        return next((i for i in self.intervals if i.method == method and i.condition == condition), None)
 
     def to_json(self) -> str:
         return json.dumps(self.model_dump(mode="json"), indent=2, allow_nan=False) + "\n"
@@ -151,7 +163,7 @@ def acceptance_checks(
     """The benchmark's checks on the reference (learned) model, by mean Euclidean error: it beats every baseline in
     the far bins, it is at or below the paper's Table II in every bin (per frame, the paper's method; and, when
     `tracked` rows are given, through the track filter), and it beats the geometric baseline under 0.5 deg
-    descriptor errors (every pattern)."""
+    descriptor errors (every pattern; not measured when no model was trained on the wrong descriptors)."""
     if reference is None:
         return ()
     out = []
@@ -171,9 +183,9 @@ def acceptance_checks(
         out.append(_table_ii_check("learned + track filter at or below the paper's Table II in every bin", tracked))
     runs = [c for c in robustness if c.kind == "miscalibration" and c.condition.startswith("miscalibration 0.5 deg")]
     parts, ok = [], True
-    for c in runs:
-        learned = next((m for m in c.methods if m.method == reference.method), None)
-        geometric = next((m for m in c.methods if m.method != reference.method), None)
+    for c in runs:  # the learned row is a model trained on data simulated from the wrong descriptors
+        learned = next((m for m in c.methods if not m.method.startswith("geometric")), None)
+        geometric = next((m for m in c.methods if m.method.startswith("geometric")), None)
         a, b = _mean(learned), _mean(geometric)
         if a is None or b is None:
             continue

@@ -14,7 +14,12 @@ from pydantic import BaseModel, ConfigDict
 
 from towerkit.geo.bins import BIN_EDGES_NM, bin_label, bin_labels, bin_title, distance_bin_index
 
-__all__ = ["BIN_EDGES_NM", "Summary", "bin_label", "bin_labels", "bin_title", "distance_bin_index"]
+__all__ = ["BIN_EDGES_NM", "Summary", "bin_label", "bin_labels", "bin_title", "distance_bin_index", "label_of_bin"]
+
+
+def label_of_bin(bin_nm: float, edges_nm: Sequence[float] = BIN_EDGES_NM) -> str | None:
+    """The label of the distance bin whose upper edge is `bin_nm` (10.0 -> '(8,10]'), or None."""
+    return next((label for edge, label in zip(edges_nm[1:], bin_labels(edges_nm)) if abs(edge - bin_nm) < 1e-9), None)
 
 
 def _finite_or_none(value: float) -> float | None:

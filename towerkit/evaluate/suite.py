@@ -245,7 +245,9 @@ def run_suite(
     if options.bound:
         bound = timed("Cramer-Rao bound", lambda: frame_bound(geometry, samples))
         bounds = bound_tables(bound, samples)
-    conditions = _robustness(geometry, samples, positioners, reference, nominal, options, scenario_seeds, timed)
+    extra["conditions"] = {}
+    conditions = _robustness(geometry, samples, positioners, reference, options, scenario_seeds, timed,
+                             extra["conditions"])
     best_count = f"{len(samples.camera_ids)} camera{'s' if len(samples.camera_ids) != 1 else ''}"
     verdict_bound = () if bounds is None else bounds.get(best_count, bounds["all frames"])
     ref_metrics = nominal[reference].metrics if reference in nominal else None
@@ -278,11 +280,13 @@ def _robustness(
     samples: EvalSet,
     positioners: Mapping[str, Positioner],
     reference: str | None,
-    nominal: Mapping[str, MethodResult],
     options: SuiteOptions,
     scenario_seeds: Mapping[str, int] | None,
     timed: Callable[[str, Callable[[], Any]], Any],
+    kept: dict[tuple[str, str], tuple[MethodResult, EvalSet]],
 ) -> list[ConditionResult]:
+    """The robustness conditions; every method's per-frame result under each is kept in `kept` (for the
+    approach-bootstrap intervals)."""
     ls = options.least_squares
     learned = positioners.get(reference) if reference else None
     out: list[ConditionResult] = []
@@ -290,9 +294,10 @@ def _robustness(
     def methods(subset: EvalSet, label: str, cameras: Sequence[Camera] | None = None) -> tuple[MethodMetrics, ...]:
         rows = []
         if learned is not None and reference is not None:
-            rows.append(learned_result(reference, learned, geometry, subset, label).metrics)
-        rows.append(geometric_result(GEOMETRIC, geometry, subset, ls, cameras=cameras, description=label).metrics)
-        return tuple(rows)
+            rows.append(learned_result(reference, learned, geometry, subset, label))
+        rows.append(geometric_result(GEOMETRIC, geometry, subset, ls, cameras=cameras, description=label))
+        kept.update({(label, r.method): (r, subset) for r in rows})
+        return tuple(r.metrics for r in rows)
 
     if options.camera_missing and len(samples.camera_ids) > 1:
         for camera_id in samples.camera_ids:
@@ -309,14 +314,14 @@ def _robustness(
             note = ", ".join(f"{cid}: az {a:+g}, el {e:+g} deg" for cid, (a, e) in offsets.items())
 
             def run(wrong: list[Camera] = wrong, label: str = label, note: str = note) -> ConditionResult:
-                rows = []
-                if reference in nominal:
-                    same = nominal[reference].metrics.model_copy(
-                        update={"description": "reads no descriptor: identical predictions to nominal"})
-                    rows.append(same)
-                rows.append(geometric_result(GEOMETRIC, geometry, samples, ls, cameras=wrong, description=label).metrics)
-                return ConditionResult(condition=label, kind="miscalibration", methods=tuple(rows),
-                                       note=f"descriptor errors ({note}); observations from the true pose")
+                # Only the geometric baseline here: the learned model reads no descriptor at test time, its
+                # descriptors entered through its training data. The learned row under this condition needs a model
+                # trained on data simulated from the wrong descriptors (towerkit.workflows.robustness).
+                result = geometric_result(GEOMETRIC, geometry, samples, ls, cameras=wrong, description=label)
+                kept[(label, GEOMETRIC)] = (result, samples)
+                return ConditionResult(condition=label, kind="miscalibration", methods=(result.metrics,),
+                                       note=f"descriptor errors ({note}); observations from the true pose; geometric "
+                                            "baseline only (no model trained on the wrong descriptors)")
             out.append(timed(label, run))
     if options.noise_factor is not None:
         factor = options.noise_factor

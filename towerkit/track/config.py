@@ -123,12 +123,14 @@ def measurement_noise_from_metrics(
     with_height: bool = False,
 ) -> MeasurementNoise | None:
     """The sigma table from a run's `metrics` (config.json, or a bundle manifest's `metrics`): the validation split
-    (`val`) when present, else `test`; None when neither has per-bin rows. Each sigma is `scale` x the statistic.
+    (`val`) only; None when it has no per-bin rows (callers then use DEFAULT_MEASUREMENT and say so). Never the
+    test split: the filter is scored on it, so a table fitted to its errors would tune the filter on the test
+    (issue 11). Each sigma is `scale` x the statistic.
 
     Bins without samples take the nearest bin's values. The up sigma (models with height) follows from the
     Euclidean error: E e_euclid^2 = E e_along^2 + E e_cross^2 + E e_up^2.
     """
-    for split in ("val", "test"):
+    for split in ("val",):
         bins = (metrics.get(split) or {}).get("bins") if isinstance(metrics.get(split), Mapping) else None
         if not bins:
             continue

@@ -28,7 +28,7 @@ from towerkit.train.history import write_history
 from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed
 from towerkit.train.losses import calibration_loss, drop_one_camera, estimator_loss
 from towerkit.train.progress import Reporter, SilentReporter
-from towerkit.train.split import split_scenarios
+from towerkit.train.split import fit_scenario_records, split_scenarios
 from towerkit.train.tensors import TensorSet, fit_normalisation, to_tensors
 
 #: Share of --max-minutes each phase may use (unused time passes on to the next phase).
@@ -165,7 +165,8 @@ def train(
         network=network,
         normalisation=model.standardisation(),
         training=config.model_dump(mode="json"),
-        dataset={**dataset.summary(), "split": {"train": list(split.train), "val": list(split.val), "test": list(split.test)}},
+        dataset={**dataset.summary(), "split": {"train": list(split.train), "val": list(split.val), "test": list(split.test)},
+                 "fit_scenarios": fit_scenario_records(dataset.scenarios, split)},
         metrics=metrics,
         lineage=(f"trained on {dataset.root} ({len(split.train)} train / {len(split.val)} val scenarios)",),
     )

@@ -4,11 +4,13 @@ frame-level split would leak the validation set into training."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from towerkit.errors import DataError
+from towerkit.sim.flight.scenarios import START_PARAMETERS
 
 
 @dataclass(frozen=True)
@@ -50,3 +52,20 @@ def split_scenarios(scenarios: pd.DataFrame, n_val: int, seed: int) -> ScenarioS
     return ScenarioSplit(
         train=tuple(s for s in train_ids if s not in val_set), val=tuple(sorted(val)), test=tuple(test_ids)
     )
+
+
+def fit_scenario_records(scenarios: pd.DataFrame, split: ScenarioSplit) -> list[dict[str, Any]]:
+    """config.json `dataset.fit_scenarios`: id, role, seed and start parameters (scenarios.csv) of every train and
+    validation scenario, so that an evaluation can refuse test scenarios the run has seen
+    (`towerkit.evaluate.leakage`) whatever their id in another dataset."""
+    table = scenarios.assign(scenario_id=scenarios["scenario_id"].astype(str)).set_index("scenario_id")
+    records = []
+    for role, ids in (("train", split.train), ("val", split.val)):
+        for scenario_id in ids:
+            row = table.loc[scenario_id]
+            record: dict[str, Any] = {"scenario_id": scenario_id, "role": role}
+            if "seed" in table.columns:
+                record["seed"] = int(row["seed"])
+            record.update({name: float(row[name]) for name in START_PARAMETERS if name in table.columns})
+            records.append(record)
+    return records

@@ -1,16 +1,21 @@
 """`towerkit benchmark paper`: the whole protocol of DESIGN.md section 6 with one command.
 
 1. simulate the paper dataset (WSSS 02L, both WSSS cameras, B738, 30 fps, 25 scenarios = 5 times of day x 5 starts,
-   20 train / 5 test, the default detector noise model, fixed seed);
+   20 train (17 train + 3 validation) / 5 test, the default detector noise model) on the master seed `MASTER_SEED`,
+   on which no choice was ever made (the defaults were chosen on `DEVELOPMENT_SEED`);
 2. train the paper model on both cameras (towerkit.train, validation on held-out train scenarios);
-3. train the one-view model on one camera's boxes (the paper's one- versus two-view comparison);
-4. evaluate on the test scenarios: Table II with the paper beside it, the geometric and monocular baselines, the
-   per-frame Cramer-Rao bound, robustness (a camera missing, miscalibrated descriptors, detector noise x2);
-5. write the report directory (report.md, metrics.json, PNG figures, predictions.csv).
+3. train the one-view model on one camera's boxes and the two-view model with the same short schedule (one- versus
+   two-view at equal budget);
+4. robustness conditions that need training (towerkit.workflows.robustness): models trained on data simulated from
+   wrong descriptors; a camera bumped after deployment and its recovery by `camera add`;
+5. evaluate on the test scenarios: Table II with the paper beside it, the geometric and monocular baselines, the
+   per-frame Cramer-Rao bound, robustness, approach-bootstrap intervals; refuse a reused run that saw a test scenario;
+6. write the report directory (report.md, metrics.json, PNG figures, predictions.csv).
 
-Layout of OUT: data/ (the dataset), runs/learned/ and runs/one-view-<camera>/ (run directories), then the report
-files at the top. Training runs use a fixed number of epochs and samples per epoch so that the same command gives
-the same table; `max_minutes` is only a safety net (a run that hits it says so in the report).
+Layout of OUT: data/ (the dataset), runs/learned/, runs/one-view-<camera>/, runs/two-view-short/ (run directories),
+robustness/ (its datasets and runs), then the report files at the top. Training runs use a fixed number of epochs
+and samples per epoch so that the same command gives the same table; `max_minutes` is only a safety net (a run that
+hits it says so in the report).
 """
 
 from __future__ import annotations
@@ -26,8 +31,18 @@ from pydantic import BaseModel, ConfigDict, Field
 from towerkit.descriptors import Registry
 from towerkit.evaluate.suite import Progress, SuiteOptions, SuiteOutput
 from towerkit.workflows.evaluate_runs import REFERENCE, evaluate_runs
+from towerkit.workflows.robustness import SHORT_TWO_VIEW, RobustnessConfig
 from towerkit.sim.observation.dataset import DatasetConfig
-from towerkit.train.config import PhaseConfig, TrainConfig
+from towerkit.train.config import AddCameraConfig, PhaseConfig, TrainConfig
+
+
+#: The development seed: every default (training schedules, the virtual-camera augmentation, camera dropout, the
+#: add-camera usable-range rule, the track filter) was chosen on datasets of this seed (docs/TRAINING.md). The quick
+#: smoke benchmark and the tests use it; the benchmark's tables do not.
+DEVELOPMENT_SEED = 0
+#: The benchmark's master seed (its scenarios, their detector noise, the validation split and the weight init):
+#: drawn for issue 11 (2026-12-16) and never used for any choice. The README's tables are this seed.
+MASTER_SEED = 20261216
 
 #: Stage callback: (stage description, stages done, stages in all).
 StageProgress = Callable[[str, int, int], None]
@@ -35,17 +50,20 @@ StageProgress = Callable[[str, int, int], None]
 #: The measured default schedule (towerkit.train.config.TrainConfig: 20 calibration + 80 estimator epochs x 50k
 #: frame-sets, ~12 min on this machine, docs/TRAINING.md); the 30 min wall-clock cap (which keeps the whole benchmark
 #: under 45 min) only matters on a loaded machine, and the report then says which phases it cut short.
-PAPER_TRAINING = TrainConfig(max_minutes=30.0)
-#: The one-view model: 22 epochs x 30k = 0.66M samples (~3 min), capped at 8 min.
-ONE_VIEW_TRAINING = PAPER_TRAINING.model_copy(update={
+PAPER_TRAINING = TrainConfig(seed=MASTER_SEED, max_minutes=30.0)
+#: The short schedule: 22 epochs x 30k = 0.66M frame-sets (~3 min quiet), capped at 12 min; 7.6x fewer frame-sets than the
+#: default's 100 epochs x 50k. The one-view model, the two-view model of the same budget (the one- versus two-view
+#: comparison at equal training) and the models trained on miscalibrated descriptors use it.
+SHORT_TRAINING = PAPER_TRAINING.model_copy(update={
     "samples_per_epoch": 30_000,
     "calibration": PhaseConfig(epochs=5, lr=2e-3, patience=3),
     "estimator": PhaseConfig(epochs=14, lr=1e-3, patience=5),
     "finetune": PhaseConfig(epochs=3, lr=2e-4, warmup_epochs=0.0, patience=2),
-    "max_minutes": 8.0,
+    "max_minutes": 12.0,
 })
+ONE_VIEW_TRAINING = SHORT_TRAINING
 QUICK_TRAINING = TrainConfig(
-    seed=0, val_scenarios=1, samples_per_epoch=12_000,
+    seed=DEVELOPMENT_SEED, val_scenarios=1, samples_per_epoch=12_000,
     calibration=PhaseConfig(epochs=2, lr=2e-3, patience=2),
     estimator=PhaseConfig(epochs=4, lr=1e-3, patience=3),
     finetune=PhaseConfig(epochs=1, lr=2e-4, warmup_epochs=0.0, patience=1),
@@ -62,11 +80,17 @@ class BenchmarkConfig(BaseModel):
     runway: str = "02L"
     #: The protocol's two cameras (DESIGN.md section 6); other cameras of the airport are not part of it.
     cameras: tuple[str, ...] = ("wsss-cam1", "wsss-cam2")
-    dataset: DatasetConfig = DatasetConfig()
+    dataset: DatasetConfig = DatasetConfig(seed=MASTER_SEED)
     training: TrainConfig = PAPER_TRAINING
     #: Cameras that each get a one-view model (empty: skip the one- versus two-view comparison).
     one_view_cameras: tuple[str, ...] = ("wsss-cam1",)
     one_view_training: TrainConfig = ONE_VIEW_TRAINING
+    #: Also train the two-view model with the one-view model's schedule (one- versus two-view at equal budget).
+    same_budget_two_view: bool = True
+    #: Conditions that need retraining or re-simulation (None: skip): descriptor errors seen through the training
+    #: data, a camera bumped after deployment and its recovery by `camera add` (towerkit.workflows.robustness).
+    robustness: RobustnessConfig | None = RobustnessConfig(
+        training=SHORT_TRAINING, add_camera=AddCameraConfig(seed=MASTER_SEED, max_minutes=12.0))
     suite: SuiteOptions = SuiteOptions()
     quick: bool = False
     #: Reuse an existing dataset directory / trained run instead of simulating / training (same protocol checks).
@@ -82,13 +106,31 @@ class BenchmarkConfig(BaseModel):
         return cls(**overrides)
 
     @classmethod
+    def development_seed_overrides(cls, quick: bool = False) -> dict[str, Any]:
+        """Settings that run the protocol on DEVELOPMENT_SEED (datasets and training) instead of the master seed."""
+        base = cls.quick_config() if quick else cls()
+        seed = DEVELOPMENT_SEED
+        out: dict[str, Any] = {
+            "dataset": base.dataset.model_copy(update={"seed": seed}),
+            "training": base.training.model_copy(update={"seed": seed}),
+            "one_view_training": base.one_view_training.model_copy(update={"seed": seed}),
+        }
+        if base.robustness is not None:
+            out["robustness"] = base.robustness.model_copy(update={
+                "training": base.robustness.training.model_copy(update={"seed": seed}),
+                "add_camera": base.robustness.add_camera.model_copy(update={"seed": seed})})
+        return out
+
+    @classmethod
     def quick_config(cls, **overrides: Any) -> "BenchmarkConfig":
         """10 scenarios (5 train / 5 test), short training: minutes, for checking the whole chain works."""
         settings: dict[str, Any] = {
-            "dataset": DatasetConfig(n_scenarios=10),
+            "dataset": DatasetConfig(n_scenarios=10, seed=DEVELOPMENT_SEED),
             "training": QUICK_TRAINING,
             "one_view_training": QUICK_TRAINING.model_copy(update={"max_minutes": 1.5}),
             "suite": SuiteOptions(miscalibration_deg=(0.5,)),
+            "same_budget_two_view": False,
+            "robustness": None,
             "quick": True,
         }
         settings.update(overrides)
@@ -131,8 +173,11 @@ def run_paper_benchmark(
     registry = registry or Registry.default()
     out = Path(out_dir)
     seconds: dict[str, float] = {}
-    stages = ["simulate", "train learned"] + [f"train one-view {c}" for c in config.one_view_cameras] + ["evaluate"]
-    notes: list[str] = []
+    stages = ["simulate", "train learned"] + [f"train one-view {c}" for c in config.one_view_cameras]
+    stages += ["train two-view (short schedule)"] if config.same_budget_two_view else []
+    stages += ["robustness: simulate and train"] if config.robustness is not None else []
+    stages += ["evaluate"]
+    notes: list[str] = [protocol_note(config.dataset.seed)]
 
     def begin(i: int) -> float:
         if stage is not None:
@@ -155,6 +200,11 @@ def run_paper_benchmark(
     models: dict[str, Path] = {}
     started = begin(1)
     if config.model_dir is not None:
+        from towerkit.data import load_dataset
+        from towerkit.workflows.evaluate_runs import refuse_seen_scenarios
+
+        # before any training: a reused run must not have seen the dataset's test scenarios
+        refuse_seen_scenarios({REFERENCE: Path(config.model_dir)}, load_dataset(data_dir).scenarios, data_dir)
         models[REFERENCE] = Path(config.model_dir)
     elif config.reuse and (out / "runs" / "learned" / "config.json").is_file():
         models[REFERENCE] = out / "runs" / "learned"
@@ -163,22 +213,110 @@ def run_paper_benchmark(
         _run_training(data_dir, None, models[REFERENCE], config.training, registry, train_reporter, config.threads)
     notes += run_notes(REFERENCE, models[REFERENCE])
     seconds["train learned"] = time.perf_counter() - started
-    for i, camera_id in enumerate(config.one_view_cameras, start=2):
+    extra_runs = [(f"learned one-view ({c} only)", f"one-view-{c}", (c,)) for c in config.one_view_cameras]
+    if config.same_budget_two_view:
+        extra_runs.append((SHORT_TWO_VIEW, "two-view-short", None))
+    for i, (name, folder, cameras) in enumerate(extra_runs, start=2):
         started = begin(i)
-        name = f"learned one-view ({camera_id} only)"
-        models[name] = out / "runs" / f"one-view-{camera_id}"
+        models[name] = out / "runs" / folder
         if not (config.reuse and (models[name] / "config.json").is_file()):
-            _run_training(data_dir, (camera_id,), models[name], config.one_view_training, registry, train_reporter,
+            _run_training(data_dir, cameras, models[name], config.one_view_training, registry, train_reporter,
                           config.threads)
         notes += run_notes(name, models[name])
-        seconds[f"train one-view {camera_id}"] = time.perf_counter() - started
+        seconds[stages[i]] = time.perf_counter() - started
+    hook, trained = None, dict(models)
+    if config.robustness is not None:
+        started = begin(len(stages) - 2)
+        hook, more = _robustness(out, data_dir, models[REFERENCE], config, registry, train_reporter)
+        trained.update(more)
+        seconds[stages[-2]] = time.perf_counter() - started
     started = begin(len(stages) - 1)
     title = "towerkit paper benchmark" + (" (--quick: reduced protocol, not the paper's numbers)" if config.quick else "")
-    output = evaluate_runs(models, data_dir, out, config.suite, registry, suite_progress, title, notes)
+    fields = {"protocol": protocol_record(config), "runs": {name: run_budget(run) for name, run in trained.items()}}
+    output = evaluate_runs(models, data_dir, out, config.suite, registry, suite_progress, title, notes, hook, fields)
     seconds["evaluate"] = time.perf_counter() - started
     if stage is not None:
         stage("done", len(stages), len(stages))
     return BenchmarkOutcome(out, output, seconds)
+
+
+def seed_role(seed: int) -> str:
+    return "master" if seed == MASTER_SEED else "development" if seed == DEVELOPMENT_SEED else "other"
+
+
+def protocol_note(seed: int) -> str:
+    role = seed_role(seed)
+    if role == "master":
+        return (f"seed {seed}: the benchmark's master seed; no choice (schedules, augmentation, camera dropout, the "
+                f"usable-range rule, the track filter) was made on it: they were made on the development seed "
+                f"{DEVELOPMENT_SEED}")
+    if role == "development":
+        return f"seed {seed}: the development seed, on which the defaults were chosen: not a held-out measure"
+    return f"seed {seed}: neither the master ({MASTER_SEED}) nor the development seed ({DEVELOPMENT_SEED})"
+
+
+def protocol_record(config: BenchmarkConfig) -> dict[str, Any]:
+    """metrics.json `protocol`: the seed and its role, the split and the cameras."""
+    d = config.dataset
+    return {"seed": d.seed, "seed_role": seed_role(d.seed), "master_seed": MASTER_SEED,
+            "development_seed": DEVELOPMENT_SEED, "note": protocol_note(d.seed), "n_scenarios": d.n_scenarios,
+            "test_per_time_of_day": d.test_per_time_of_day, "cameras": list(config.cameras), "quick": config.quick}
+
+
+def run_budget(run_dir: Path) -> dict[str, Any]:
+    """A run's training budget from its config.json: planned epochs and samples per epoch, epochs run per phase,
+    frame-sets drawn (epochs run x samples per epoch) and training minutes."""
+    from towerkit.train import read_config
+
+    config = read_config(run_dir)
+    planned = config.training
+    per_epoch = planned.get("samples_per_epoch")
+    phases = config.metrics.get("phases", []) if isinstance(config.metrics, dict) else []
+    run = {p["name"]: int(p["epochs_run"]) for p in phases}
+    added = planned.get("add_camera") or {}
+    if added:  # camera add: only the new camera's network trained (stage 1 and stage 2 planned budgets)
+        return {"run_dir": str(run_dir), "lineage": list(config.lineage), "add_camera": {
+            camera: {"stage1_frame_sets": a["calibration"]["epochs"] * (a.get("calibration_samples_per_epoch") or 0),
+                     "stage2_frame_sets": a["phase"]["epochs"] * (a.get("samples_per_epoch") or 0),
+                     "planned": True} for camera, a in added.items()}}
+    return {
+        "run_dir": str(run_dir),
+        "planned_epochs": {k: planned[k]["epochs"] for k in ("calibration", "estimator", "finetune") if k in planned},
+        "samples_per_epoch": per_epoch,
+        "epochs_run": run,
+        "frame_sets_drawn": None if per_epoch is None or not run else int(sum(run.values()) * per_epoch),
+        "stopped": {p["name"]: p["stopped"] for p in phases},
+        "training_minutes": round(sum(float(p.get("seconds", 0.0)) for p in phases) / 60.0, 2),
+        "lineage": list(config.lineage),
+    }
+
+
+def _robustness(out: Path, data_dir: Path, reference_run: Path, config: BenchmarkConfig, registry: Registry,
+                reporter_factory: Callable[[], Any] | None) -> tuple[Any, dict[str, Path]]:
+    """Prepare the retrained robustness conditions under OUT/robustness; the evaluation hook that scores them."""
+    from towerkit.workflows import robustness
+
+    assert config.robustness is not None
+    _check_reusable(data_dir, config)  # the retrained conditions re-simulate config.dataset: it must be data_dir's
+
+    def trainer(data: Path, run: Path, training: TrainConfig, descriptors: tuple[Any, ...]) -> Any:
+        from towerkit.data import load_dataset
+        from towerkit.train import train
+
+        dataset = load_dataset(data)  # simulated from believed descriptors: not the registry's, so no resolve_airport
+        airport = registry.airport(config.airport)
+        if reporter_factory is None:
+            return train(dataset, airport, config.runway, run, training, descriptors=descriptors)
+        with reporter_factory() as reporter:
+            return train(dataset, airport, config.runway, run, training, reporter=reporter, descriptors=descriptors)
+
+    runs = robustness.prepare(out / "robustness", reference_run, config.airport, config.runway, config.cameras,
+                              config.dataset, config.robustness, registry, trainer, config.reuse, config.threads)
+
+    def hook(geometry: Any, samples: Any) -> Any:
+        return robustness.conditions(runs, geometry, samples, data_dir, config.suite.least_squares)
+
+    return hook, runs.runs
 
 
 def _check_reusable(data_dir: Path, config: BenchmarkConfig) -> None:

@@ -4,14 +4,18 @@ and the bound need from the dataset's manifest and the descriptor tree, run the 
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from towerkit.descriptors import Registry, descriptor_sha256
 from towerkit.errors import DataError, ModelMismatchError
+from towerkit.evaluate.bootstrap import report_intervals
+from towerkit.evaluate.leakage import refuse_seen_test_scenarios
+from towerkit.evaluate.accuracy import MethodResult
 from towerkit.evaluate.output import write_report_dir
+from towerkit.evaluate.result import ConditionResult, EvaluationReport, acceptance_checks
 from towerkit.evaluate.samples import EvalSet, load_eval_set
 from towerkit.evaluate.suite import Geometry, Progress, SuiteOptions, SuiteOutput, run_suite
 from towerkit.geo import RunwayFrame
@@ -22,6 +26,9 @@ from towerkit.sim.flight.trajectory import ApproachConfig
 from towerkit.track import DEFAULT_MEASUREMENT, TrackerConfig, measurement_noise_from_metrics
 
 REFERENCE = "learned"
+
+#: Extra robustness conditions: (geometry, test samples) -> (conditions, (condition, method) -> (result, frames)).
+ConditionHook = Callable[[Geometry, EvalSet], tuple[list[ConditionResult], dict[tuple[str, str], tuple[MethodResult, EvalSet]]]]
 
 
 def geometry_of(dataset: Any, registry: Registry) -> Geometry:
@@ -90,6 +97,25 @@ def tracker_for_run(run_dir: Path, base: TrackerConfig = TrackerConfig()) -> tup
         f"track filter: measurement sigma from {run_dir}/config.json {noise.source}: along {along} m per bin")
 
 
+def refuse_seen_scenarios(models: Mapping[str, Path], scenarios: Any, data_dir: Path) -> None:
+    """DataError naming the first test scenario of the dataset that one of the runs trained or validated on."""
+    from towerkit.train import read_config
+
+    for run in models.values():
+        refuse_seen_test_scenarios(run, read_config(Path(run)).dataset, scenarios, data_dir)
+
+
+def with_conditions(report: EvaluationReport, conditions: Sequence[ConditionResult], learned: set[str]) -> EvaluationReport:
+    """The report with more robustness conditions (a condition of the same name replaces the suite's) and its
+    acceptance checks recomputed."""
+    names = {c.condition for c in conditions}
+    robustness = (*(c for c in report.robustness if c.condition not in names), *conditions)
+    reference = report.method(report.reference_method) if report.reference_method else None
+    baselines = tuple(m for m in report.nominal if m.method not in learned and m.method != report.tracked_method)
+    checks = acceptance_checks(reference, baselines, robustness, report.paper_checks, tracked=report.tracked_paper_checks)
+    return report.model_copy(update={"robustness": robustness, "checks": checks})
+
+
 def read_history(run_dir: Path) -> Any:
     path = Path(run_dir) / "history.csv"
     if not path.is_file():
@@ -108,9 +134,14 @@ def evaluate_runs(
     progress: Progress | None = None,
     title: str = "towerkit evaluation",
     notes: Sequence[str] = (),
+    extra_conditions: ConditionHook | None = None,
+    report_fields: Mapping[str, Any] = {},
 ) -> SuiteOutput:
     """Score the run directories `models` (name -> RUN_DIR; the first is the reference) and the baselines on the
-    test split of `data_dir`; write the report directory when `out_dir` is given."""
+    test split of `data_dir`; write the report directory when `out_dir` is given. Refuses (DataError) a test
+    scenario any of the runs trained or validated on. `extra_conditions(geometry, test samples)` adds robustness
+    conditions computed outside the suite (towerkit.workflows.robustness); `report_fields` sets report fields
+    (protocol, runs)."""
     registry = registry or Registry.default()
     if models:  # fail on a bad run directory before reading the dataset (torch loads only when there are models)
         from towerkit.train import read_config
@@ -118,19 +149,28 @@ def evaluate_runs(
         for run in models.values():
             read_config(Path(run))
     samples, dataset = load_eval_set(data_dir, split="test")
+    refuse_seen_scenarios(models, dataset.scenarios, data_dir)
     samples = samples.with_any_detection()
     geometry = geometry_of(dataset, registry)
     positioners = {name: load_positioner(Path(run), geometry) for name, run in models.items()}
     seeds = {str(s): int(v) for s, v in zip(dataset.scenarios["scenario_id"], dataset.scenarios["seed"])}
     reference = next(iter(models), None)
     model_info = {} if reference is None else {"reference run": str(models[reference])}
+    tracker_source = None if options.tracker.measurement is None else options.tracker.measurement.source
     if reference is not None and options.track and options.tracker.measurement is None:
         tracker, source = tracker_for_run(Path(models[reference]), options.tracker)
         options = options.model_copy(update={"tracker": tracker})
-        notes = (*notes, source)
+        notes, tracker_source = (*notes, source), tracker.measurement.source if tracker.measurement else None
     output = run_suite(geometry, samples, positioners, options, reference, seeds, dataset_info(dataset, samples),
                        model_info, progress)
-    report = output.report.model_copy(update={"title": title, "notes": tuple(notes)})
+    kept = dict(output.extra.get("conditions", {}))
+    report = output.report
+    if extra_conditions is not None:
+        conditions, extra_kept = extra_conditions(geometry, samples)
+        report, kept = with_conditions(report, conditions, set(models)), {**kept, **extra_kept}
+    report = report.model_copy(update={
+        "title": title, "notes": tuple(notes), "intervals": report_intervals(output.nominal, output.samples, reference, kept),
+        "tracker_sigma_source": tracker_source, **dict(report_fields)})
     output = replace(output, report=report)
     if out_dir is not None:
         history = read_history(Path(models[reference])) if reference is not None else None

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 PAPER_TIMES_OF_DAY: tuple[str, ...] = ("06:00", "08:00", "12:00", "17:00", "18:00")
+#: The scenarios.csv columns that, with its seed and the approach configuration, define a scenario's trajectory.
+START_PARAMETERS: tuple[str, ...] = ("start_cross_m", "start_up_m", "start_speed_kt")
 _HHMM = re.compile(r"^([01][0-9]|2[0-3]):[0-5][0-9]$")
 
 
