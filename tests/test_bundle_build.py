@@ -52,7 +52,8 @@ def test_built_bundle_verifies_and_records_everything(built, registry):
     report = verify_bundle(built.path)
     assert report.ok, report.first_failure
     assert [c.name for c in report.checks] == [
-        "files, checksums and schemas", "models load", "model signatures", "smoke inference", "detector backend"]
+        "files, checksums and schemas", "models load", "model signatures", "smoke inference", "detector backend",
+        "detector runs"]
     m = built.manifest
     assert (m.airport.icao, m.airport.runway, m.camera_ids) == ("WSSS", "02L", ("wsss-cam1", "wsss-cam2"))
     from towerkit.descriptors import descriptor_sha256
@@ -179,6 +180,23 @@ def test_zip_with_symlink_entry_is_refused(built, tmp_path):
         open_bundle(archive)
 
 
+def test_unlisted_zip_member_is_refused_before_it_is_decompressed(built, tmp_path):
+    """A member the manifest does not list is refused by name; its content (here corrupt: reading it would fail
+    its CRC) is never decompressed. A listed member whose header claims another size is refused the same way."""
+    archive = _zip_with(tmp_path, built.path, zipfile.ZipInfo("junk.bin"), b"\0" * 100_000)
+    data = bytearray(archive.read_bytes())
+    with zipfile.ZipFile(archive) as z:
+        info = z.getinfo("junk.bin")
+        start = info.header_offset + 30 + len(info.filename.encode()) + len(info.extra)
+    data[start:start + 64] = b"\xff" * 64  # the stored bytes of junk.bin, now corrupt
+    archive.write_bytes(bytes(data))
+    with pytest.raises(BundleError, match="file 'junk.bin' is not listed in manifest.json"):
+        open_bundle(archive)
+    with zipfile.ZipFile(archive) as z:
+        with pytest.raises(zipfile.BadZipFile):
+            z.read("junk.bin")  # what decompressing it would have met
+
+
 def test_directory_with_symlink_is_refused(bundle_copy):
     os.symlink("/etc/hostname", bundle_copy / "cameras" / "link.yaml")
     with pytest.raises(BundleError, match="cameras/link.yaml is a symlink"):
@@ -214,3 +232,26 @@ def test_cli_build_inspect(run_dir, tmp_path):
                               "--detector", "nope"])
     assert isinstance(bad.exception, DetectorError) and "unknown detector 'nope'" in str(bad.exception)
     assert not (tmp_path / "x.tkb").exists()
+
+
+def test_external_data_inside_a_local_function_is_refused():
+    """`model.functions` hold nodes too: a Constant there pointing at external data is refused like one in the graph."""
+    import onnx
+    from onnx import TensorProto, helper
+
+    from towerkit.bundle.sessions import check_no_external_data
+
+    tensor = helper.make_tensor("c", TensorProto.FLOAT, [1], [1.0])
+    tensor.ClearField("float_data")
+    tensor.data_location = TensorProto.EXTERNAL
+    entry = tensor.external_data.add()
+    entry.key, entry.value = "location", "/etc/shadow"
+    function = helper.make_function("local", "F", [], ["y"], [helper.make_node("Constant", [], ["y"], value=tensor)],
+                                    [helper.make_opsetid("", 17)])
+    graph = helper.make_graph([helper.make_node("F", [], ["out"], domain="local")], "g", [],
+                              [helper.make_tensor_value_info("out", TensorProto.FLOAT, [1])])
+    model = helper.make_model(graph, functions=[function],
+                              opset_imports=[helper.make_opsetid("", 17), helper.make_opsetid("local", 1)])
+    with pytest.raises(BundleError, match=r"m.onnx: tensor 'c' uses external data \('/etc/shadow'\)"):
+        check_no_external_data(model.SerializeToString(), "m.onnx")
+    assert onnx.load_model_from_string(model.SerializeToString()).functions[0].name == "F"

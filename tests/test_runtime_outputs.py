@@ -11,7 +11,7 @@ import pytest
 
 from towerkit.errors import DataError
 from towerkit.detect.roi import BoxSelector
-from towerkit.runtime.feeds import read_detections
+from towerkit.runtime.replay import DetectionReplay
 from towerkit.runtime.outputs import CsvSink, GeoJsonSink, JsonLinesSink, PositionRow, open_sink
 
 
@@ -33,7 +33,7 @@ def test_csv_partial_is_readable_after_every_row_and_renamed_at_close(tmp_path):
     sink.close()
     table = pd.read_csv(out, keep_default_na=True)
     assert list(table.columns) == ["frame", "t_s", "lat_deg", "lon_deg", "along_m", "cross_m", "dtt_nm", "n_cameras",
-                                   "cameras", "latency_ms", "raw_lat_deg", "raw_lon_deg", "track"]
+                                   "cameras", "latency_ms", "raw_lat_deg", "raw_lon_deg", "track", "provisional"]
     assert np.isnan(table.loc[1, "lat_deg"]) and table.loc[1, "n_cameras"] == 0
     assert table.loc[2, "cameras"] == "cam-a;cam-b" and table.loc[2, "lat_deg"] == pytest.approx(1.30002)
     assert not (tmp_path / "tracks.csv.partial").exists()
@@ -95,18 +95,33 @@ def test_box_selector_keeps_the_tracked_aircraft():
     assert list(selector.predict()[:2]) == [700, 700]  # a new track starts without velocity
 
 
-def test_read_detections_groups_by_frame_and_reports_bad_rows(tmp_path):
+def test_replay_streams_frames_in_order_and_reports_bad_rows(tmp_path):
     good = tmp_path / "boxes.csv"
     good.write_text("frame,t_s,camera_id,x_px,y_px,w_px,h_px,score\n"
-                    "0,0.0,cam-a,10,20,5,2,0.9\n0,0.0,cam-a,50,20,5,2,0.4\n2,0.0667,cam-b,11,21,5,2,0.8\n")
-    rows = read_detections(good)
-    assert rows.camera_ids == ("cam-a", "cam-b") and (rows.first_frame, rows.last_frame) == (0, 2)
-    assert rows.frames[0][1]["cam-a"][0].shape == (2, 4) and 1 not in rows.frames
-    bad = tmp_path / "bad.csv"
-    bad.write_text("frame,t_s,camera_id,x_px,y_px,w_px,h_px,score\n0,0.0,cam-a,10,twenty,5,2,0.9\n")
-    with pytest.raises(DataError, match=r"bad.csv: row 2: y_px is 'twenty'"):
-        read_detections(bad)
+                    "0,0.0,cam-a,10,20,5,2,0.9\n2,0.0667,cam-b,11,21,5,2,0.8\n0,0.0,cam-a,50,20,5,2,0.4\n")
+    warnings = []
+    frames = list(DetectionReplay(good, 30.0, notify=warnings.append))
+    assert [f.frame for f in frames] == [0, 2]  # the late row of frame 0 is put back in order, with one warning
+    assert frames[0].cameras["cam-a"][0].shape == (2, 4) and list(frames[1].cameras) == ["cam-b"]
+    assert len(warnings) == 1 and "row 4: frame 0 after frame 2" in warnings[0]
+
+    def fails(text: str, match: str) -> None:
+        bad = tmp_path / "bad.csv"
+        bad.write_text("frame,t_s,camera_id,x_px,y_px,w_px,h_px,score\n" + text)
+        with pytest.raises(DataError, match=match):
+            list(DetectionReplay(bad, 30.0, notify=warnings.append))
+
+    fails("0,0.0,cam-a,10,twenty,5,2,0.9\n", r"bad.csv: row 2: y_px is 'twenty', not a number")
+    fails("1e20,0.0,cam-a,10,20,5,2,0.9\n", r"row 2: frame 1e\+20 is beyond the limit 1e\+09")
+    fails("0,0.0,cam-a,10,20,5,2,0.9\n2000000,66666.7,cam-a,10,20,5,2,0.9\n",
+          r"row 3: frame 2000000 follows frame 0: a gap of 66666.7 s without rows \(limit 60 s\)")
+    fails("0,0.0,,10,20,5,2,0.9\n", "row 2: camera_id is empty")
+    fails("0,0.5,cam-a,10,20,5,2,0.9\n1,0.4,cam-a,10,20,5,2,0.9\n", "row 3: t_s 0.4 of camera cam-a is not after")
+    fails("0,0.0,cam-a,10,20,0,2,0.9\n", "row 2: w_px and h_px must be > 0")
+    fails("0,0.0,cam-a,10,20,5,2,nan\n", "row 2: score is 'nan', not a finite number")
+    fails("0,0.0,cam-a," + "9" * 5000 + ",20,5,2,0.9\n", "row 2: line longer than 4096 characters")
+    fails("0,0.0,cam-a,x" + "9" * 3000 + ",20,5,2,0.9\n", r"x_px is 'x9{39}'\.\.\. \(3001 characters\), not a number")
     missing = tmp_path / "missing.csv"
     missing.write_text("frame,camera_id,x_px\n0,a,1\n")
     with pytest.raises(DataError, match="lacks column"):
-        read_detections(missing)
+        DetectionReplay(missing, 30.0)

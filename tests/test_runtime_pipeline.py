@@ -319,10 +319,17 @@ def test_interrupted_run_keeps_every_row_and_partial_is_always_valid(setup, tmp_
         if len(seen) == 5:
             raise KeyboardInterrupt
 
+    from towerkit.bundle import open_bundle
+    from towerkit.runtime import open_sink, run_video
+
+    bundle = open_bundle(setup["bundle"])
+    notes = []
     with pytest.raises(KeyboardInterrupt):
-        _run(setup, out, on_row=on_row)
+        run_video(bundle, setup["clips"], [open_sink(out, True)], notify=notes.append, on_row=on_row)
     assert seen == [1, 2, 3, 4, 5]  # the partial file parsed after every row
-    assert len(json.loads(out.read_text())["features"]) == 5
+    assert not out.exists()  # an interrupted run never takes the final name
+    assert len(json.loads((tmp_path / "tracks.geojson.partial").read_text())["features"]) == 5
+    assert notes[-1].startswith("run stopped after 5 frame-sets (interrupted); incomplete output kept in ")
 
 
 def test_annotated_video(setup, tmp_path):

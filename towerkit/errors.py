@@ -42,3 +42,11 @@ def first_validation_problem(exc: Any) -> str:
     first = exc.errors()[0]
     field = ".".join(str(p) for p in first["loc"]) or "(document)"
     return f"{field}: {str(first['msg']).removeprefix('Value error, ')}"
+
+
+def preview(value: object, limit: int = 40) -> str:
+    """A user's value for an error message: repr'd, at most `limit` characters of it (a 1 GB CSV cell must not
+    be printed whole)."""
+    if not isinstance(value, str):
+        return repr(value)[:limit]
+    return repr(value) if len(value) <= limit else repr(value[:limit]) + f"... ({len(value)} characters)"

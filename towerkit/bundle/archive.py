@@ -8,6 +8,7 @@ Directory bundles may not contain symlinks either (a link could point a checksum
 
 from __future__ import annotations
 
+import json
 import os
 import stat
 import zipfile
@@ -19,8 +20,11 @@ from towerkit.bundle.manifest import MANIFEST_FILE, unsafe_path_reason
 from towerkit.errors import BundleError
 from towerkit.files import atomic_file, write_directory_atomic
 
-#: Refuse archives that claim to unpack to more than this (a zip bomb guard; real bundles are a few MB).
-MAX_TOTAL_BYTES = 2 * 1024**3
+#: Refuse bundles that hold or claim to unpack to more than this (a zip bomb guard; real bundles are a few MB,
+#: the paper-sized model's under 10 MB).
+MAX_TOTAL_BYTES = 256 * 1024**2
+#: manifest.json is read before any other member; a larger one is not a manifest.
+MAX_MANIFEST_BYTES = 16 * 1024**2
 
 
 @dataclass(frozen=True)
@@ -98,14 +102,46 @@ def _read_zip(path: Path) -> dict[str, bytes]:
         if sum(i.file_size for i in members) > MAX_TOTAL_BYTES:
             raise BundleError(f"{path}: unpacks to more than {MAX_TOTAL_BYTES} bytes; not a towerkit bundle")
         files: dict[str, bytes] = {}
-        for info in members:
-            if info.is_dir():
-                continue
-            try:
-                files[info.filename] = archive.read(info)
-            except (zipfile.BadZipFile, OSError, ValueError) as exc:  # CRC errors, truncated members
-                raise BundleError(f"{path}: archive entry {info.filename!r} is corrupt ({exc})") from None
+        by_name = {info.filename: info for info in members if not info.is_dir()}
+        manifest = by_name.get(MANIFEST_FILE)
+        if manifest is not None:
+            files[MANIFEST_FILE] = _member(archive, path, manifest, MAX_MANIFEST_BYTES)
+            listed = _listed_sizes(files[MANIFEST_FILE])
+            for name, info in by_name.items():  # refused before any of them is decompressed
+                if name == MANIFEST_FILE:
+                    continue
+                if listed is not None and name not in listed:
+                    raise BundleError(f"{path}: file {name!r} is not listed in {MANIFEST_FILE} (added after the build?)")
+                if listed is not None and info.file_size != listed[name]:
+                    raise BundleError(f"{path}: archive entry {name!r} claims {info.file_size} bytes; {MANIFEST_FILE} "
+                                      f"records {listed[name]}")
+        for name, info in by_name.items():
+            if name not in files:
+                files[name] = _member(archive, path, info, info.file_size)
     return files
+
+
+def _member(archive: zipfile.ZipFile, path: Path, info: zipfile.ZipInfo, limit: int) -> bytes:
+    """One member's bytes, never decompressing more than `limit` (+1 to notice a header that lies)."""
+    if info.file_size > limit:
+        raise BundleError(f"{path}: archive entry {info.filename!r} is {info.file_size} bytes (at most {limit})")
+    try:
+        with archive.open(info) as handle:
+            data = handle.read(limit + 1)
+    except (zipfile.BadZipFile, OSError, ValueError) as exc:  # CRC errors, truncated members
+        raise BundleError(f"{path}: archive entry {info.filename!r} is corrupt ({exc})") from None
+    if len(data) > limit:
+        raise BundleError(f"{path}: archive entry {info.filename!r} unpacks to more than its header says")
+    return data
+
+
+def _listed_sizes(manifest: bytes) -> dict[str, int] | None:
+    """path -> size_bytes of the manifest's file list, or None when it cannot be read (open_bundle then says why)."""
+    try:
+        files = json.loads(manifest.decode("utf-8")).get("files")
+        return {str(f["path"]): int(f["size_bytes"]) for f in files}
+    except (UnicodeDecodeError, ValueError, TypeError, KeyError, AttributeError):
+        return None
 
 
 # writing -------------------------------------------------------------------------------------------------

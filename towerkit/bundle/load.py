@@ -21,8 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TypeVar
 
-import yaml
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel
 
 from towerkit.bundle.archive import BundleFiles, read_bundle_files
 from towerkit.bundle.detector import parse_detector_spec
@@ -30,7 +29,7 @@ from towerkit.bundle.inference import OnnxPositioner
 from towerkit.bundle.manifest import MANIFEST_FILE, Manifest, parse_manifest, sha256_bytes
 from towerkit.descriptors import Airport, Camera, descriptor_sha256
 from towerkit.detect.spec import DetectorSpec
-from towerkit.errors import BundleError, first_validation_problem
+from towerkit.errors import BundleError, DescriptorError
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -94,15 +93,17 @@ def check_checksums(files: BundleFiles, manifest: Manifest) -> None:
 
 
 def parse_descriptor(data: bytes, model: type[M], where: str) -> M:
-    """A descriptor from YAML bytes (safe_load only), validated; BundleError naming the file and field."""
+    """A descriptor from YAML bytes, parsed and validated exactly as a descriptor file is (safe tags, no
+    duplicate keys, size cap, strict types); BundleError naming the file and field."""
+    from towerkit.descriptors.loading import parse_yaml, validate_parsed
+
     try:
-        raw = yaml.safe_load(data.decode("utf-8"))
-    except (UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise BundleError(f"{where}: invalid YAML ({exc})") from None
-    try:
-        return model.model_validate(raw)
-    except ValidationError as exc:
-        raise BundleError(f"{where}: {first_validation_problem(exc)}") from None
+        parsed, root = parse_yaml(data.decode("utf-8"), where)
+        return validate_parsed(parsed, root, model, where)
+    except UnicodeDecodeError:
+        raise BundleError(f"{where}: not UTF-8 text") from None
+    except DescriptorError as exc:
+        raise BundleError(str(exc).splitlines()[0]) from None
 
 
 def open_bundle(location: Path | str) -> Bundle:

@@ -132,6 +132,9 @@ class SmokeCase(_Frozen):
     expected_normalised: tuple[tuple[float, ...], ...]
     expected_m: tuple[tuple[float, ...], ...]
     atol_normalised: Annotated[float, Field(gt=0)] = 1e-5
+    #: The same outputs in metres must match `expected_m` this closely: the check that catches an edited
+    #: `output.mean_m` / `std_m` (the normalised output does not change when the scaling does).
+    atol_m: Annotated[float, Field(gt=0, le=10.0)] = 0.1
 
 
 class Manifest(_Frozen):

@@ -54,7 +54,12 @@ def _graph_tensors(graph: Any) -> Iterator[Any]:
     for sparse in graph.sparse_initializer:
         yield sparse.values
         yield sparse.indices
-    for node in graph.node:
+    yield from _node_tensors(graph.node)
+
+
+def _node_tensors(nodes: Any) -> Iterator[Any]:
+    """The tensors in nodes' attributes, subgraphs included."""
+    for node in nodes:
         for attribute in node.attribute:
             if attribute.HasField("t"):
                 yield attribute.t
@@ -63,6 +68,13 @@ def _graph_tensors(graph: Any) -> Iterator[Any]:
                 yield from _graph_tensors(attribute.g)
             for sub in attribute.graphs:
                 yield from _graph_tensors(sub)
+
+
+def _model_tensors(model: Any) -> Iterator[Any]:
+    """Every tensor of a model: its graph's and those inside its local functions (`model.functions`)."""
+    yield from _graph_tensors(model.graph)
+    for function in model.functions:
+        yield from _node_tensors(function.node)
 
 
 def check_no_external_data(model_bytes: bytes, name: str) -> Any:
@@ -74,7 +86,7 @@ def check_no_external_data(model_bytes: bytes, name: str) -> Any:
         model = onnx.load_model_from_string(model_bytes)
     except (DecodeError, ValueError, RuntimeError) as exc:
         raise BundleError(f"{name}: not an ONNX model ({type(exc).__name__}: {exc})") from None
-    for tensor in _graph_tensors(model.graph):
+    for tensor in _model_tensors(model):
         if tensor.data_location == onnx.TensorProto.EXTERNAL or len(tensor.external_data):
             location = next((e.value for e in tensor.external_data if e.key == "location"), "?")
             raise BundleError(

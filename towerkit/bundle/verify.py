@@ -3,7 +3,12 @@
 Checks, in order (a failed step stops the ones that depend on it): the container and its paths, the manifest
 schema, every file's sha256 and size, the descriptors' content hashes and the detector spec (all in
 `open_bundle`); each ONNX model loads on onnxruntime without external data and has the signature the manifest
-records; the smoke batch gives the stored expected output; the detector backend is installed.
+records; the smoke batch gives the stored expected output, normalised and in metres (`expected_m`, within
+`atol_m`: an edited `output.mean_m` or swapped calibration models fail here); the detector backend is installed,
+builds with each camera's settings and returns valid Detections on one blank frame.
+
+`towerkit run` performs the same model checks before its first frame (`require_trusted`): a bundle verify would
+refuse never runs.
 """
 
 from __future__ import annotations
@@ -59,7 +64,22 @@ def verify_bundle(location: Path | str, threads: int = 1) -> VerifyReport:
     checks.append(_signatures(bundle, positioner))
     checks.append(_smoke(bundle, positioner))
     checks.append(_detector(bundle))
+    if checks[-1].ok:
+        checks.append(_detector_runs(bundle))
     return VerifyReport(location, tuple(checks), bundle)
+
+
+def require_trusted(bundle: Bundle, threads: int = 1) -> None:
+    """The model checks of `verify_bundle` on an opened bundle (`open_bundle` did the file checks): models
+    load, signatures, smoke inference normalised and in metres. BundleError naming the first failure."""
+    try:
+        positioner = bundle.positioner(threads)
+    except BundleError as exc:
+        raise BundleError(f"{bundle.location}: models load: {exc}") from None
+    for check in (_signatures(bundle, positioner), _smoke(bundle, positioner)):
+        if not check.ok:
+            raise BundleError(f"{bundle.location}: {check.name}: {check.detail} (`towerkit bundle verify` refuses "
+                              "this bundle; it is not run)")
 
 
 def _signatures(bundle: Bundle, positioner) -> Check:
@@ -84,12 +104,18 @@ def _smoke(bundle: Bundle, positioner) -> Check:
     got = positioner.estimate_normalised(boxes, positioner.usable(boxes, detected))
     expected = np.asarray(smoke.expected_normalised)
     gap = float(np.max(np.abs(got - expected)))
-    metres = float(np.max(np.abs(positioner.to_metres(got) - np.asarray(smoke.expected_m))))
+    with np.errstate(over="ignore", invalid="ignore"):
+        metres = float(np.max(np.abs(positioner.to_metres(got) - np.asarray(smoke.expected_m))))
     if not gap <= smoke.atol_normalised:  # NaN fails too
         return Check("smoke inference", False,
                      f"output differs from the stored expected output by {gap:.2e} (allowed {smoke.atol_normalised:.0e}); "
                      f"{metres:.3f} m at most")
-    return Check("smoke inference", True, f"{len(boxes)} frame-sets within {gap:.1e} of torch ({metres:.4f} m)")
+    if not metres <= smoke.atol_m:
+        return Check("smoke inference", False,
+                     f"positions differ from the stored expected_m by {metres:.6g} m (allowed {smoke.atol_m:g} m): "
+                     "output.mean_m / std_m do not match the model")
+    return Check("smoke inference", True, f"{len(boxes)} frame-sets within {gap:.1e} of torch ({metres:.4f} m, "
+                                          f"allowed {smoke.atol_m:g} m)")
 
 
 def _detector(bundle: Bundle) -> Check:
@@ -103,3 +129,22 @@ def _detector(bundle: Bundle) -> Check:
     if entry.status == "error":
         return Check("detector backend", False, f"detector {name!r} cannot be used: {entry.error}")
     return Check("detector backend", True, f"{name} ({entry.distribution} {entry.version}), mode {bundle.detector.mode}")
+
+
+def _detector_runs(bundle: Bundle) -> Check:
+    """Build the bundle's backend with each camera's settings and run it on one blank frame of that camera."""
+    from towerkit.detect.detections import Detections
+    from towerkit.detect.registry import create_detector
+
+    spec = bundle.detector
+    for camera in bundle.cameras:
+        try:
+            backend = create_detector(spec.backend, **spec.settings_for(camera.id))
+            size = getattr(getattr(backend, "info", None), "input_size_px", None)
+            width, height = size if size else (camera.intrinsics.width_px, camera.intrinsics.height_px)
+            found = backend(np.zeros((height, width, 3), np.uint8))
+        except Exception as exc:  # noqa: BLE001 - any failure of the backend is the finding
+            return Check("detector runs", False, f"camera {camera.id}: {type(exc).__name__}: {' '.join(str(exc).split())[:300]}")
+        if not isinstance(found, Detections):
+            return Check("detector runs", False, f"camera {camera.id}: backend returned {type(found).__name__}, not Detections")
+    return Check("detector runs", True, f"built for {len(bundle.cameras)} camera(s), one blank frame each")

@@ -6,7 +6,10 @@ Progress, warnings and the summary go to stderr, so `--out -` leaves stdout to t
 from __future__ import annotations
 
 import os
+import signal
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import typer
@@ -14,6 +17,7 @@ from rich.console import Console
 from rich.table import Table
 
 from towerkit.errors import DataError
+from towerkit.runtime.outputs import refuse_inputs_as_outputs
 
 err_console = Console(stderr=True)
 
@@ -62,6 +66,11 @@ def run(
     mode: str = typer.Option(None, "--mode", help="Override the detection mode: roi, tiled, direct or auto"),
     track: bool = typer.Option(True, "--track/--no-track",
                                help="Filter positions over time (lat/lon = track; raw_* = per-frame estimate)"),
+    latency: bool = typer.Option(True, "--latency/--no-latency",
+                                 help="Write latency_ms; --no-latency: two runs of the same input are byte-identical"),
+    detector_deadline: float = typer.Option(None, "--detector-deadline",
+                                            help="Seconds a detector call may take before it is abandoned "
+                                                 "(default 5 frame intervals, at least 1 s)"),
 ) -> None:
     """Locate the aircraft frame by frame from camera feeds with a bundle, writing WGS84 positions."""
     from rich.markup import escape
@@ -77,12 +86,17 @@ def run(
         raise DataError("give either --video CAMERA_ID=PATH (one per camera) or --detections boxes.csv")
     if annotate is not None and detections is not None:
         raise DataError("--annotate needs the videos (--video); a detections CSV has no pixels to draw on")
-    opened = open_bundle(bundle)
-    spec = opened.detector.overridden(detector, mode) if detector is not None or mode is not None else None
-    config = RuntimeConfig(onnx_threads=threads, max_frames=max_frames, stall_timeout_s=stall_timeout,
-                           detector_settings=parse_settings(setting), detector=spec, track=track)
-    total = None
     videos = _videos(video)
+    refuse_inputs_as_outputs({"--out": out, "--annotate": annotate},
+                             {"--detections": detections, "--truth": truth, "--bundle": bundle,
+                              **{f"--video {c}": p for c, p in videos.items()}})
+    opened = open_bundle(bundle)
+    with option_errors():
+        spec = opened.detector.overridden(detector, mode) if detector is not None or mode is not None else None
+        config = RuntimeConfig(onnx_threads=threads, max_frames=max_frames, stall_timeout_s=stall_timeout,
+                               detector_settings=parse_settings(setting), detector=spec, track=track,
+                               detector_deadline_s=detector_deadline)
+    total = None
     if videos:  # check what can be checked before any output file or progress bar exists
         check_cameras(opened, list(videos))
         counts = []
@@ -94,7 +108,7 @@ def run(
         total = max(counts) if counts and max(counts) > 0 else None
     truth_positions = _truth(truth)
     properties = {"airport": opened.manifest.airport.icao, "runway": opened.runway, "bundle": str(bundle)}
-    sink = open_sink(out, opened.manifest.output.with_height, properties, with_track=track)
+    sink = open_sink(out, opened.manifest.output.with_height, properties, with_track=track, with_latency=latency)
 
     def warn(message: str) -> None:
         err_console.print(f"[yellow]warning:[/yellow] {escape(message)}")
@@ -113,13 +127,18 @@ def run(
             progress.update(task, advance=1, located=located)
 
         try:
-            if videos:
-                summary = run_video(opened, videos, [sink], config, warn, annotate, on_row, truth_positions)
-            else:
-                summary = run_detections(opened, detections, [sink], config, warn, on_row)
+            with stop_on_sigterm():
+                if videos:
+                    summary = run_video(opened, videos, [sink], config, warn, annotate, on_row, truth_positions)
+                else:
+                    summary = run_detections(opened, detections, [sink], config, warn, on_row)
         except BrokenPipeError:  # `--out - | head`: the reader left; stop quietly like any Unix filter
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return
+        except Terminated:
+            raise SystemExit(143) from None
+        except KeyboardInterrupt:
+            raise SystemExit(130) from None
     table = Table("stage", "median ms", "p95 ms", "n", title="per-stage times")
     for stage, values in sorted(summary.stages.items()):
         table.add_row(escape(stage), f"{values['median_ms']:.2f}", f"{values['p95_ms']:.2f}", str(values["n"]))
@@ -130,3 +149,49 @@ def run(
     )
     for camera_id, reason in summary.dropped.items():
         err_console.print(f"camera {camera_id} dropped ({reason})")
+    for camera_id, count in summary.detector_failures.items():
+        err_console.print(f"camera {camera_id}: {count} failed detector call(s)")
+    for camera_id, count in summary.rejected_boxes.items():
+        err_console.print(f"camera {camera_id}: {count} invalid box(es) discarded")
+    if summary.refused_positions:
+        err_console.print(f"{summary.refused_positions} estimate(s) outside the approach volume withheld")
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C so the run stops the same way (outputs kept as .partial)."""
+
+
+@contextmanager
+def stop_on_sigterm() -> Iterator[None]:
+    """SIGTERM raises `Terminated` while the run is on (the previous handler is restored afterwards)."""
+    def handler(signum, frame) -> None:
+        raise Terminated()
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread (an embedding application): leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+_OPTIONS = {"onnx_threads": "--threads", "max_frames": "--max-frames", "stall_timeout_s": "--stall-timeout",
+            "detector_deadline_s": "--detector-deadline", "mode": "--mode", "backend": "--detector"}
+
+
+@contextmanager
+def option_errors() -> Iterator[None]:
+    """A bad option value (pydantic's check) as one DataError line naming the option."""
+    from pydantic import ValidationError
+
+    try:
+        yield
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        field = str(first["loc"][-1]) if first["loc"] else ""
+        name = _OPTIONS.get(field, field)
+        message = str(first["msg"]).removeprefix("Value error, ")
+        raise DataError(f"{name}: {message} (got {first.get('input')!r})") from None

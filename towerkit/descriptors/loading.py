@@ -61,31 +61,79 @@ def _format_problem(path: Path, root: yaml.Node | None, error: dict) -> str:
     return f"{path}:{line}:{col}: {field}: {message}{got_text}"
 
 
-def read_yaml(path: Path) -> tuple[object, yaml.Node | None]:
-    """Parse a YAML file safely; syntax errors become one DescriptorError line with the position."""
-    path = Path(path)
+#: A descriptor is a page of YAML; anything larger is not one (and must not be parsed at all).
+MAX_DESCRIPTOR_BYTES = 256 * 1024
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """yaml.SafeLoader that refuses a key given twice in one mapping (PyYAML keeps the last one silently)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        seen: dict[object, yaml.Node] = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            try:
+                first = seen.get(key)
+            except TypeError:  # an unhashable key; SafeLoader reports it
+                continue
+            if first is not None:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r} (first at line {first.start_mark.line + 1})", key_node.start_mark)
+            seen[key] = key_node
+        return super().construct_mapping(node, deep=deep)
+
+
+def parse_yaml(text: str, where: str | Path) -> tuple[object, yaml.Node | None]:
+    """(data, node tree) of YAML text from one parse (safe tags only, duplicate keys refused); DescriptorError
+    `where:line:col: (document): ...` on any problem."""
+    if len(text) > MAX_DESCRIPTOR_BYTES:
+        raise DescriptorError(f"{where}:1:1: (document): {len(text)} characters; a descriptor is at most "
+                              f"{MAX_DESCRIPTOR_BYTES} bytes")
+    loader = _StrictLoader(text)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise DescriptorError(f"{path}: cannot read descriptor ({exc.strerror or exc})") from None
-    try:
-        return yaml.safe_load(text), yaml.compose(text)
+        root = loader.get_single_node()
+        data = loader.construct_document(root) if root is not None else None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
-        where = f"{mark.line + 1}:{mark.column + 1}" if mark is not None else "1:1"
+        position = f"{mark.line + 1}:{mark.column + 1}" if mark is not None else "1:1"
         problem = getattr(exc, "problem", None) or str(exc)
-        raise DescriptorError(f"{path}:{where}: (document): invalid YAML: {problem}") from None
+        raise DescriptorError(f"{where}:{position}: (document): invalid YAML: {problem}") from None
+    finally:
+        loader.dispose()
+    return data, root
+
+
+def read_yaml(path: Path) -> tuple[object, yaml.Node | None]:
+    """Parse a YAML descriptor file safely (size cap checked before reading); errors are one DescriptorError line."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        if size > MAX_DESCRIPTOR_BYTES:
+            raise DescriptorError(f"{path}:1:1: (document): {size} bytes; a descriptor is at most "
+                                  f"{MAX_DESCRIPTOR_BYTES} bytes")
+        with open(path, encoding="utf-8") as handle:
+            text = handle.read(MAX_DESCRIPTOR_BYTES + 1)
+    except OSError as exc:
+        raise DescriptorError(f"{path}: cannot read descriptor ({exc.strerror or exc})") from None
+    except UnicodeDecodeError:
+        raise DescriptorError(f"{path}:1:1: (document): not UTF-8 text") from None
+    return parse_yaml(text, path)
 
 
 def load_model(path: Path, model: type[M]) -> M:
     """Validate one YAML file against a descriptor model; every problem is one `file:line:col` line."""
     data, root = read_yaml(path)
+    return validate_parsed(data, root, model, path)
+
+
+def validate_parsed(data: object, root: yaml.Node | None, model: type[M], where: str | Path) -> M:
+    """Validate parsed YAML (`parse_yaml`) against a descriptor model; every problem is one `where:line:col` line."""
     if not isinstance(data, dict):
-        raise DescriptorError(f"{path}:1:1: (document): expected a mapping of {model.__name__} fields (got {type(data).__name__})")
+        raise DescriptorError(f"{where}:1:1: (document): expected a mapping of {model.__name__} fields (got {type(data).__name__})")
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        problems = [_format_problem(Path(path), root, error) for error in exc.errors()]
+        problems = [_format_problem(Path(where), root, error) for error in exc.errors()]
         raise DescriptorError("\n".join(problems), problems) from None
 
 

@@ -17,9 +17,15 @@ _SLUG = re.compile(r"^[a-z0-9]+(-[a-z0-9]+)*$")
 _ICAO = re.compile(r"^[A-Z]{4}$")
 _OPPOSITE_SIDE = {"L": "R", "R": "L", "C": "C", "": ""}
 
-Latitude = Annotated[float, Field(ge=-90.0, le=90.0, allow_inf_nan=False)]
-Longitude = Annotated[float, Field(ge=-180.0, le=180.0, allow_inf_nan=False)]
-Finite = Annotated[float, Field(allow_inf_nan=False)]
+Latitude = Annotated[float, Field(strict=True, ge=-90.0, le=90.0, allow_inf_nan=False)]
+Longitude = Annotated[float, Field(strict=True, ge=-180.0, le=180.0, allow_inf_nan=False)]
+Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+
+#: Plausibility limits of a tower camera (fields of view, OpenCV distortion k1, k2, p1, p2, k3, distance from
+#: its airport's nearest runway threshold).
+MIN_FOV_DEG, MAX_FOV_DEG = 0.5, 170.0
+DISTORTION_LIMITS = (2.0, 2.0, 0.1, 0.1, 5.0)
+MAX_CAMERA_DISTANCE_M = 30_000.0
 
 
 class Frozen(BaseModel):
@@ -33,22 +39,22 @@ class Threshold(Frozen):
 
     lat_deg: Latitude
     lon_deg: Longitude
-    elevation_m: Annotated[float, Field(ge=-500.0, le=6000.0)] = Field(description="metres MSL")
+    elevation_m: Annotated[float, Field(strict=True, ge=-500.0, le=6000.0)] = Field(description="metres MSL")
 
 
 class Ils(Frozen):
     """Glide path geometry. Defaults are the ICAO standard values (3.0 deg, 15 m / 50 ft TCH)."""
 
-    glide_slope_deg: Annotated[float, Field(gt=1.5, le=7.0)] = 3.0
-    tch_m: Annotated[float, Field(gt=0.0, le=40.0)] = 15.0
+    glide_slope_deg: Annotated[float, Field(strict=True, gt=1.5, le=7.0)] = 3.0
+    tch_m: Annotated[float, Field(strict=True, gt=0.0, le=40.0)] = 15.0
 
 
 class Fix(Frozen):
     """A published approach fix: distance from the threshold and the altitude to be at (or above) there."""
 
     name: Annotated[str, Field(min_length=1, max_length=16)]
-    distance_nm: Annotated[float, Field(gt=0.0, le=40.0)]
-    altitude_ft: Annotated[float, Field(ge=0.0, le=20000.0)] = Field(description="feet MSL")
+    distance_nm: Annotated[float, Field(strict=True, gt=0.0, le=40.0)]
+    altitude_ft: Annotated[float, Field(strict=True, ge=0.0, le=20000.0)] = Field(description="feet MSL")
     kind: Literal["at", "at_or_above"] = "at"
 
 
@@ -57,10 +63,10 @@ class Runway(Frozen):
 
     designator: str
     threshold: Threshold
-    course_deg: Annotated[float, Field(ge=0.0, lt=360.0)] = Field(description="true course of the landing direction")
-    length_m: Annotated[float, Field(gt=0.0, le=6000.0)]
-    width_m: Annotated[float, Field(gt=0.0, le=150.0)]
-    displaced_threshold_m: Annotated[float, Field(ge=0.0, le=3000.0)] = 0.0
+    course_deg: Annotated[float, Field(strict=True, ge=0.0, lt=360.0)] = Field(description="true course of the landing direction")
+    length_m: Annotated[float, Field(strict=True, gt=0.0, le=6000.0)]
+    width_m: Annotated[float, Field(strict=True, gt=0.0, le=150.0)]
+    displaced_threshold_m: Annotated[float, Field(strict=True, ge=0.0, le=3000.0)] = 0.0
     ils: Ils = Ils()
     approach: tuple[Fix, ...] = ()
 
@@ -98,8 +104,8 @@ class Airport(Frozen):
 
     icao: str
     name: Annotated[str, Field(min_length=1)]
-    elevation_m: Annotated[float, Field(ge=-500.0, le=6000.0)] = Field(description="metres MSL")
-    geoid_undulation_m: Annotated[float, Field(ge=-110.0, le=90.0)]
+    elevation_m: Annotated[float, Field(strict=True, ge=-500.0, le=6000.0)] = Field(description="metres MSL")
+    geoid_undulation_m: Annotated[float, Field(strict=True, ge=-110.0, le=90.0)]
     runways: Annotated[tuple[Runway, ...], Field(min_length=1)]
 
     @field_validator("icao")
@@ -168,25 +174,25 @@ class Position(Frozen):
 
     lat_deg: Latitude
     lon_deg: Longitude
-    height_m: Annotated[float, Field(ge=-500.0, le=9000.0)]
+    height_m: Annotated[float, Field(strict=True, ge=-500.0, le=9000.0)]
 
 
 class Orientation(Frozen):
     """Optical axis: azimuth from true north clockwise, elevation above the local horizontal, roll about the axis."""
 
-    azimuth_deg: Annotated[float, Field(ge=0.0, lt=360.0)]
-    elevation_deg: Annotated[float, Field(ge=-90.0, le=90.0)]
-    roll_deg: Annotated[float, Field(ge=-180.0, le=180.0)] = 0.0
+    azimuth_deg: Annotated[float, Field(strict=True, ge=0.0, lt=360.0)]
+    elevation_deg: Annotated[float, Field(strict=True, ge=-90.0, le=90.0)]
+    roll_deg: Annotated[float, Field(strict=True, ge=-180.0, le=180.0)] = 0.0
 
 
 class Intrinsics(Frozen):
     """Pinhole intrinsics in pixels. Give fx/fy (and optionally cx/cy) or hfov_deg; the principal point defaults
     to the image centre ((w-1)/2, (h-1)/2, since pixel (0, 0) is the centre of the top-left pixel)."""
 
-    width_px: Annotated[int, Field(gt=0, le=20000)]
-    height_px: Annotated[int, Field(gt=0, le=20000)]
-    fx_px: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-    fy_px: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+    width_px: Annotated[int, Field(strict=True, gt=0, le=20000)]
+    height_px: Annotated[int, Field(strict=True, gt=0, le=20000)]
+    fx_px: Annotated[float, Field(strict=True, gt=0.0, allow_inf_nan=False)]
+    fy_px: Annotated[float, Field(strict=True, gt=0.0, allow_inf_nan=False)]
     cx_px: Finite
     cy_px: Finite
 
@@ -200,11 +206,11 @@ class Intrinsics(Frozen):
         if hfov is not None:
             if "fx_px" in data or "fy_px" in data:
                 raise ValueError("give either hfov_deg or fx_px/fy_px, not both")
-            if not isinstance(hfov, (int, float)) or not 0.0 < float(hfov) < 179.0:
+            if isinstance(hfov, bool) or not isinstance(hfov, (int, float)) or not 0.0 < float(hfov) < 179.0:
                 raise ValueError(f"hfov_deg must be a number in (0, 179) (got {hfov!r})")
             width = data.get("width_px")
             # An invalid width is reported on its own field; a placeholder focal length avoids a cascade error.
-            valid_width = isinstance(width, (int, float)) and width > 0
+            valid_width = isinstance(width, (int, float)) and not isinstance(width, bool) and width > 0
             focal = (float(width) / 2.0) / math.tan(math.radians(float(hfov)) / 2.0) if valid_width else 1.0
             data["fx_px"] = focal
             data["fy_px"] = focal
@@ -223,6 +229,18 @@ class Intrinsics(Frozen):
             )
         return self
 
+    @model_validator(mode="after")
+    def _plausible_focal_length(self) -> "Intrinsics":
+        """A focal length is checked against the field of view it gives: a typo in fx_px (1e-300, a second key)
+        must not pass as a fisheye or a telescope."""
+        vfov = math.degrees(2.0 * math.atan((self.height_px / 2.0) / self.fy_px))
+        if not (MIN_FOV_DEG <= self.hfov_deg <= MAX_FOV_DEG and MIN_FOV_DEG <= vfov <= MAX_FOV_DEG):
+            raise ValueError(f"fx_px {self.fx_px:g} / fy_px {self.fy_px:g} give a {self.hfov_deg:.3g} x {vfov:.3g} deg field "
+                             f"of view; a tower camera has {MIN_FOV_DEG:g}..{MAX_FOV_DEG:g} deg")
+        if not 0.5 <= self.fx_px / self.fy_px <= 2.0:
+            raise ValueError(f"fx_px / fy_px = {self.fx_px / self.fy_px:.3g}; pixels are at most 2:1 (typo in one of them?)")
+        return self
+
     @property
     def hfov_deg(self) -> float:
         return math.degrees(2.0 * math.atan((self.width_px / 2.0) / self.fx_px))
@@ -238,7 +256,16 @@ class Camera(Frozen):
     orientation: Orientation
     intrinsics: Intrinsics
     distortion: tuple[Finite, Finite, Finite, Finite, Finite] = (0.0, 0.0, 0.0, 0.0, 0.0)
-    fps: Annotated[float, Field(gt=0.0, le=240.0)] = 30.0
+    fps: Annotated[float, Field(strict=True, gt=0.0, le=240.0)] = 30.0
+
+    @field_validator("distortion")
+    @classmethod
+    def _plausible_distortion(cls, value: tuple[float, ...]) -> tuple[float, ...]:
+        for name, coefficient, limit in zip(("k1", "k2", "p1", "p2", "k3"), value, DISTORTION_LIMITS):
+            if abs(coefficient) > limit:
+                raise ValueError(f"distortion {name} = {coefficient:g} is beyond +-{limit:g} (OpenCV order k1, k2, p1, "
+                                 "p2, k3; a tower camera's lens distorts far less)")
+        return value
 
     @field_validator("id")
     @classmethod

@@ -1,6 +1,7 @@
 """A registry of one descriptor tree's `airports/` and `cameras/` with the cross-file checks.
 
-A camera must name an airport that exists and a runway end of that airport; problems are reported per file and field.
+A camera must name an airport that exists and a runway end of that airport, and stand within 30 km of it;
+problems are reported per file and field.
 Which tree answers is decided by towerkit.descriptors.discovery (--root, $TOWERKIT_ROOT, the working directory's
 project, the shipped airports); a run directory's own copies (`RUN/descriptors/`) fill in what the tree lacks.
 """
@@ -12,7 +13,7 @@ from pathlib import Path
 
 from towerkit.descriptors.discovery import find_root
 from towerkit.descriptors.loading import field_position, load_airport, load_camera
-from towerkit.descriptors.models import Airport, Camera
+from towerkit.descriptors.models import MAX_CAMERA_DISTANCE_M, Airport, Camera
 from towerkit.errors import DescriptorError
 
 
@@ -105,6 +106,11 @@ class Registry:
                 f"{field_position(path, ('runway',))}: runway: airport {airport.icao} has no such runway "
                 f"(available: {', '.join(designators)}) (got {camera.runway!r})"
             ]
+        distance_m = camera_distance_m(camera, airport)
+        if distance_m > MAX_CAMERA_DISTANCE_M:
+            return [f"{field_position(path, ('position',))}: position: camera is {distance_m / 1000:.1f} km from "
+                    f"{airport.icao}'s nearest runway threshold; a tower camera is within "
+                    f"{MAX_CAMERA_DISTANCE_M / 1000:g} km of its airport"]
         return []
 
     def check_camera(self, camera: Camera, path: Path) -> None:
@@ -135,3 +141,12 @@ class Registry:
 
     def path_of(self, camera_id: str) -> Path:
         return self.paths[f"camera:{camera_id}"]
+
+
+def camera_distance_m(camera: Camera, airport: Airport) -> float:
+    """Geodesic distance (WGS84, pyproj) from the camera to the nearest runway threshold of its airport."""
+    from pyproj import Geod
+
+    geod = Geod(ellps="WGS84")
+    p = camera.position
+    return min(float(geod.inv(p.lon_deg, p.lat_deg, r.threshold.lon_deg, r.threshold.lat_deg)[2]) for r in airport.runways)

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from towerkit.detect.detections import Detections
-from towerkit.errors import DataError
+from towerkit.errors import DataError, preview
 from towerkit.files import write_csv_atomic as write_csv_file
 
 __all__ = ["DETECTION_COLUMNS", "TRUTH_COLUMNS", "detections_frame", "read_detections_csv", "read_truth_csv",
@@ -82,7 +82,7 @@ def require_numbers(table: pd.DataFrame, path: Path | str, columns: Iterable[str
         if bad.any():
             row = int(np.flatnonzero(bad.to_numpy())[0])
             kind = "a finite number" if finite else "a number"
-            raise DataError(f"{path}: row {row + 2}: {column} is {table[column].iloc[row]!r}, not {kind}")
+            raise DataError(f"{path}: row {row + 2}: {column} is {preview(table[column].iloc[row])}, not {kind}")
         table[column] = values
 
 

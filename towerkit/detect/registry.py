@@ -1,7 +1,8 @@
 """Detector backends found through entry points (group `towerkit.detectors`), listed cheaply and loaded lazily.
 
 Listing reads only distribution metadata (name, distribution, version), so `towerkit detectors list` works even
-when a plugin's imports are broken or heavy. A backend is imported the first time it is asked for; if that fails,
+when a plugin's imports are broken or heavy. A backend is imported the first time it is asked for; if that fails
+(an exception, or even `sys.exit()` in the plugin's module body),
 the error is stored in the registry's error table and raised again (as `DetectorError`) each time that backend is
 asked for, while every other backend keeps working. Built-in backends register through towerkit's own
 pyproject entry points, exactly like third-party plugins; nothing here imports a backend by path.
@@ -138,7 +139,8 @@ class DetectorRegistry:
                 loaded = self._entry_points[name].load() if name in self._entry_points else _load_target(name)
                 if not callable(loaded):
                     raise TypeError(f"{entry.target} is a {type(loaded).__name__}, not a factory callable")
-            except Exception as exc:  # any failure of third-party code: record it, keep the others usable
+            except (Exception, SystemExit) as exc:  # any failure of third-party code (even sys.exit at import):
+                # record it, keep the others usable
                 message = f"{entry.target} from {entry.distribution} {entry.version} failed to load: " \
                           f"{type(exc).__name__}: {exc}"
                 self._entries[name] = replace(entry, status="error", error=message)

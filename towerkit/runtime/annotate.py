@@ -4,7 +4,8 @@ Each camera keeps its cell for the whole video (a dropped camera's cell turns bl
 cell: the chosen box (green), the other detections (yellow), and the predicted position projected into that
 camera (magenta cross; with a 2-D model the height is the nominal glide path's, said on the banner). With a truth
 table (frame -> lat, lon, h_ell) the true position is drawn too (cyan) and the banner shows both, like Fig. 1.
-The file is written as `<name>.partial.mp4` and renamed at the end.
+The file is written as `<name>.partial.mp4` and renamed at the end of a complete run (an interrupted run
+leaves the partial file).
 """
 
 from __future__ import annotations
@@ -122,16 +123,18 @@ class Annotator:
         if truth is not None:
             cv2.putText(canvas, f"GT   {truth[0]:.5f}, {truth[1]:.5f}", (12, top + 46), cv2.FONT_HERSHEY_SIMPLEX, 0.6, CYAN, 2)
 
-    def close(self) -> None:
-        """Finish the file and move it into place (also after a partial run: what was drawn is kept)."""
-        if self.writer is None:
-            return
-        self.writer.release()
-        self.writer = None
-        if self._frames:
-            os.replace(self.partial, self.path)
-        else:
-            self.partial.unlink(missing_ok=True)
+    def close(self, complete: bool = True, keep: bool = True) -> Path:
+        """Finish the file. A complete run's video moves into place; an incomplete run's stays at its partial
+        name (returned), or is removed with `keep=False` (nothing was drawn worth keeping)."""
+        if self.writer is not None:
+            self.writer.release()
+            self.writer = None
+            if complete and self._frames:
+                os.replace(self.partial, self.path)
+                return self.path
+            if not keep or not self._frames:
+                self.partial.unlink(missing_ok=True)
+        return self.partial
 
 
 def _rectangle(image: np.ndarray, box: np.ndarray, scale: float, colour: tuple[int, int, int], thickness: int) -> None:

@@ -1,12 +1,9 @@
-"""Inputs of the runtime: camera video feeds read in step, or a detections CSV.
+"""Inputs of the runtime: camera video feeds read in step (a detections CSV is read by towerkit.runtime.replay).
 
 Each video feed is decoded on its own reader thread into a small queue (OpenCV releases the GIL while decoding,
 so two feeds decode in parallel with detection), and frame-sets are assembled in step: frame index k of every
 live camera, at t_s = k / fps. A camera whose feed ends, stalls (no frame within `stall_timeout_s`) or raises is
 dropped with a warning and the others go on; the run ends when no camera is left.
-
-Detections CSV (docs/RUNTIME.md), one row per box; frames without a box simply have no row:
-    frame, t_s, camera_id, x_px, y_px, w_px, h_px, score[, class_id]
 """
 
 from __future__ import annotations
@@ -22,9 +19,6 @@ from typing import Any, Protocol
 import numpy as np
 
 from towerkit.errors import DataError
-
-DETECTIONS_COLUMNS = ("frame", "t_s", "camera_id", "x_px", "y_px", "w_px", "h_px", "score")
-
 
 class FrameSource(Protocol):
     """What a reader thread needs: `read() -> (ok, frame)` like cv2.VideoCapture, and `release()`."""
@@ -210,42 +204,3 @@ def _shape_problem(image: Any, size: tuple[int, int]) -> str | None:
         return (f"frames are {image.shape[1]}x{image.shape[0]} px but the camera descriptor says {width}x{height}; "
                 "feed the camera's full-resolution video")
     return None
-
-
-# detections CSV -----------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class DetectionRows:
-    """A detections CSV grouped by frame: frame -> (t_s, camera_id -> (boxes (k, 4), scores (k,)))."""
-
-    frames: dict[int, tuple[float, dict[str, tuple[np.ndarray, np.ndarray]]]]
-    camera_ids: tuple[str, ...]
-
-    @property
-    def first_frame(self) -> int:
-        return min(self.frames) if self.frames else 0
-
-    @property
-    def last_frame(self) -> int:
-        return max(self.frames) if self.frames else -1
-
-
-def read_detections(path: Path | str) -> DetectionRows:
-    """Read and check a detections CSV (DataError naming the file, column and row)."""
-    from towerkit.detect.io import read_csv_columns, require_numbers
-
-    table = read_csv_columns(path, DETECTIONS_COLUMNS, "detections")
-    require_numbers(table, path, ("frame", "t_s", "x_px", "y_px", "w_px", "h_px", "score"), finite=True)
-    sizes = table[["w_px", "h_px"]].to_numpy(float)
-    if (sizes <= 0).any():
-        row = int(np.flatnonzero((sizes <= 0).any(axis=1))[0])
-        raise DataError(f"{path}: row {row + 2}: w_px and h_px must be > 0")
-    if (table["frame"] < 0).any() or (table["frame"] % 1 != 0).any():
-        raise DataError(f"{path}: frame must be a non-negative integer")
-    frames: dict[int, tuple[float, dict[str, tuple[np.ndarray, np.ndarray]]]] = {}
-    for frame, rows in table.groupby(table["frame"].astype(np.int64), sort=True):
-        per_camera = {
-            str(camera_id): (group[["x_px", "y_px", "w_px", "h_px"]].to_numpy(np.float64), group["score"].to_numpy(np.float32))
-            for camera_id, group in rows.groupby("camera_id", sort=True)
-        }
-        frames[int(frame)] = (float(rows["t_s"].iloc[0]), per_camera)
-    return DetectionRows(frames, tuple(sorted(table["camera_id"].astype(str).unique())))

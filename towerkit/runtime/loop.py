@@ -33,16 +33,20 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from towerkit.bundle.load import Bundle
+from towerkit.bundle.verify import require_trusted
 from towerkit.detect.detections import Detections
 from towerkit.detect.roi import BoxSelector
 from towerkit.detect.spec import DetectorSpec
-from towerkit.detect.stage import StageResult, detection_stage
+from towerkit.detect.stage import DetectionStage, StageResult
 from towerkit.errors import DataError
-from towerkit.runtime.feeds import FeedSet, FrameSource, ThreadedFeed, open_video, read_detections, video_properties
+from towerkit.runtime.feeds import FeedSet, FrameSource, ThreadedFeed, is_stream_url, open_video, video_properties
+from towerkit.runtime.guard import DetectorFaults, default_deadline_s, guarded_backend, valid_boxes
 from towerkit.runtime.outputs import PositionRow, Sink
+from towerkit.runtime.replay import DetectionReplay, ReplayLimits
 from towerkit.runtime.rows import RowBuilder
 from towerkit.runtime.timing import StageTimes
 from towerkit.runtime.tracking import TrackStage
+from towerkit.runtime.volume import ApproachVolume, VolumeGate
 from towerkit.track import TrackerConfig
 
 Notify = Callable[[str], None]
@@ -58,6 +62,18 @@ class RuntimeConfig(BaseModel):
     first_frame_timeout_s: Annotated[float, Field(gt=0)] = 30.0
     buffer_frames: Annotated[int, Field(ge=1, le=256)] = 4
     max_frames: Annotated[int, Field(gt=0)] | None = None
+    #: Per-call deadline of the detector backend (towerkit.runtime.guard); None: 5 frame intervals, at least 1 s.
+    #: The first call of each camera gets `first_frame_timeout_s` (models load, kernels compile).
+    detector_deadline_s: Annotated[float, Field(gt=0)] | None = None
+    #: A camera's detector is down after this many failed frame-sets in a row, then retried with a backoff
+    #: doubling from `retry_backoff_s` to `max_retry_backoff_s` (stream time).
+    max_detector_failures: Annotated[int, Field(ge=1, le=1000)] = 3
+    retry_backoff_s: Annotated[float, Field(gt=0)] = 1.0
+    max_retry_backoff_s: Annotated[float, Field(gt=0)] = 60.0
+    #: Estimates outside this box of the runway frame are withheld (towerkit.runtime.volume).
+    approach: ApproachVolume = ApproachVolume()
+    #: Limits of a replayed detections CSV (towerkit.runtime.replay).
+    replay: ReplayLimits = ReplayLimits()
     parallel_detection: bool = True
     detector_settings: dict[str, Any] = {}
     #: Run with this detector stage instead of the bundle's (e.g. the oracle on a clip's truth, another plugin).
@@ -82,6 +98,11 @@ class RunSummary:
     dropped: dict[str, str] = field(default_factory=dict)
     stages: dict[str, dict[str, float]] = field(default_factory=dict)
     passes: dict[str, int] = field(default_factory=dict)
+    #: Per camera: failed detector calls (raised, hung, garbage) and boxes discarded as invalid.
+    detector_failures: dict[str, int] = field(default_factory=dict)
+    rejected_boxes: dict[str, int] = field(default_factory=dict)
+    #: Estimates withheld because they were outside the approach volume.
+    refused_positions: int = 0
 
     @property
     def frame_sets_per_s(self) -> float:
@@ -123,12 +144,20 @@ def run_video(bundle: Bundle, videos: Mapping[str, str | Path], sinks: Sequence[
         check_cameras(bundle, list(videos))
         fps = _camera_fps(bundle, list(videos))
         for camera_id, path in sorted(videos.items()):
-            capture = open_video(path)
+            try:
+                capture = open_video(path)
+            except DataError as exc:  # a live feed that is down must not refuse the other cameras
+                if not is_stream_url(str(path)) or len(videos) == 1:
+                    raise
+                notify(f"camera {camera_id}: {exc}; running without it")
+                continue
             sources[camera_id] = capture
             video_fps, _ = video_properties(capture)
             if video_fps and abs(video_fps - fps) > 0.01 * fps:
                 notify(f"camera {camera_id}: {path} plays at {video_fps:g} fps but the camera descriptor says {fps:g}; "
                        f"timestamps use {fps:g}")
+        if not sources:
+            raise DataError(f"no camera feed could be opened ({', '.join(sorted(videos))})")
     except BaseException:
         for capture in sources.values():
             capture.release()
@@ -146,8 +175,12 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
         check_cameras(bundle, list(sources))
         fps = _camera_fps(bundle, list(sources))
         spec = config.detector_spec(bundle)
-        detectors = {camera_id: detection_stage(spec, camera_id) for camera_id in sorted(sources)}
+        require_trusted(bundle, config.onnx_threads)
+        deadline = config.detector_deadline_s or default_deadline_s(fps)
+        backends = {c: guarded_backend(spec, c, deadline, config.first_frame_timeout_s) for c in sorted(sources)}
+        detectors = {c: DetectionStage(backend, spec) for c, backend in backends.items()}
         builder = RowBuilder(bundle, config.onnx_threads, TrackStage(bundle, config.tracker, notify) if config.track else None)
+        gate = VolumeGate(config.approach, bundle.runway_frame().threshold_h_ell_m, notify)
         annotator = None
         if annotate is not None:
             from towerkit.runtime.annotate import Annotator
@@ -163,6 +196,8 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
                     config.stall_timeout_s, config.first_frame_timeout_s, notify)
     summary, times = RunSummary(), StageTimes()
     passes: dict[str, int] = {}
+    faults = DetectorFaults(sorted(sources), notify, config.max_detector_failures, config.retry_backoff_s,
+                            config.max_retry_backoff_s)
     workers = ThreadPoolExecutor(max_workers=len(sources)) if config.parallel_detection and len(sources) > 1 else None
 
     def detect(camera_id: str, image: np.ndarray) -> tuple[StageResult, float]:
@@ -174,17 +209,19 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
     try:
         for frameset in feeds:
             times.add("wait_for_frames", frameset.wait_s)
+            images = faults.runnable(frameset.images, frameset.t_s)
             if workers is not None:
-                futures = {c: workers.submit(detect, c, image) for c, image in frameset.images.items()}
+                futures = {c: workers.submit(detect, c, image) for c, image in images.items()}
                 outcomes = {c: _outcome(f.result) for c, f in futures.items()}
             else:
-                outcomes = {c: _outcome(lambda c=c, image=image: detect(c, image)) for c, image in frameset.images.items()}
+                outcomes = {c: _outcome(lambda c=c, image=image: detect(c, image)) for c, image in images.items()}
             detections: dict[str, Detections] = {}
             chosen: dict[str, np.ndarray] = {}
             for camera_id, (found, error) in sorted(outcomes.items()):
                 if error is not None:
-                    feeds.drop(camera_id, frameset.frame_index, f"detector error: {type(error).__name__}: {error}")
+                    faults.failed(camera_id, frameset.frame_index, frameset.t_s, error)
                     continue
+                faults.succeeded(camera_id, frameset.frame_index)
                 result, seconds = found
                 kind = detectors[camera_id].last_pass
                 times.add(f"detect[{kind}]", seconds)
@@ -192,7 +229,8 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
                 detections[camera_id] = result.detections
                 if result.chosen is not None:
                     chosen[camera_id] = result.chosen_xywh
-            row = builder.build(frameset.frame_index, frameset.t_s, chosen, frameset.ready_s, times)
+            faults.require_live(feeds.feeds, frameset.frame_index)
+            row = gate.apply(builder.build(frameset.frame_index, frameset.t_s, chosen, frameset.ready_s, times))
             written = time.perf_counter()
             for sink in sinks:
                 sink.write(row)
@@ -204,27 +242,52 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
             times.add("latency", row.latency_ms / 1000.0)
             if summary.count(row, on_row, config.max_frames):
                 break
-    except BaseException:
-        _finish(feeds, workers)
-        if summary.frames == 0:  # e.g. a first frame of the wrong size: no empty output left behind
-            _abort_all(sinks)
-            _close_all([], annotator)
-        else:  # everything written so far is kept, renamed into place
-            _close_all(sinks, annotator)
+    except BaseException as error:
+        _finish(feeds, workers, backends.values(), wait=False)
+        _stop_outputs(sinks, annotator, summary, error, notify)
         raise
-    _finish(feeds, workers)
+    _finish(feeds, workers, backends.values())
     _close_all(sinks, annotator)
     summary.wall_s = time.perf_counter() - started
     summary.dropped = dict(feeds.dropped)
     summary.stages = times.summary()
     summary.passes = passes
+    summary.detector_failures = faults.failures()
+    summary.rejected_boxes = {c: b.rejected_boxes for c, b in backends.items() if b.rejected_boxes}
+    summary.refused_positions = gate.refused
     return summary
 
 
-def _finish(feeds: FeedSet, workers: ThreadPoolExecutor | None) -> None:
+def _finish(feeds: FeedSet, workers: ThreadPoolExecutor | None, backends: Any = (), wait: bool = True) -> None:
+    """Stop the feeds, the detection threads and the guards' workers (without waiting when interrupted)."""
     feeds.close()
     if workers is not None:
-        workers.shutdown(wait=True, cancel_futures=True)
+        workers.shutdown(wait=wait, cancel_futures=True)
+    for backend in backends:
+        backend.close()
+
+
+def _stop_outputs(sinks: Sequence[Sink], annotator: Any, summary: RunSummary, error: BaseException,
+                  notify: Notify) -> None:
+    """A run that did not complete: nothing was written -> no output left; otherwise every output stays at its
+    `.partial` name (never the final one) and one status line says where the run stopped and why."""
+    if summary.frames == 0:
+        _abort_all(sinks)
+        if annotator is not None:
+            annotator.close(complete=False, keep=False)
+        return
+    kept = []
+    for sink in sinks:
+        interrupt = getattr(sink, "interrupt", None)
+        partial = interrupt() if interrupt is not None else None
+        if partial is not None:
+            kept.append(str(partial))
+    if annotator is not None:
+        kept.append(str(annotator.close(complete=False)))
+    reason = "interrupted" if isinstance(error, KeyboardInterrupt) else " ".join(str(error).split())[:300] or \
+        type(error).__name__
+    notify(f"run stopped after {summary.frames} frame-sets ({reason}); incomplete output kept in "
+           f"{', '.join(kept) or 'the stream'}; the final name was not written")
 
 
 def _outcome(call: Callable[[], Any]) -> tuple[Any, BaseException | None]:
@@ -255,36 +318,65 @@ def _close_all(sinks: Sequence[Sink], annotator: Any) -> None:
 
 def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], config: RuntimeConfig = RuntimeConfig(),
                    notify: Notify = print, on_row: Callable[[PositionRow], None] | None = None) -> RunSummary:
-    """Replay a detections CSV (docs/RUNTIME.md) through the positioner and filter: one row per frame from its first
-    to its last frame; frames without rows are frame-sets nobody detected anything in."""
+    """Replay a detections CSV (docs/RUNTIME.md) through the positioner and filter, streamed
+    (towerkit.runtime.replay): one row per frame from its first to its last frame; frames without rows are
+    frame-sets nobody detected anything in. Boxes outside their camera's image are discarded and counted."""
     try:
-        rows = read_detections(path)
-        check_cameras(bundle, list(rows.camera_ids))
-        fps = _camera_fps(bundle, list(rows.camera_ids))
+        require_trusted(bundle, config.onnx_threads)
+        rates = [bundle.camera(c).fps for c in bundle.camera_ids]
+        replay = DetectionReplay(path, max(rates), config.replay, notify)
         builder = RowBuilder(bundle, config.onnx_threads, TrackStage(bundle, config.tracker, notify) if config.track else None)
+        gate = VolumeGate(config.approach, bundle.runway_frame().threshold_h_ell_m, notify)
         gate_px = config.detector_spec(bundle).roi.gate_px  # the video run's stage chooses with the same gate
     except BaseException:
         _abort_all(sinks)
         raise
-    selectors = {c: BoxSelector(gate_px) for c in rows.camera_ids}
+    selectors: dict[str, BoxSelector] = {}
+    sizes = {c: (bundle.camera(c).intrinsics.width_px, bundle.camera(c).intrinsics.height_px) for c in bundle.camera_ids}
+    rejected: dict[str, int] = {}
     summary, times = RunSummary(), StageTimes()
     started = time.perf_counter()
     try:
-        for frame_index in range(rows.first_frame, rows.last_frame + 1):
+        for frame_index, t_s, per_camera in _replayed_frames(bundle, replay):
             ready = time.perf_counter()
-            t_s, per_camera = rows.frames.get(frame_index, (frame_index / fps, {}))
             chosen = {}
             for camera_id, (boxes, scores) in per_camera.items():
-                choice = selectors[camera_id].choose(boxes, scores)
+                found, bad = valid_boxes(Detections(boxes, scores), *sizes[camera_id])
+                if bad:
+                    if not rejected:
+                        notify(f"frame {frame_index}: camera {camera_id}: {bad} box(es) outside the camera's image "
+                               "discarded")
+                    rejected[camera_id] = rejected.get(camera_id, 0) + bad
+                choice = selectors.setdefault(camera_id, BoxSelector(gate_px)).choose(found.xywh, found.score)
                 if choice is not None:
-                    chosen[camera_id] = np.asarray(boxes, dtype=np.float64)[choice].copy()
-            row = builder.build(frame_index, t_s, chosen, ready, times)
+                    chosen[camera_id] = found.xywh[choice].astype(np.float64)
+            row = gate.apply(builder.build(frame_index, t_s, chosen, ready, times))
             for sink in sinks:
                 sink.write(row)
             if summary.count(row, on_row, config.max_frames):
                 break
-    finally:
-        _close_all(sinks, None)
+    except BaseException as error:
+        _stop_outputs(sinks, None, summary, error, notify)
+        raise
+    _close_all(sinks, None)
     summary.wall_s = time.perf_counter() - started
     summary.stages = times.summary()
+    summary.rejected_boxes = rejected
+    summary.refused_positions = gate.refused
     return summary
+
+
+def _replayed_frames(bundle: Bundle, replay: DetectionReplay):
+    """(frame_index, t_s, camera_id -> (boxes, scores)) for every frame from the CSV's first to its last (gaps
+    filled with empty frame-sets at frame / fps); unknown cameras are a DataError at their first row."""
+    previous: int | None = None
+    fps: float | None = None
+    for item in replay:
+        check_cameras(bundle, list(item.cameras))
+        if fps is None:
+            fps = _camera_fps(bundle, list(item.cameras))
+        if previous is not None:
+            for frame_index in range(previous + 1, item.frame):
+                yield frame_index, frame_index / fps, {}
+        yield item.frame, item.t_s, item.cameras
+        previous = item.frame

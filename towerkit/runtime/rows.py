@@ -69,6 +69,7 @@ class RowBuilder:
                 fields.update(h_ell_m=shown[2], h_msl_m=shown[2] - self.geoid_m)
         if tracked is not None:
             fields["track"] = tracked.status
+            fields["provisional"] = tracked.provisional if tracked.has_position else None
             if kept is not None:
                 fields.update(raw_lat_deg=kept[0], raw_lon_deg=kept[1], raw_h_ell_m=kept[2] if self.with_height else None)
         empty = dict.fromkeys(("lat_deg", "lon_deg", "h_ell_m", "h_msl_m", "along_m", "cross_m", "dtt_nm"))

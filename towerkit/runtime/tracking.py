@@ -3,7 +3,8 @@
 Why: the learned estimator's per-frame error is partly frame-to-frame noise and has isolated outliers; a tower
 display wants the filtered track. Positions go in and come out in runway-frame metres (the positioner's
 `RunwayPosition` in, the filter's `TrackEstimate` out); the row keeps the estimator's own answer in raw_lat_deg /
-raw_lon_deg (/ raw_h_ell_m), and `track` says what the filter did (init, tracking, coast, rejected, lost). The
+raw_lon_deg (/ raw_h_ell_m), `track` says what the filter did (init, tracking, coast, rejected, restart, lost) and `provisional` whether
+the track is still unconfirmed (M of N, towerkit.track). The
 measurement sigma table comes from the bundle's manifest (the training run's validation metrics per distance bin).
 """
 

@@ -93,6 +93,20 @@ class TrackerConfig(BaseModel):
     initial_velocity_sigma_mps: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (25.0, 10.0, 5.0)
     #: One-sigma of the initial acceleration (constant-acceleration model only).
     initial_accel_sigma_mps2: PositiveFloat = 1.0
+    #: Initiation, M of N: a new track is provisional until `confirm_hits` of its first `confirm_window`
+    #: estimates agree with it; when it can no longer get there it is started again from the estimates it
+    #: rejected (one wild first box cannot hold the track).
+    confirm_hits: Annotated[int, Field(ge=1, le=100)] = 3
+    confirm_window: Annotated[int, Field(ge=1, le=100)] = 5
+    #: Restart: this many rejected estimates in a row that agree with each other (a track filter replayed over
+    #: them accepts every one) replace the track; the filter was following something that is not the aircraft.
+    restart_after_rejected: Annotated[int, Field(ge=2, le=10_000)] = 10
+
+    @model_validator(mode="after")
+    def _initiation(self) -> "TrackerConfig":
+        if self.confirm_hits > self.confirm_window:
+            raise ValueError(f"confirm_hits ({self.confirm_hits}) must be <= confirm_window ({self.confirm_window})")
+        return self
 
     def with_measurement(self, noise: MeasurementNoise) -> "TrackerConfig":
         return self.model_copy(update={"measurement": noise})

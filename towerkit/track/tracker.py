@@ -6,16 +6,21 @@ frames hundreds of metres off) is cut by the innovation gate instead of being av
 that frame and earlier ones, so the same filter runs live (`Tracker.step`) and in evaluation (`track_positions`).
 
 Per step: predict to the frame's time; drop the track when no measurement was accepted for `max_coast_s`; then
-- no track, a measurement: start one at it ("init");
+- no track, a measurement: start one at it ("init"); it is *provisional* until M of its first N measurements
+  (`confirm_hits` of `confirm_window`) passed its gate;
 - no measurement: report the prediction ("coast"); no track and no measurement: no position ("lost");
 - a measurement outside the chi-square gate: ignore it, report the prediction ("rejected");
-- otherwise the Kalman update ("tracking").
+- otherwise the Kalman update ("tracking");
+- "restart": a provisional track that can no longer reach M of N, or `restart_after_rejected` rejected
+  measurements in a row that agree with each other (a fresh filter replayed over them accepts them all): the
+  track is rebuilt from those measurements. So one wild first estimate costs a few provisional frames, not the
+  seconds until the track coasts out, and a filter locked on a wrong trajectory lets go.
 Measurement noise comes from the sigma table at the predicted distance to touchdown.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -24,8 +29,8 @@ from towerkit.geo import METRES_PER_NM
 from towerkit.track.config import TrackerConfig
 from towerkit.track.kalman import chi2_quantile, innovation, measurement_matrix, motion_model, predict, update
 
-TrackStatus = Literal["init", "tracking", "coast", "rejected", "lost"]
-STATUSES: tuple[str, ...] = ("init", "tracking", "coast", "rejected", "lost")
+TrackStatus = Literal["init", "tracking", "coast", "rejected", "restart", "lost"]
+STATUSES: tuple[str, ...] = ("init", "tracking", "coast", "rejected", "restart", "lost")
 
 
 @dataclass(frozen=True)
@@ -38,6 +43,8 @@ class TrackEstimate:
     velocity_mps: np.ndarray
     sigma_m: np.ndarray
     status: TrackStatus
+    #: The track is not confirmed yet (fewer than M of its first N measurements agreed with it).
+    provisional: bool = False
 
     @property
     def has_position(self) -> bool:
@@ -50,6 +57,9 @@ class _State:
     p: np.ndarray
     t_s: float
     accepted_t_s: float
+    hits: int = 1  # measurements accepted since the track started (the first included)
+    seen: int = 1  # measurements offered since the track started
+    confirmed: bool = False
 
 
 class Tracker:
@@ -68,9 +78,11 @@ class Tracker:
         self._gate = chi2_quantile(config.gate_probability, dims)
         self._psd = config.process_psd[:dims]
         self._state: _State | None = None
+        self._rejected: list[tuple[float, np.ndarray]] = []
 
     def reset(self) -> None:
         self._state = None
+        self._rejected = []
 
     def _r(self, along_m: float) -> np.ndarray:
         dtt = abs(self.touchdown_along_m - along_m) / METRES_PER_NM
@@ -85,14 +97,45 @@ class Tracker:
         variances = [np.diag(self._r(float(z[0]))), np.square(c.initial_velocity_sigma_mps[:d])]
         if self.order == 3:
             variances.append(np.full(d, c.initial_accel_sigma_mps2**2))
-        return _State(x, np.diag(np.concatenate(variances)), t_s, t_s)
+        return _State(x, np.diag(np.concatenate(variances)), t_s, t_s, confirmed=self.config.confirm_hits <= 1)
+
+    def _predicted(self, state: _State, t_s: float) -> _State:
+        f, q = motion_model(t_s - state.t_s, self.order, self._psd)
+        x, p = predict(state.x, state.p, f, q)
+        return _State(x, p, t_s, state.accepted_t_s, state.hits, state.seen, state.confirmed)
+
+    def _gated(self, state: _State, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """(y, s, r, distance2) when `z` passes the gate of the (predicted) `state`, else None."""
+        r = self._r(float(state.x[0]))
+        y, s, distance2 = innovation(state.x, state.p, self._h, z, r)
+        return None if distance2 > self._gate else (y, s, r, distance2)
+
+    def _accept(self, state: _State, t_s: float, gated: tuple) -> _State:
+        y, s, r, _ = gated
+        x, p = update(state.x, state.p, self._h, y, s, r)
+        hits = state.hits + 1
+        return _State(x, p, t_s, t_s, hits, state.seen, state.confirmed or hits >= self.config.confirm_hits)
+
+    def _replay(self, measurements: list[tuple[float, np.ndarray]]) -> _State | None:
+        """A track started at the first of `measurements` and updated with the rest, if it accepts them all."""
+        t0, z0 = measurements[0]
+        state = self._start(t0, z0)
+        for t_s, z in measurements[1:]:
+            state = self._predicted(state, t_s)
+            state = replace(state, seen=state.seen + 1)
+            gated = self._gated(state, z)
+            if gated is None:
+                return None
+            state = self._accept(state, t_s, gated)
+        return state
 
     def _estimate(self, t_s: float, state: _State | None, status: TrackStatus) -> TrackEstimate:
         d = self.dims
         if state is None:
             nan = np.full(d, np.nan)
             return TrackEstimate(t_s, nan, nan.copy(), nan.copy(), status)
-        return TrackEstimate(t_s, state.x[:d].copy(), state.x[d : 2 * d].copy(), np.sqrt(np.diag(state.p)[:d]), status)
+        return TrackEstimate(t_s, state.x[:d].copy(), state.x[d : 2 * d].copy(), np.sqrt(np.diag(state.p)[:d]), status,
+                             not state.confirmed)
 
     def step(self, t_s: float, z: np.ndarray | None) -> TrackEstimate:
         """Advance to `t_s` (>= the last step's time) with measurement `z` (D,) or None / non-finite (none)."""
@@ -102,11 +145,9 @@ class Tracker:
             measured = None
         state = self._state
         if state is not None:
-            f, q = motion_model(t_s - state.t_s, self.order, self._psd)
-            x, p = predict(state.x, state.p, f, q)
-            state = _State(x, p, t_s, state.accepted_t_s)
+            state = self._predicted(state, t_s)
             if t_s - state.accepted_t_s > self.config.max_coast_s:
-                state = None
+                state, self._rejected = None, []
         status: TrackStatus
         if state is None:
             if measured is None:
@@ -116,23 +157,46 @@ class Tracker:
         elif measured is None:
             status = "coast"
         else:
-            r = self._r(float(state.x[0]))
-            y, s, distance2 = innovation(state.x, state.p, self._h, measured, r)
-            if distance2 > self._gate:
-                status = "rejected"
+            state = replace(state, seen=state.seen + 1)
+            gated = self._gated(state, measured)
+            if gated is not None:
+                state, status, self._rejected = self._accept(state, t_s, gated), "tracking", []
             else:
-                x, p = update(state.x, state.p, self._h, y, s, r)
-                state, status = _State(x, p, t_s, t_s), "tracking"
+                status = "rejected"
+                self._rejected.append((t_s, measured))
+                state, restarted = self._restart(state)
+                if restarted:
+                    status = "restart"
         self._state = state
         return self._estimate(t_s, state, status)
+
+    def _restart(self, state: _State) -> tuple[_State, bool]:
+        """After a rejection: rebuild the track from the rejected measurements when M of N is out of reach for
+        a provisional track, or when `restart_after_rejected` of them in a row agree with each other."""
+        c = self.config
+        if not state.confirmed and state.seen - state.hits > c.confirm_window - c.confirm_hits:
+            rebuilt = self._replay(self._rejected)
+            if rebuilt is None:  # they disagree too: start again from the latest one alone
+                rebuilt = self._start(*self._rejected[-1])
+            self._rejected = []
+            return rebuilt, True
+        if len(self._rejected) >= c.restart_after_rejected:
+            window = self._rejected[-c.restart_after_rejected:]
+            self._rejected = window[1:]  # slide: the oldest can never be part of an agreeing window again
+            rebuilt = self._replay(window)
+            if rebuilt is not None:
+                self._rejected = []
+                return rebuilt, True
+        return state, False
 
 
 @dataclass(frozen=True)
 class TrackedPositions:
-    """`track_positions` output: (S, D) filtered positions (NaN where "lost"), (S,) status strings."""
+    """`track_positions` output: (S, D) filtered positions (NaN where "lost"), (S,) status strings, (S,) provisional."""
 
     position_m: np.ndarray
     status: np.ndarray
+    provisional: np.ndarray | None = None
 
     def counts(self) -> dict[str, int]:
         return {s: int((self.status == s).sum()) for s in STATUSES}
@@ -149,7 +213,8 @@ def track_positions(t_s: np.ndarray, positions_m: np.ndarray, config: TrackerCon
     tracker = Tracker(config, touchdown_along_m, z.shape[1])
     out = np.full(z.shape, np.nan)
     status = np.empty(len(times), dtype=object)
+    provisional = np.zeros(len(times), dtype=bool)
     for i, (t, row) in enumerate(zip(times, z)):
         estimate = tracker.step(t, row)
-        out[i], status[i] = estimate.position_m, estimate.status
-    return TrackedPositions(out, status.astype(str))
+        out[i], status[i], provisional[i] = estimate.position_m, estimate.status, estimate.provisional
+    return TrackedPositions(out, status.astype(str), provisional)
