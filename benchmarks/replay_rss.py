@@ -39,7 +39,7 @@ def build_bundle(work: Path) -> Path:
     out = work / "small-random.tkb"
     if not out.exists():
         code = ("import sys; sys.path.insert(0, sys.argv[1]); from pathlib import Path; "
-                "from tests.bundle_helpers import make_run; from towerkit.bundle import build_bundle; "
+                "from benchmarks.untrained_bundle import make_run; from towerkit.bundle import build_bundle; "
                 "from towerkit.descriptors import Registry; w = Path(sys.argv[2]); "
                 "build_bundle(make_run(w / 'small-random-run', Registry.from_root(Path(sys.argv[1]))), w / 'small-random.tkb')")
         subprocess.run([sys.executable, "-c", code, str(REPO), str(work)], check=True)
@@ -48,7 +48,7 @@ def build_bundle(work: Path) -> Path:
 
 def write_csv(path: Path, frames: int) -> Path:
     """Boxes of both cameras for `frames` frames (streamed to disk, a 10-minute approach repeated)."""
-    from tests.bundle_helpers import approach_boxes
+    from benchmarks.untrained_bundle import approach_boxes
     from towerkit.descriptors import Registry
 
     if path.exists() and path.stat().st_size > 0 and path.name.endswith(f"-{frames}.csv"):

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from .bundle_helpers import approach_boxes, make_run, write_clip
+from benchmarks.untrained_bundle import approach_boxes, make_run, write_clip
 from .conftest import REPO
 from .test_detect_registry import make_dist
 
