@@ -246,6 +246,18 @@ def test_sigterm_stops_a_run_whose_backend_is_in_a_busy_loop_within_a_second(set
     assert not out.exists()  # nothing was written: no output at all
 
 
+def test_a_stream_that_cannot_be_opened_is_left_out_and_the_other_camera_runs(setup, tmp_path):
+    from towerkit.bundle import open_bundle
+    from towerkit.runtime import open_sink, run_video
+
+    notes = []
+    videos = {"wsss-cam1": setup["clips"]["wsss-cam1"], "wsss-cam2": "http://127.0.0.1:9/never.mjpg"}  # refused
+    summary = run_video(open_bundle(setup["bundle"]), videos, [open_sink(tmp_path / "t.csv", True)],
+                        notify=notes.append)
+    assert summary.frames == FRAMES and any("camera wsss-cam2: video http://127.0.0.1:9" in n for n in notes)
+    assert set(pd.read_csv(tmp_path / "t.csv")["cameras"].dropna()) == {"wsss-cam1"}
+
+
 # 2. track management --------------------------------------------------------------------------------------------
 def test_wild_first_estimate_costs_a_few_provisional_frames_not_seconds(setup, tmp_path):
     """The runtime's track stage (the bundle's sigma table, its runway frame) on an approach whose first estimate

@@ -138,7 +138,8 @@ def run_video(bundle: Bundle, videos: Mapping[str, str | Path], sinks: Sequence[
               truth: Mapping[int, tuple[float, float, float]] | None = None) -> RunSummary:
     """Run the bundle over camera videos (camera id -> file or URL); see the module docstring. `truth`
     (frame -> lat, lon, h_ell) only adds the true position to the annotated video. A run that fails before its
-    first frame (unknown camera, unreadable video) aborts the sinks: no empty output file is left behind."""
+    first frame (unknown camera, unreadable video) aborts the sinks: no empty output file is left behind. A stream
+    URL that cannot be opened is left out with a warning when other cameras remain."""
     sources: dict[str, FrameSource] = {}
     try:
         check_cameras(bundle, list(videos))
