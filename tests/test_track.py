@@ -143,3 +143,26 @@ def test_chi2_quantiles_match_tables():
     assert chi2_quantile(0.99, 3) == pytest.approx(11.345, abs=1e-3)
     f, q = motion_model(0.5, 2, (1.0, 2.0))
     assert f.shape == q.shape == (4, 4) and q[1, 1] == pytest.approx(2.0 * 0.5**3 / 3)
+
+
+def test_agreeing_rejected_estimates_restart_the_track_and_lone_outliers_do_not():
+    """A track locked on one trajectory lets go when `restart_after_rejected` estimates in a row agree with each
+    other on another one (here: the estimator jumps 1.5 km and stays there); one wild frame is only rejected."""
+    t, truth = straight_approach(seconds=10.0)
+    z = noisy(truth)
+    z[100] += [2000.0, 50.0]  # a lone outlier
+    z[150:] += [1500.0, 0.0]  # from here on the estimates agree with each other, not with the track
+    tracked = track_positions(t, z, CONFIG, 0.0)
+    status = list(tracked.status)
+    assert status[100] == "rejected" and status[101] == "tracking"
+    k = CONFIG.restart_after_rejected
+    assert status[150:150 + k - 1] == ["rejected"] * (k - 1) and status[150 + k - 1] == "restart"
+    after = slice(150 + k + 5, None)
+    assert np.abs(tracked.position_m[after, 0] - z[after, 0]).max() < 100.0  # follows the new trajectory
+    # M of N = 3 of 5: provisional until the third agreeing estimate; a restart from 10 agreeing ones is confirmed
+    assert list(tracked.provisional[:3]) == [True, True, False] and not tracked.provisional[3:].any()
+
+
+def test_m_of_n_initiation_config_is_checked():
+    with pytest.raises(ValueError, match="confirm_hits"):
+        TrackerConfig(confirm_hits=6, confirm_window=5)
