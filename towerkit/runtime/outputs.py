@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import IO, Protocol
 
 from towerkit.errors import DataError
+from towerkit.files import fsync_directory
 
 
 @dataclass(frozen=True)
@@ -168,16 +169,7 @@ class _PartialFile:
         os.fsync(self.handle.fileno())
         self.handle.close()
         os.replace(self.partial, self.path)
-        try:
-            directory = os.open(self.path.parent, os.O_RDONLY)
-        except OSError:
-            return
-        try:
-            os.fsync(directory)
-        except OSError:
-            pass
-        finally:
-            os.close(directory)
+        fsync_directory(self.path.parent)
 
 
 class CsvSink(_PartialFile):
