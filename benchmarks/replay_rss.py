@@ -39,7 +39,7 @@ def build_bundle(work: Path) -> Path:
     out = work / "small-random.tkb"
     if not out.exists():
         code = ("import sys; sys.path.insert(0, sys.argv[1]); from pathlib import Path; "
-                "from benchmarks.untrained_bundle import make_run; from towerkit.bundle import build_bundle; "
+                "from benchmarks.untrained_bundle import make_run; from towerkit.export import build_bundle; "
                 "from towerkit.descriptors import Registry; w = Path(sys.argv[2]); "
                 "build_bundle(make_run(w / 'small-random-run', Registry.from_root(Path(sys.argv[1]))), w / 'small-random.tkb')")
         subprocess.run([sys.executable, "-c", code, str(REPO), str(work)], check=True)

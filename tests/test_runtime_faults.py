@@ -76,7 +76,7 @@ def create(behaviour="none", marker="", **oracle):
 def setup(tmp_path_factory, registry):
     """A 3-D bundle of a random model, clips and truth of both cameras, a detections CSV of the same boxes, and
     the faulty-plugin distribution (not yet on sys.path)."""
-    from towerkit.bundle import build_bundle
+    from towerkit.export import build_bundle
 
     root = tmp_path_factory.mktemp("faults")
     bundle = build_bundle(make_run(root / "run", registry, with_height=True), root / "WSSS-02L.tkb").path
@@ -262,14 +262,15 @@ def test_a_stream_that_cannot_be_opened_is_left_out_and_the_other_camera_runs(se
 def test_wild_first_estimate_costs_a_few_provisional_frames_not_seconds(setup, tmp_path):
     """The runtime's track stage (the bundle's sigma table, its runway frame) on an approach whose first estimate
     is 16.7 km off (a wild box on frame 0; the test bundle's random model cannot produce one from boxes, so the
-    rows are made as the locator makes them), then 90 good ones at 70 m/s with metres of noise."""
+    positions are given to the row builder as the positioner gives them), then 90 good ones at 70 m/s with metres of noise."""
     from towerkit.bundle import open_bundle
-    from towerkit.runtime import PositionRow, open_sink
+    from towerkit.positioning import RunwayPosition
+    from towerkit.runtime import open_sink
+    from towerkit.runtime.rows import RowBuilder
     from towerkit.runtime.tracking import TrackStage
 
     bundle = open_bundle(setup["bundle"])
-    frame = bundle.runway_frame()
-    stage = TrackStage(bundle, notify=lambda m: None)
+    builder = RowBuilder(bundle, 1, TrackStage(bundle, notify=lambda m: None))
     rng = np.random.default_rng(0)
     sink = open_sink(tmp_path / "t.csv", True)
     rows = []
@@ -278,9 +279,8 @@ def test_wild_first_estimate_costs_a_few_provisional_frames_not_seconds(setup, t
         along, cross, up = along + rng.normal(0, 5.0), cross + rng.normal(0, 1.0), up + rng.normal(0, 1.0)
         if k == 0:
             along -= 16_700.0
-        lat, lon, h = (float(np.asarray(v)) for v in frame.runway_to_geodetic(along, cross, up))
-        row = stage.apply(PositionRow(k, k / 30.0, lat, lon, h, h - bundle.airport.geoid_undulation_m, along, cross,
-                                      float(frame.distance_to_touchdown_nm(along)), CAMERAS, 1.0))
+        position = RunwayPosition(along, cross, up, CAMERAS)
+        row = builder.row(k, k / 30.0, position, builder.track.apply(k, k / 30.0, position))
         sink.write(row)
         rows.append(row)
     sink.close()

@@ -2,7 +2,7 @@
 
 Why: an estimator fed a corrupt box, or a bundle whose scaling was edited, can put an aircraft on final approach
 in the ocean; a tower display must never show that as a position. Estimates outside the volume are withheld (the
-row keeps its frame with empty position fields, `cameras` empty) before the track filter sees them, and the run
+row keeps its frame with empty position fields, `cameras` empty), and the run
 says so (the first time, then every `report_every` refusals). The default box is generous: 20 NM out, 1 NM past
 the threshold (the runway and a go-around), 5 km either side of the centreline, up to 3 km above the threshold.
 """
@@ -68,5 +68,5 @@ class VolumeGate:
         if self.refused == 1 or self.refused % self.report_every == 0:
             self.notify(f"frame {row.frame}: estimate refused, outside the approach volume ({problem}); "
                         f"{self.refused} refused so far")
-        return replace(row, lat_deg=None, lon_deg=None, h_ell_m=None, h_msl_m=None, along_m=None, cross_m=None,
+        return replace(row, raw_lat_deg=None, raw_lon_deg=None, raw_h_ell_m=None, lat_deg=None, lon_deg=None, h_ell_m=None, h_msl_m=None, along_m=None, cross_m=None,
                        dtt_nm=None, cameras=())
