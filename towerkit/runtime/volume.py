@@ -68,5 +68,6 @@ class VolumeGate:
         if self.refused == 1 or self.refused % self.report_every == 0:
             self.notify(f"frame {row.frame}: estimate refused, outside the approach volume ({problem}); "
                         f"{self.refused} refused so far")
-        return replace(row, raw_lat_deg=None, raw_lon_deg=None, raw_h_ell_m=None, lat_deg=None, lon_deg=None, h_ell_m=None, h_msl_m=None, along_m=None, cross_m=None,
-                       dtt_nm=None, cameras=())
+        withheld = dict.fromkeys(("lat_deg", "lon_deg", "h_ell_m", "h_msl_m", "along_m", "cross_m", "dtt_nm",
+                                  "raw_lat_deg", "raw_lon_deg", "raw_h_ell_m"))
+        return replace(row, cameras=(), **withheld)
