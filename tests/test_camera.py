@@ -30,7 +30,7 @@ def model(wsss, **kwargs) -> CameraModel:
 
 
 def numpy_pinhole(camera: CameraModel, enu: np.ndarray) -> np.ndarray:
-    """DESIGN.md section 4 written out independently of OpenCV (no distortion)."""
+    """docs/CONVENTIONS.md section 4 written out independently of OpenCV (no distortion)."""
     o = camera.camera.orientation
     a, e, r = map(math.radians, (o.azimuth_deg, o.elevation_deg, o.roll_deg))
     f = np.array([math.sin(a) * math.cos(e), math.cos(a) * math.cos(e), math.sin(e)])

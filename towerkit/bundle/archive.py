@@ -1,4 +1,4 @@
-"""Reading and writing bundle containers (a directory, or a zip archive) with the path checks of DESIGN.md 7.
+"""Reading and writing bundle containers (a directory, or a zip archive) with the path checks of docs/CONVENTIONS.md section 7.
 
 Nothing is ever extracted: a zip is read member by member into memory (ONNX sessions are built from bytes), so an
 archive cannot write outside anywhere. Every member name is still checked, because a bundle that carries a

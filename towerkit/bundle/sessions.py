@@ -1,7 +1,7 @@
 """onnxruntime sessions for bundle models: built from bytes, explicit threads, no spin-waiting, no external data.
 
 onnxruntime spin-waits on its worker threads by default; next to OpenCV and video decoding on two cores that
-steals the CPU they need (an ROI pipeline ran 1.7x slower, PERFORMANCE.md), so spinning is always off here.
+steals the CPU they need (an ROI pipeline ran 1.7x slower, docs/CONVENTIONS.md section 10), so spinning is always off here.
 A model is refused when any tensor points at external data: a bundle's checksums cover only its own files, and an
 external-data path could make the runtime read any file on the machine.
 """

@@ -1,4 +1,4 @@
-"""The camera model of DESIGN.md section 4: ENU at the camera, OpenCV axes, `cv2.projectPoints` with distortion.
+"""The camera model of docs/CONVENTIONS.md section 4: ENU at the camera, OpenCV axes, `cv2.projectPoints` with distortion.
 
 Forward f = (sin A cos E, cos A cos E, sin E); right r0 = (cos A, -sin A, 0); down d0 = f x r0; roll rho gives
 r = r0 cos rho + d0 sin rho, d = f x r. Camera x = right, y = down, z = forward.
@@ -107,5 +107,5 @@ class CameraModel:
         return (u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5)
 
     def is_visible(self, u_px: np.ndarray, v_px: np.ndarray, z_m: np.ndarray) -> np.ndarray:
-        """DESIGN.md: visible when in front of the camera (z > 0) and inside the image. No refraction."""
+        """docs/CONVENTIONS.md section 4: visible when in front of the camera (z > 0) and inside the image. No refraction."""
         return (np.asarray(z_m) > 0.0) & self.in_image(u_px, v_px)

@@ -15,7 +15,7 @@ from towerkit.cli.options import root_option
 from towerkit.geo.bins import bin_title
 
 console = Console()
-benchmark_app = typer.Typer(no_args_is_help=True, help="Benchmarks with a fixed protocol (DESIGN.md section 6).")
+benchmark_app = typer.Typer(no_args_is_help=True, help="Benchmarks with a fixed protocol (docs/CONVENTIONS.md section 6).")
 
 
 def _suite_progress() -> Any:
@@ -117,7 +117,7 @@ def paper(
     threads: int = typer.Option(2, "--threads", min=1, max=64,
                                 help="torch CPU threads (1 trains faster when other jobs share the cores)"),
 ) -> None:
-    """Run the paper protocol (DESIGN.md section 6): simulate, train, evaluate, baselines, bound, robustness."""
+    """Run the paper protocol (docs/CONVENTIONS.md section 6): simulate, train, evaluate, baselines, bound, robustness."""
     from towerkit.descriptors import Registry
     from towerkit.workflows.benchmark import BenchmarkConfig, run_paper_benchmark
     from towerkit.train import RichReporter

@@ -1,4 +1,4 @@
-"""Pydantic models of what an airport, a runway and a camera are (DESIGN.md sections 2-4).
+"""Pydantic models of what an airport, a runway and a camera are (docs/CONVENTIONS.md sections 2-4).
 
 Descriptors are validated once, at load, and are frozen afterwards: everything downstream trusts them.
 Units are in the field names; degrees and metres (MSL) throughout, feet and NM only for published fixes.

@@ -4,7 +4,7 @@ Every detector returns one, tiling merges them and the CSV writer reads them, so
 (shapes, finite values, positive sizes) and everything downstream trusts the types. The arrays are copies marked
 read-only: a caller can neither change a detector's result behind its back nor have its own arrays changed.
 
-Box convention (DESIGN.md section 5): `xywh` is centre x, centre y, width, height in full-frame pixels of the
+Box convention (docs/CONVENTIONS.md section 5): `xywh` is centre x, centre y, width, height in full-frame pixels of the
 camera, pixel (0, 0) being the centre of the top-left pixel.
 """
 

@@ -4,7 +4,7 @@ Matching, per camera and frame: each visible true box is paired with at most one
 distance (closest pair first, ties by truth row then detection row), and only within a gate of
 max(`min_gate_px`, half the true box's longer side): a detection whose centre falls on the aircraft. Unpaired
 detections are false detections. Rows are grouped by distance to touchdown into the benchmark bins
-(0, 2], (2, 4], ..., (8, 10] NM (DESIGN.md section 3); a frame belongs to the bin of its nearest true aircraft.
+(0, 2], (2, 4], ..., (8, 10] NM (docs/CONVENTIONS.md section 3); a frame belongs to the bin of its nearest true aircraft.
 Only frames that the truth file lists are scored; detections of other frames are counted as `ignored`.
 """
 

@@ -4,7 +4,7 @@ A frame is a vertical sky gradient above a horizon line, textured ground with sm
 (lights, buildings) below it, Gaussian sensor noise, and
 aircraft drawn as a head-on silhouette (wing, fuselage, fin, engines) by 8x supersampling, so edge pixels carry
 partial coverage like a real camera's. The tight true box of each silhouette comes back with the frame, in the
-DESIGN.md box convention (centre, size; pixel (0, 0) is the centre of the top-left pixel).
+docs/CONVENTIONS.md box convention (centre, size; pixel (0, 0) is the centre of the top-left pixel).
 """
 
 from __future__ import annotations

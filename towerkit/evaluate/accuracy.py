@@ -1,4 +1,4 @@
-"""Position errors and the paper's metrics (Table II, MAPE), resolved in the runway frame (DESIGN.md sections 3, 6).
+"""Position errors and the paper's metrics (Table II, MAPE), resolved in the runway frame (docs/CONVENTIONS.md sections 3, 6).
 
 Every method predicts runway-frame metres (S, 2: along, cross) or (S, 3: with up); `score` converts them to WGS84
 once (`RunwayFrame.runway_to_geodetic`) for the latitude/longitude columns, the Euclidean error and MAPE. Per frame,

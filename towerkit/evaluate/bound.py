@@ -1,7 +1,7 @@
 """Per-frame Cramer-Rao bound on the aircraft position from the boxes of all detecting cameras.
 
 Measurement model of one frame: every camera c that detected the aircraft reports b_c = (x, y, w, h) =
-b_c(p) + noise, with independent Gaussian noise of the detector model (DESIGN.md section 6): centre sigma_xy,
+b_c(p) + noise, with independent Gaussian noise of the detector model (docs/CONVENTIONS.md section 6): centre sigma_xy,
 size sigma = size_sigma_px + size_sigma_frac * (true size). The Fisher information of p = (along, cross, up) is
 
     F = sum_c J_c^T Sigma_c^-1 J_c,        J_c = d b_c / d p   (4 x 3, central differences through BoxProjector:

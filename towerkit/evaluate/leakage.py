@@ -1,4 +1,4 @@
-"""Refuse to score a run on scenarios it was trained or validated on (issue 11, DESIGN.md section 6: split by
+"""Refuse to score a run on scenarios it was trained or validated on (issue 11, docs/CONVENTIONS.md section 6: split by
 scenario, never by frame).
 
 A dataset made with another scenario count or master seed can hold, under the same or another id, a scenario the run

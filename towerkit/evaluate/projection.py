@@ -2,7 +2,7 @@
 
 This is the forward model the geometric baselines invert and the Cramer-Rao bound differentiates. It uses the
 simulator's own shape and attitude conventions (`AircraftType.box_points_body`, `body_to_target_enu_rotation`:
-body axes -> ENU at the aircraft -> ENU at the camera through ECEF) and the camera model of DESIGN.md section 4, so
+body axes -> ENU at the aircraft -> ENU at the camera through ECEF) and the camera model of docs/CONVENTIONS.md section 4, so
 on the true position and attitude it reproduces the stored true boxes.
 
 Why not call `CameraModel.enu_to_pixel` point by point: the baselines project S frames x K hull points x 4 positions
@@ -49,7 +49,7 @@ def camera_to_pixel(
 
 @dataclass(frozen=True)
 class Attitude:
-    """Track, pitch and bank (deg) per frame (S,) (DESIGN.md section 5; scalars broadcast)."""
+    """Track, pitch and bank (deg) per frame (S,) (docs/CONVENTIONS.md section 5; scalars broadcast)."""
 
     track_deg: np.ndarray
     pitch_deg: np.ndarray

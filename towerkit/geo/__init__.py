@@ -1,4 +1,4 @@
-"""Geodesy through pyproj: geodetic <-> ECEF <-> ENU, and the runway frame of DESIGN.md section 3."""
+"""Geodesy through pyproj: geodetic <-> ECEF <-> ENU, and the runway frame of docs/CONVENTIONS.md section 3."""
 
 from towerkit.geo.frames import (
     ecef_to_enu,

@@ -1,4 +1,4 @@
-"""The runway frame used for trajectories, errors and profiles (DESIGN.md section 3, docs/ARCHITECTURE.md).
+"""The runway frame used for trajectories, errors and profiles (docs/CONVENTIONS.md section 3, docs/ARCHITECTURE.md).
 
 Horizontal coordinates are pyproj's azimuthal equidistant projection centred on the threshold (exact geodesic
 distance and azimuth from it), rotated to the landing course: `along_m` down the landing direction (approaching

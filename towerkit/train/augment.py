@@ -19,7 +19,7 @@ from towerkit.model import PositionModel
 
 @dataclass(frozen=True)
 class BoxJitter:
-    """Detector noise of DESIGN.md section 6 (defaults) applied once more to a detected box."""
+    """Detector noise of docs/CONVENTIONS.md section 6 (defaults) applied once more to a detected box."""
 
     centre_sigma_px: float = 0.5
     size_sigma_px: float = 0.5

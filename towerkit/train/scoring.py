@@ -1,6 +1,6 @@
 """The few accuracy figures training needs (validation, early stopping, add-camera report, config.json summary).
 
-Errors are measured in the runway frame (DESIGN.md section 3): along-track and cross-track are exact geodesic
+Errors are measured in the runway frame (docs/CONVENTIONS.md section 3): along-track and cross-track are exact geodesic
 quantities of the azimuthal equidistant frame, and the Euclidean error is their horizontal norm (plus up when the
 model predicts height). The full evaluation (Table II, baselines, bound) lives in `towerkit.evaluate`.
 """

@@ -1,4 +1,4 @@
-"""Split by scenario, never by frame (DESIGN.md section 6): consecutive frames at 30 fps are near-duplicates, so a
+"""Split by scenario, never by frame (docs/CONVENTIONS.md section 6): consecutive frames at 30 fps are near-duplicates, so a
 frame-level split would leak the validation set into training."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""`towerkit benchmark paper`: the whole protocol of DESIGN.md section 6 with one command.
+"""`towerkit benchmark paper`: the whole protocol of docs/CONVENTIONS.md section 6 with one command.
 
 1. simulate the paper dataset (WSSS 02L, both WSSS cameras, B738, 30 fps, 25 scenarios = 5 times of day x 5 starts,
    20 train (17 train + 3 validation) / 5 test, the default detector noise model) on the master seed `MASTER_SEED`,
@@ -78,7 +78,7 @@ class BenchmarkConfig(BaseModel):
 
     airport: str = "WSSS"
     runway: str = "02L"
-    #: The protocol's two cameras (DESIGN.md section 6); other cameras of the airport are not part of it.
+    #: The protocol's two cameras (docs/CONVENTIONS.md section 6); other cameras of the airport are not part of it.
     cameras: tuple[str, ...] = ("wsss-cam1", "wsss-cam2")
     dataset: DatasetConfig = DatasetConfig(seed=MASTER_SEED)
     training: TrainConfig = PAPER_TRAINING

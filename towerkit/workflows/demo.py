@@ -1,6 +1,6 @@
 """`towerkit demo`: the whole chain on the embedded airport (Changi, WSSS 02L), in minutes, from nothing.
 
-1. simulate the scenario grid of DESIGN.md section 6 (both WSSS cameras, B738, 30 fps; box level, fast);
+1. simulate the scenario grid of docs/CONVENTIONS.md section 6 (both WSSS cameras, B738, 30 fps; box level, fast);
 2. train a model on it with a short schedule (a wall-clock budget, not the paper's hours);
 3. evaluate it on the test scenarios (`towerkit.workflows.evaluate_runs`: Table II, baselines, Cramer-Rao bound) and
    write the report directory;

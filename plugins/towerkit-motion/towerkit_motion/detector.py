@@ -2,7 +2,7 @@
 
 Each frame updates a per-pixel Gaussian-mixture background model; pixels far from it are foreground. The mask is
 opened (drops single noisy pixels) and dilated (joins an aircraft's fragments), and every external contour of at
-least `min_area_px` becomes a box (pixel extent, DESIGN.md convention: centre of the top-left pixel is (0, 0)).
+least `min_area_px` becomes a box (pixel extent, docs/CONVENTIONS.md convention: centre of the top-left pixel is (0, 0)).
 The score is the blob's foreground fill ratio. Nothing is reported during the first `warmup_frames` frames, while
 the model learns the background. Limits: an aircraft that barely moves in the image (far out, flying straight at
 the camera) fades into the background; camera shake shows up as motion. Use one instance per video stream.

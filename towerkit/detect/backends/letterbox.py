@@ -5,7 +5,7 @@ grey (114, as YOLO trains with), the padding split evenly (the odd pixel at the 
 real scale differ per axis (sx = new_w / w, sy = new_h / h), and the inverse uses those exact values.
 
 Coordinates: YOLO reports boxes in continuous input coordinates (0 = the left edge of the input), towerkit in
-pixel-centre coordinates (0 = the centre of the first pixel, DESIGN.md section 4). So
+pixel-centre coordinates (0 = the centre of the first pixel, docs/CONVENTIONS.md section 4). So
     x_frame = (u - pad_left) / sx - 0.5,   w_frame = w_in / sx,   and the same for y with sy, pad_top.
 """
 

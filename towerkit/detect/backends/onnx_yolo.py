@@ -8,7 +8,7 @@ class with `cv2.dnn.NMSBoxesBatched` and mapped back to the image's pixels. A mo
 runs all tiles of a frame in one `session.run` (`detect_batch`, used by towerkit.detect.tiling).
 `providers` picks onnxruntime execution providers (CUDA, TensorRT where installed); docs/DETECTORS.md. The session uses explicit thread
 counts and does not spin-wait (`session.intra_op.allow_spinning = 0`): it shares two cores with OpenCV and video
-decoding. YOLO-class models cost ~230 ms per 640 tile here (PERFORMANCE.md): use them for (re-)acquisition, with
+decoding. YOLO-class models cost ~230 ms per 640 tile here (docs/CONVENTIONS.md section 10): use them for (re-)acquisition, with
 ROI mode or the contrast detector for tracking.
 """
 

@@ -1,4 +1,4 @@
-"""Aircraft types: real dimensions, approach speed and attitude, and the 3-D shape the cameras see (DESIGN.md section 5).
+"""Aircraft types: real dimensions, approach speed and attitude, and the 3-D shape the cameras see (docs/CONVENTIONS.md section 5).
 
 Sources, per field:
 - span, length, fuselage width and height, wing area and quarter-chord sweep, engine count: OpenAP's aircraft

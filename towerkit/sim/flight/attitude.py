@@ -1,4 +1,4 @@
-"""Aircraft attitude as rotations: body axes -> ENU at the aircraft -> ENU at a camera (DESIGN.md sections 3, 5).
+"""Aircraft attitude as rotations: body axes -> ENU at the aircraft -> ENU at a camera (docs/CONVENTIONS.md sections 3, 5).
 
 Body axes are x forward, y right, z down. Attitude is the aerospace 3-2-1 sequence: track (heading; no wind, so the
 two coincide) from true north clockwise, then pitch (nose up positive), then bank (right wing down positive, which is

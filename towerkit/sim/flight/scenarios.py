@@ -1,4 +1,4 @@
-"""The scenario grid of a dataset and its seeds (DESIGN.md section 6).
+"""The scenario grid of a dataset and its seeds (docs/CONVENTIONS.md section 6).
 
 Scenario i flies at time of day `times[i % T]`; it is start number `i // T` of that time. The split is by scenario:
 in every time-of-day group, `test_per_time_of_day` scenarios (drawn with the master seed; at least one stays train)

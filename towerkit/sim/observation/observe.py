@@ -1,4 +1,4 @@
-"""What a camera sees of a trajectory: the aircraft's true bounding box per sample (DESIGN.md sections 4-5).
+"""What a camera sees of a trajectory: the aircraft's true bounding box per sample (docs/CONVENTIONS.md sections 4-5).
 
 The chain, vectorised over all N samples and K shape points, exact at every step:
 1. aircraft position -> ENU at the camera (one pyproj call for the N positions);
