@@ -8,9 +8,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from towerkit.cli.options import JSON_HELP, parse_numbers, print_json, root_option
+from towerkit.cli.options import JSON_HELP, parse_numbers, print_json, root_option, validate_each
 from towerkit.descriptors import Airport, Registry, load_airport
-from towerkit.errors import DescriptorError
 from towerkit.geo import METRES_PER_FT
 
 app = typer.Typer(no_args_is_help=True, help="Airport descriptors (airports/<ICAO>.yaml).")
@@ -57,15 +56,12 @@ def show(
 @app.command("validate")
 def validate(paths: list[Path] = typer.Argument(..., help="Airport YAML files")) -> None:
     """Validate airport descriptors; each problem is printed as file:line:col: field: message (exit 2)."""
-    problems: list[str] = []
-    for path in paths:
-        try:
-            airport = load_airport(path)
-            console.print(f"ok: {path} ({airport.icao}, {len(airport.runways)} runway ends)")
-        except DescriptorError as error:
-            problems.extend(error.problems)
-    if problems:
-        raise DescriptorError("\n".join(problems), problems)
+
+    def check(path: Path) -> str:
+        airport = load_airport(path)
+        return f"{airport.icao}, {len(airport.runways)} runway ends"
+
+    validate_each(paths, check)
 
 
 @app.command("new")

@@ -15,7 +15,7 @@ from rich.console import Console
 from rich.table import Table
 
 from towerkit.camera.placement import B738_SPAN_M, COVERAGE_DISTANCES_NM
-from towerkit.cli.options import JSON_HELP, parse_numbers, parse_size, print_json, root_option
+from towerkit.cli.options import JSON_HELP, parse_numbers, parse_size, print_json, root_option, validate_each
 from towerkit.descriptors import Registry, load_camera
 from towerkit.errors import DescriptorError
 
@@ -30,17 +30,14 @@ def validate(
 ) -> None:
     """Validate camera descriptors, including that their airport and runway exist (exit 2 on any problem)."""
     registry = Registry.discover(root)
-    problems: list[str] = []
-    for path in paths:
-        try:
-            camera = load_camera(path)
-            registry.check_camera(camera, path)
-            k = camera.intrinsics
-            console.print(f"ok: {path} ({camera.id} at {camera.airport} {camera.runway}, {k.width_px}x{k.height_px}, hfov {k.hfov_deg:.2f} deg)")
-        except DescriptorError as error:
-            problems.extend(error.problems)
-    if problems:
-        raise DescriptorError("\n".join(problems), problems)
+
+    def check(path: Path) -> str:
+        camera = load_camera(path)
+        registry.check_camera(camera, path)
+        k = camera.intrinsics
+        return f"{camera.id} at {camera.airport} {camera.runway}, {k.width_px}x{k.height_px}, hfov {k.hfov_deg:.2f} deg"
+
+    validate_each(paths, check)
 
 
 @app.command("list")

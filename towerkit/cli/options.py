@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import typer
@@ -49,3 +50,21 @@ def print_json(document: object) -> None:
     import json
 
     print(json.dumps(document, indent=2))
+
+
+def validate_each(paths: list[Path], check: Callable[[Path], str]) -> None:
+    """Run `check(path)` (returns the ok line, raises DescriptorError) on every file and print its line; collect every
+    file's problems before failing, so one run shows all of them (exit 2 through the CLI boundary)."""
+    from rich.console import Console
+
+    from towerkit.errors import DescriptorError
+
+    console = Console(soft_wrap=True)
+    problems: list[str] = []
+    for path in paths:
+        try:
+            console.print(f"ok: {path} ({check(path)})")
+        except DescriptorError as error:
+            problems.extend(error.problems)
+    if problems:
+        raise DescriptorError("\n".join(problems), problems)
