@@ -52,8 +52,8 @@ def test_built_bundle_verifies_and_records_everything(built, registry):
     report = verify_bundle(built.path)
     assert report.ok, report.first_failure
     assert [c.name for c in report.checks] == [
-        "files, checksums and schemas", "models load", "model signatures", "smoke inference", "detector backend",
-        "detector runs"]
+        "files, checksums and schemas", "models load", "model signatures", "smoke inference", "detector assets",
+        "detector backend", "detector runs"]
     m = built.manifest
     assert (m.airport.icao, m.airport.runway, m.camera_ids) == ("WSSS", "02L", ("wsss-cam1", "wsss-cam2"))
     from towerkit.descriptors import descriptor_sha256

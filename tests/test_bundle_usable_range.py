@@ -1,6 +1,7 @@
 """A model whose added camera has a usable range bundles, verifies and runs, for every range add-camera can choose
 (always, from a box width, only when alone): the export's torch reference applies the range as the ONNX positioner
-does (issue: `bundle build` refused 'differ from torch by 1.76e+00' for 'only when alone')."""
+does (issue: `bundle build` refused 'differ from torch by 1.76e+00' for 'only when alone'), and `towerkit run`
+(the real CLI, on the smoke frame-sets as a detections CSV) writes the positions torch gives."""
 
 from __future__ import annotations
 
@@ -13,7 +14,11 @@ from benchmarks.untrained_bundle import make_run
 
 pytest.importorskip("torch")
 
+import pandas as pd  # noqa: E402
+from typer.testing import CliRunner  # noqa: E402
+
 from towerkit.bundle import open_bundle, verify_bundle  # noqa: E402
+from towerkit.cli.main import app  # noqa: E402
 from towerkit.export import build_bundle  # noqa: E402
 from towerkit.camera.usable import ONLY_WHEN_ALONE_PX  # noqa: E402
 from towerkit.train.checkpoint import load_run, save_run  # noqa: E402
@@ -24,8 +29,19 @@ def base_run(tmp_path_factory, registry) -> Path:
     return make_run(tmp_path_factory.mktemp("run") / "run", registry, camera_ids=("wsss-cam1", "wsss-cam2", "wsss-cam3"))
 
 
-@pytest.mark.parametrize("min_width_px", [13.0, ONLY_WHEN_ALONE_PX])  # 0 (always used) is every other bundle test
-def test_every_usable_range_bundles_verifies_and_matches_torch(base_run: Path, tmp_path: Path, min_width_px: float):
+def smoke_detections_csv(bundle, path: Path) -> np.ndarray:
+    """The smoke batch as a detections CSV (frame k = smoke row k, one box per camera it masks); its rows' mask."""
+    smoke = bundle.manifest.smoke
+    boxes, mask = np.array(smoke.boxes_px), np.array(smoke.mask)
+    rows = [{"frame": k, "t_s": k / 25.0, "camera_id": camera_id, "x_px": boxes[k, i, 0], "y_px": boxes[k, i, 1],
+             "w_px": boxes[k, i, 2], "h_px": boxes[k, i, 3], "score": 1.0}
+            for k in range(len(boxes)) for i, camera_id in enumerate(bundle.camera_ids) if mask[k, i]]
+    pd.DataFrame(rows).to_csv(path, index=False)
+    return mask
+
+
+@pytest.mark.parametrize("min_width_px", [0.0, 13.0, ONLY_WHEN_ALONE_PX])
+def test_every_usable_range_bundles_verifies_runs_and_matches_torch(base_run: Path, tmp_path: Path, min_width_px: float):
     import torch
 
     model, config = load_run(base_run)
@@ -42,7 +58,7 @@ def test_every_usable_range_bundles_verifies_and_matches_torch(base_run: Path, t
     smoke = bundle.manifest.smoke
     boxes, mask = np.array(smoke.boxes_px), np.array(smoke.mask)
     small = mask[:, 2] & (boxes[:, 2, 2] < min_width_px) & mask[:, :2].any(axis=1)
-    assert small.any()  # the smoke batch exercises the range
+    assert small.any() == (min_width_px > 0)  # the smoke batch exercises the range
     model, _ = load_run(run)
     with torch.no_grad():
         box_tensor = torch.as_tensor(boxes, dtype=torch.float32)
@@ -50,3 +66,16 @@ def test_every_usable_range_bundles_verifies_and_matches_torch(base_run: Path, t
     got = bundle.positioner(threads=1).predict_batch(boxes, mask).runway_m
     rows = mask.any(axis=1)
     np.testing.assert_allclose(got[rows], expected[rows], atol=1e-3)  # metres: the runtime's positions are torch's
+
+    # run: the CLI over the smoke frame-sets writes torch's positions (per-frame estimates: --no-track)
+    smoke_detections_csv(bundle, tmp_path / "boxes.csv")
+    result = CliRunner().invoke(app, ["run", "--bundle", str(result.path), "--detections", str(tmp_path / "boxes.csv"),
+                                      "--out", str(tmp_path / "out.csv"), "--no-track"], catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    out = pd.read_csv(tmp_path / "out.csv")
+    assert len(out) == len(boxes) and out.lat_deg.notna().all()
+    np.testing.assert_allclose(out.along_m, expected[:, 0], atol=0.02)  # the CSV keeps centimetres
+    np.testing.assert_allclose(out.cross_m, expected[:, 1], atol=0.02)
+    lat, lon, _ = bundle.runway_frame().runway_to_geodetic(expected[:, 0], expected[:, 1], np.zeros(len(expected)))
+    np.testing.assert_allclose(out.lat_deg, lat, atol=1e-7)
+    np.testing.assert_allclose(out.lon_deg, lon, atol=1e-7)

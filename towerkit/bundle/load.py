@@ -125,7 +125,9 @@ def open_bundle(location: Path | str) -> Bundle:
         if (camera.id, descriptor_sha256(camera), k.width_px, k.height_px) != (entry.id, entry.sha256, entry.width_px, entry.height_px):
             raise BundleError(f"{entry.descriptor}: descriptor content does not match the manifest's camera {entry.id!r}")
         cameras.append(camera)
-    detector = parse_detector_spec(files.read(manifest.detector), manifest.detector)
+    from towerkit.bundle.assets import resolve_assets
+
+    detector = resolve_assets(parse_detector_spec(files.read(manifest.detector), manifest.detector), files)
     from towerkit.bundle.sessions import check_no_external_data
 
     for entry in (*(c.calibration for c in manifest.cameras), manifest.estimator):

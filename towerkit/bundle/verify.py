@@ -4,7 +4,8 @@ Checks, in order (a failed step stops the ones that depend on it): the container
 schema, every file's sha256 and size, the descriptors' content hashes and the detector spec (all in
 `open_bundle`); each ONNX model loads on onnxruntime without external data and has the signature the manifest
 records; the smoke batch gives the stored expected output, normalised and in metres (`expected_m`, within
-`atol_m`: an edited `output.mean_m` or swapped calibration models fail here); the detector backend is installed,
+`atol_m`: an edited `output.mean_m` or swapped calibration models fail here); the files detector settings name
+are the bundle's own (`towerkit.bundle.assets`: a path outside the bundle fails); the detector backend is installed,
 builds with each camera's settings and returns valid Detections on one blank frame.
 
 `towerkit run` performs the same model checks before its first frame (`require_trusted`): a bundle verify would
@@ -63,6 +64,7 @@ def verify_bundle(location: Path | str, threads: int = 1) -> VerifyReport:
     checks.append(Check("models load", True, f"{len(positioner.sessions)} ONNX graphs on onnxruntime, no external data"))
     checks.append(_signatures(bundle, positioner))
     checks.append(_smoke(bundle, positioner))
+    checks.append(_assets(bundle))
     checks.append(_detector(bundle))
     if checks[-1].ok:
         checks.append(_detector_runs(bundle))
@@ -116,6 +118,21 @@ def _smoke(bundle: Bundle, positioner) -> Check:
                      "output.mean_m / std_m do not match the model")
     return Check("smoke inference", True, f"{len(boxes)} frame-sets within {gap:.1e} of torch ({metres:.4f} m, "
                                           f"allowed {smoke.atol_m:g} m)")
+
+
+def _assets(bundle: Bundle) -> Check:
+    """Settings that name files use the bundle's own copies (checked against their sha256 by `open_bundle`)."""
+    from towerkit.bundle.assets import outside_files
+
+    outside = outside_files(bundle.detector)
+    if outside:
+        return Check("detector assets", False, f"setting {outside[0]}: rebuild the bundle (`bundle build` copies "
+                                               "the files settings name into it)")
+    assets = bundle.detector.assets
+    if not assets:
+        return Check("detector assets", True, "no setting names a file")
+    return Check("detector assets", True, f"{len(assets)} setting(s) use files inside the bundle "
+                                          f"({', '.join(sorted({a.path for a in assets}))}), sha256 as recorded")
 
 
 def _detector(bundle: Bundle) -> Check:

@@ -24,10 +24,26 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from towerkit.detect.roi import RoiConfig
 from towerkit.detect.tiling import TilingConfig
 
-__all__ = ["MODES", "DetectorSpec", "Mode"]
+__all__ = ["MODES", "AssetRef", "DetectorSpec", "Mode"]
 
 Mode = Literal["roi", "tiled", "direct", "auto"]
 MODES: tuple[str, ...] = get_args(Mode)
+
+
+class AssetRef(BaseModel):
+    """A file a setting names, stored in the bundle (towerkit.bundle.assets): the setting then holds `path`."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    setting: str = Field(min_length=1)
+    camera_id: str | None = None  # None: a common setting; else that camera's camera_settings entry
+    path: str = Field(pattern=r"^assets/[^/\\]+$")  # bundle-relative
+    sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
+    source_name: str = ""  # the file's name on the build machine (for people; never opened)
+
+    @property
+    def label(self) -> str:
+        return f"{self.camera_id}:{self.setting}" if self.camera_id else self.setting
 
 
 class DetectorSpec(BaseModel):
@@ -43,6 +59,8 @@ class DetectorSpec(BaseModel):
     # the backend's info asks for (6 for contrast, 1 for the oracle)
     tiling: TilingConfig = TilingConfig()
     roi: RoiConfig = RoiConfig()
+    #: Files the settings name, carried by the bundle (empty outside a bundle; towerkit.bundle.assets).
+    assets: tuple[AssetRef, ...] = ()
 
     @field_validator("settings", "camera_settings")
     @classmethod
@@ -59,7 +77,8 @@ class DetectorSpec(BaseModel):
 
     def with_settings(self, overrides: dict[str, Any]) -> "DetectorSpec":
         """A copy whose common settings are updated by `overrides` (the runtime's --setting k=v)."""
-        return self.model_copy(update={"settings": {**self.settings, **overrides}})
+        assets = tuple(a for a in self.assets if a.camera_id is not None or a.setting not in overrides)
+        return self.model_copy(update={"settings": {**self.settings, **overrides}, "assets": assets})
 
     def overridden(self, backend: str | None = None, mode: str | None = None,
                    temporal_frames: int | None = None) -> "DetectorSpec":
@@ -67,7 +86,7 @@ class DetectorSpec(BaseModel):
         running mean of `temporal_frames` (None: keep what this spec says)."""
         update: dict[str, Any] = {}
         if backend is not None:
-            update.update(backend=backend, settings={}, camera_settings={})
+            update.update(backend=backend, settings={}, camera_settings={}, assets=())
         if mode is not None:
             update["mode"] = mode
         if temporal_frames is not None:

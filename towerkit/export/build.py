@@ -139,10 +139,14 @@ def build_bundle(
 
     expected = torch_reference(model, boxes, detected)[1]
 
+    from towerkit.bundle.assets import collect_assets
+
+    detector, assets = collect_assets(detector)  # files the settings name travel inside the bundle
     files: dict[str, bytes] = {
         airport_file(airport.icao): descriptor_yaml(airport),
         ESTIMATOR_FILE: exported.estimator,
         DETECTOR_FILE: detector.to_json(),
+        **assets,
     }
     sessions = positioner.sessions
     camera_entries = []
