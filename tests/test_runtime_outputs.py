@@ -32,8 +32,9 @@ def test_csv_partial_is_readable_after_every_row_and_renamed_at_close(tmp_path):
     assert not out.exists()
     sink.close()
     table = pd.read_csv(out, keep_default_na=True)
-    assert list(table.columns) == ["frame", "t_s", "lat_deg", "lon_deg", "along_m", "cross_m", "dtt_nm", "n_cameras",
-                                   "cameras", "latency_ms", "raw_lat_deg", "raw_lon_deg", "track", "provisional"]
+    assert list(table.columns) == ["frame", "t_s", "time_utc", "lat_deg", "lon_deg", "along_m", "cross_m", "dtt_nm",
+                                   "n_cameras", "cameras", "latency_ms", "raw_lat_deg", "raw_lon_deg", "track",
+                                   "provisional", "track_id"]
     assert np.isnan(table.loc[1, "lat_deg"]) and table.loc[1, "n_cameras"] == 0
     assert table.loc[2, "cameras"] == "cam-a;cam-b" and table.loc[2, "lat_deg"] == pytest.approx(1.30002)
     assert not (tmp_path / "tracks.csv.partial").exists()

@@ -55,7 +55,7 @@ def test_feed_ending_half_way_leaves_complete_output_with_the_other_camera(setup
     assert out.is_file() and not (tmp_path / "tracks.csv.partial").exists()
     table = pd.read_csv(out)
     assert list(table["frame"]) == list(range(LONG))
-    assert list(table.columns[:6]) == ["frame", "t_s", "lat_deg", "lon_deg", "h_ell_m", "h_msl_m"]
+    assert list(table.columns[:7]) == ["frame", "t_s", "time_utc", "lat_deg", "lon_deg", "h_ell_m", "h_msl_m"]
     np.testing.assert_allclose(table["t_s"], np.arange(LONG) / 30.0, atol=1e-4)
     both, after = table[table["frame"] < SHORT], table[table["frame"] >= SHORT]
     assert (both["cameras"] == "wsss-cam1;wsss-cam2").all()
@@ -300,7 +300,7 @@ def test_stalled_or_failing_feed_is_dropped_and_the_other_goes_on(setup, tmp_pat
     summary = run_sources(bundle, sources, [open_sink(out, True)], RuntimeConfig(stall_timeout_s=0.3), warnings.append)
     assert summary.frames == 10 and summary.dropped == {"wsss-cam2": f"frame 4: {reason}"}
     assert warnings == [f"camera wsss-cam2 dropped at frame 4: {reason}; continuing with wsss-cam1"]
-    features = json.loads(out.read_text())["features"]
+    features = [f for f in json.loads(out.read_text())["features"] if f["geometry"]["type"] == "Point"]
     assert [f["properties"]["frame"] for f in features] == list(range(10))
     assert [f["properties"]["n_cameras"] for f in features] == [2] * 4 + [1] * 6
     assert all(len(f["geometry"]["coordinates"]) == 3 for f in features)
@@ -315,7 +315,8 @@ def test_interrupted_run_keeps_every_row_and_partial_is_always_valid(setup, tmp_
     seen = []
 
     def on_row(row):
-        seen.append(len(json.loads((tmp_path / "tracks.geojson.partial").read_text())["features"]))
+        features = json.loads((tmp_path / "tracks.geojson.partial").read_text())["features"]
+        seen.append(sum(f["geometry"]["type"] == "Point" for f in features))
         if len(seen) == 5:
             raise KeyboardInterrupt
 
@@ -328,7 +329,8 @@ def test_interrupted_run_keeps_every_row_and_partial_is_always_valid(setup, tmp_
         run_video(bundle, setup["clips"], [open_sink(out, True)], notify=notes.append, on_row=on_row)
     assert seen == [1, 2, 3, 4, 5]  # the partial file parsed after every row
     assert not out.exists()  # an interrupted run never takes the final name
-    assert len(json.loads((tmp_path / "tracks.geojson.partial").read_text())["features"]) == 5
+    features = json.loads((tmp_path / "tracks.geojson.partial").read_text())["features"]
+    assert sum(f["geometry"]["type"] == "Point" for f in features) == 5
     assert notes[-1].startswith("run stopped after 5 frame-sets (interrupted); incomplete output kept in ")
 
 

@@ -54,7 +54,9 @@ def _truth(path: Path | None) -> dict[int, tuple[float, float, float]] | None:
 def run(
     bundle: Path = typer.Option(..., "--bundle", help="Bundle directory or zip (towerkit bundle build)"),
     video: list[str] = typer.Option([], "--video", help="CAMERA_ID=PATH or URL of a feed (repeat per camera)"),
-    detections: Path = typer.Option(None, "--detections", help="Per-frame boxes CSV instead of videos (docs/RUNTIME.md)"),
+    detections: list[Path] = typer.Option([], "--detections",
+                                          help="Per-frame boxes CSV instead of videos (docs/RUNTIME.md); repeat to "
+                                               "merge several (e.g. one per camera) by time"),
     out: str = typer.Option(..., "--out", help="tracks.csv, tracks.geojson, tracks.jsonl, or - for JSON lines on stdout"),
     annotate: Path = typer.Option(None, "--annotate", help="Also write the annotated video (e.g. annotated.mp4)"),
     truth: Path = typer.Option(None, "--truth", help="truth.csv of the clip: draw the true position too (--annotate)"),
@@ -71,6 +73,9 @@ def run(
     detector_deadline: float = typer.Option(None, "--detector-deadline",
                                             help="Seconds a detector call may take before it is abandoned "
                                                  "(default 5 frame intervals, at least 1 s)"),
+    start_time: str = typer.Option(None, "--start-time",
+                                   help="UTC time of frame 0 of the files, ISO 8601 (2026-12-16T08:30:00Z): "
+                                        "time_utc = start + t_s; live feeds use the wall clock without it"),
 ) -> None:
     """Locate the aircraft frame by frame from camera feeds with a bundle, writing WGS84 positions."""
     from rich.markup import escape
@@ -81,21 +86,23 @@ def run(
     from towerkit.runtime import RuntimeConfig, open_sink, run_detections, run_video
     from towerkit.runtime.feeds import open_video, video_properties
     from towerkit.runtime.loop import check_cameras
+    from towerkit.runtime.time_utc import parse_start_time
 
-    if bool(video) == (detections is not None):
+    if bool(video) == bool(detections):
         raise DataError("give either --video CAMERA_ID=PATH (one per camera) or --detections boxes.csv")
-    if annotate is not None and detections is not None:
+    if annotate is not None and detections:
         raise DataError("--annotate needs the videos (--video); a detections CSV has no pixels to draw on")
     videos = _videos(video)
     refuse_inputs_as_outputs({"--out": out, "--annotate": annotate},
-                             {"--detections": detections, "--truth": truth, "--bundle": bundle,
+                             {**{f"--detections {p}": p for p in detections}, "--truth": truth, "--bundle": bundle,
                               **{f"--video {c}": p for c, p in videos.items()}})
     opened = open_bundle(bundle)
     with option_errors():
         spec = opened.detector.overridden(detector, mode) if detector is not None or mode is not None else None
         config = RuntimeConfig(onnx_threads=threads, max_frames=max_frames, stall_timeout_s=stall_timeout,
                                detector_settings=parse_settings(setting), detector=spec, track=track,
-                               detector_deadline_s=detector_deadline)
+                               detector_deadline_s=detector_deadline,
+                               start_utc=parse_start_time(start_time) if start_time is not None else None)
     total = None
     if videos:  # check what can be checked before any output file or progress bar exists
         check_cameras(opened, list(videos))

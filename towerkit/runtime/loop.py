@@ -23,14 +23,14 @@ Example::
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AwareDatetime, BaseModel, ConfigDict, Field
 
 from towerkit.bundle.load import Bundle
 from towerkit.bundle.verify import require_trusted
@@ -41,9 +41,11 @@ from towerkit.detect.stage import DetectionStage, StageResult
 from towerkit.errors import DataError
 from towerkit.runtime.feeds import FeedSet, FrameSource, ThreadedFeed, is_stream_url, open_video, video_properties
 from towerkit.runtime.guard import DetectorFaults, default_deadline_s, guarded_backend, valid_boxes
+from towerkit.runtime.merge import merge_by_time
 from towerkit.runtime.outputs import PositionRow, Sink
-from towerkit.runtime.replay import DetectionReplay, ReplayLimits
+from towerkit.runtime.replay import DetectionReplay, ReplayFrame, ReplayLimits
 from towerkit.runtime.rows import RowBuilder
+from towerkit.runtime.time_utc import UtcClock
 from towerkit.runtime.timing import StageTimes
 from towerkit.runtime.tracking import TrackStage
 from towerkit.runtime.volume import ApproachVolume, VolumeGate
@@ -82,6 +84,13 @@ class RuntimeConfig(BaseModel):
     track: bool = True
     #: The filter; its sigma table defaults to the bundle manifest's validation metrics per distance bin.
     tracker: TrackerConfig = TrackerConfig()
+    #: time_utc = start_utc + t_s (a recording's start, `--start-time`); without it live feeds use the wall clock
+    #: (`wall_clock`; None: `run_video` turns it on for stream URLs) and files leave time_utc empty.
+    start_utc: AwareDatetime | None = None
+    wall_clock: bool | None = None
+
+    def clock(self) -> UtcClock:
+        return UtcClock(self.start_utc, bool(self.wall_clock))
 
     def detector_spec(self, bundle: Bundle) -> DetectorSpec:
         """The detector stage to run: the override or the bundle's, with `detector_settings` applied on top."""
@@ -141,6 +150,8 @@ def run_video(bundle: Bundle, videos: Mapping[str, str | Path], sinks: Sequence[
     first frame (unknown camera, unreadable video) aborts the sinks: no empty output file is left behind. A stream
     URL that cannot be opened is left out with a warning when other cameras remain."""
     sources: dict[str, FrameSource] = {}
+    if config.wall_clock is None and any(is_stream_url(str(p)) for p in videos.values()):
+        config = config.model_copy(update={"wall_clock": True})  # live feeds: time_utc from the wall clock
     try:
         check_cameras(bundle, list(videos))
         fps = _camera_fps(bundle, list(videos))
@@ -182,6 +193,7 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
         detectors = {c: DetectionStage(backend, spec) for c, backend in backends.items()}
         builder = RowBuilder(bundle, config.onnx_threads, TrackStage(bundle, config.tracker, notify) if config.track else None)
         gate = VolumeGate(config.approach, bundle.runway_frame().threshold_h_ell_m, notify)
+        clock = config.clock()
         annotator = None
         if annotate is not None:
             from towerkit.runtime.annotate import Annotator
@@ -232,6 +244,8 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
                     chosen[camera_id] = result.chosen_xywh
             faults.require_live(feeds.feeds, frameset.frame_index)
             row = gate.apply(builder.build(frameset.frame_index, frameset.t_s, chosen, frameset.ready_s, times))
+            row = replace(row, time_utc=clock.stamp(frameset.t_s, frameset.ready_s),
+                          camera_status=";".join(f"{c}={s}" for c, s in frameset.status.items()))
             written = time.perf_counter()
             for sink in sinks:
                 sink.write(row)
@@ -317,18 +331,23 @@ def _close_all(sinks: Sequence[Sink], annotator: Any) -> None:
         raise failure
 
 
-def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], config: RuntimeConfig = RuntimeConfig(),
-                   notify: Notify = print, on_row: Callable[[PositionRow], None] | None = None) -> RunSummary:
-    """Replay a detections CSV (docs/RUNTIME.md) through the positioner and filter, streamed
-    (towerkit.runtime.replay): one row per frame from its first to its last frame; frames without rows are
-    frame-sets nobody detected anything in. Boxes outside their camera's image are discarded and counted."""
+def run_detections(bundle: Bundle, path: Path | str | Sequence[Path | str], sinks: Sequence[Sink],
+                   config: RuntimeConfig = RuntimeConfig(), notify: Notify = print,
+                   on_row: Callable[[PositionRow], None] | None = None) -> RunSummary:
+    """Replay a detections CSV (docs/RUNTIME.md), or several merged by time (towerkit.runtime.merge), through the
+    positioner and filter, streamed (towerkit.runtime.replay): one row per frame from the first to the last frame;
+    frames without rows are frame-sets nobody detected anything in. Boxes outside their camera's image are
+    discarded and counted."""
+    paths = [path] if isinstance(path, (str, Path)) else list(path)
     try:
         require_trusted(bundle, config.onnx_threads)
         rates = [bundle.camera(c).fps for c in bundle.camera_ids]
-        replay = DetectionReplay(path, max(rates), config.replay, notify)
+        replays = [DetectionReplay(p, max(rates), config.replay, notify) for p in paths]
         builder = RowBuilder(bundle, config.onnx_threads, TrackStage(bundle, config.tracker, notify) if config.track else None)
         gate = VolumeGate(config.approach, bundle.runway_frame().threshold_h_ell_m, notify)
+        clock = config.clock()
         gate_px = config.detector_spec(bundle).roi.gate_px  # the video run's stage chooses with the same gate
+        frames = merge_by_time(replays, paths, max(rates))
     except BaseException:
         _abort_all(sinks)
         raise
@@ -338,7 +357,7 @@ def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], conf
     summary, times = RunSummary(), StageTimes()
     started = time.perf_counter()
     try:
-        for frame_index, t_s, per_camera in _replayed_frames(bundle, replay):
+        for frame_index, t_s, per_camera in _replayed_frames(bundle, frames):
             ready = time.perf_counter()
             chosen = {}
             for camera_id, (boxes, scores) in per_camera.items():
@@ -352,6 +371,7 @@ def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], conf
                 if choice is not None:
                     chosen[camera_id] = found.xywh[choice].astype(np.float64)
             row = gate.apply(builder.build(frame_index, t_s, chosen, ready, times))
+            row = replace(row, time_utc=clock.stamp(t_s, ready))
             for sink in sinks:
                 sink.write(row)
             if summary.count(row, on_row, config.max_frames):
@@ -367,7 +387,7 @@ def run_detections(bundle: Bundle, path: Path | str, sinks: Sequence[Sink], conf
     return summary
 
 
-def _replayed_frames(bundle: Bundle, replay: DetectionReplay):
+def _replayed_frames(bundle: Bundle, replay: Iterable[ReplayFrame]):
     """(frame_index, t_s, camera_id -> (boxes, scores)) for every frame from the CSV's first to its last (gaps
     filled with empty frame-sets at frame / fps); unknown cameras are a DataError at their first row."""
     previous: int | None = None

@@ -7,12 +7,13 @@ keeps the closing `]}` after the last feature, stepping back over it for the nex
 SIGTERM, an error mid-run) or killed half-way therefore leaves a readable `<out>.partial` holding every position
 it produced, and nothing at `<out>` that could pass for a complete run.
 
-Row fields (docs/RUNTIME.md): frame, t_s, lat_deg, lon_deg, [h_ell_m, h_msl_m when the model regresses height],
+Row fields (docs/RUNTIME.md): frame, t_s, time_utc (ISO 8601, empty when unknown), lat_deg, lon_deg, [h_ell_m, h_msl_m when the model regresses height],
 along_m, cross_m, dtt_nm, n_cameras, cameras (ids joined by ';'), latency_ms; with the track filter (the default)
 the position fields are the filtered track and raw_lat_deg, raw_lon_deg, [raw_h_ell_m], track (init, tracking,
-coast, rejected, restart, lost) and provisional (1 while the track is not confirmed) follow; latency_ms is left
-out with `with_latency=False` (`towerkit run --no-latency`). Frame-sets without a position keep their row with empty position fields (JSON
-null; GeoJSON skips them: it has no feature without a geometry).
+coast, rejected, restart, lost), provisional (1 while the track is not confirmed) and track_id (one per track,
+towerkit.runtime.track_ids) follow; latency_ms is left out with `with_latency=False` (`towerkit run
+--no-latency`). Frame-sets without a position keep their row with empty position fields (JSON null; GeoJSON skips
+them: it has no feature without a geometry); GeoJSON adds one LineString per track (towerkit.runtime.track_lines).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from typing import IO, Protocol
 
 from towerkit.errors import DataError
 from towerkit.files import fsync_directory
+from towerkit.runtime.track_lines import TrackLines
 
 
 @dataclass(frozen=True)
@@ -53,6 +55,11 @@ class PositionRow:
     track: str | None = None
     #: True while the track is not yet confirmed (M of N consistent estimates) or was just restarted.
     provisional: bool | None = None
+    #: ISO 8601 UTC time of the frame-set (towerkit.runtime.time_utc); None when neither a start time nor a
+    #: live feed's wall clock gives one.
+    time_utc: str | None = None
+    #: Which track the filtered position belongs to (a new id per track: towerkit.runtime.track_ids).
+    track_id: int | None = None
 
     @property
     def located(self) -> bool:
@@ -61,10 +68,10 @@ class PositionRow:
 
 def _columns(with_height: bool, with_track: bool = True, with_latency: bool = True) -> list[str]:
     height = ["h_ell_m", "h_msl_m"] if with_height else []
-    track = (["raw_lat_deg", "raw_lon_deg", *(["raw_h_ell_m"] if with_height else []), "track", "provisional"]
-             if with_track else [])
-    return ["frame", "t_s", "lat_deg", "lon_deg", *height, "along_m", "cross_m", "dtt_nm", "n_cameras", "cameras",
-            *(["latency_ms"] if with_latency else []), *track]
+    track = (["raw_lat_deg", "raw_lon_deg", *(["raw_h_ell_m"] if with_height else []), "track", "provisional",
+              "track_id"] if with_track else [])
+    return ["frame", "t_s", "time_utc", "lat_deg", "lon_deg", *height, "along_m", "cross_m", "dtt_nm", "n_cameras",
+            "cameras", *(["latency_ms"] if with_latency else []), *track]
 
 
 _DIGITS = {"t_s": 4, "lat_deg": 8, "lon_deg": 8, "h_ell_m": 2, "h_msl_m": 2, "along_m": 2, "cross_m": 2, "dtt_nm": 4,
@@ -196,7 +203,8 @@ def _csv_line(cells: list[object]) -> str:
 
 
 class GeoJsonSink(_PartialFile):
-    """A GeoJSON FeatureCollection of Point features (lon, lat[, h_ell_m]: RFC 7946 heights are ellipsoidal)."""
+    """A GeoJSON FeatureCollection of Point features (lon, lat[, h_ell_m]: RFC 7946 heights are ellipsoidal) and,
+    with the track filter, one LineString per track (written when the track ends)."""
 
     _HEAD = '{"type": "FeatureCollection", "features": [\n'
     _TAIL = "\n]}\n"
@@ -212,23 +220,35 @@ class GeoJsonSink(_PartialFile):
         self._tail_at = self.handle.tell()
         self.write_text(self._TAIL)
         self._count = 0
+        self._lines = TrackLines()
 
     def write(self, row: PositionRow) -> None:
-        if not row.located:
-            return
         values = row_values(row, self.with_height, self.with_track, self.with_latency)
-        coordinates = [values["lon_deg"], values["lat_deg"]]
-        if self.with_height and values.get("h_ell_m") is not None:
-            coordinates.append(values["h_ell_m"])
+        coordinates = None
+        if row.located:
+            coordinates = [values["lon_deg"], values["lat_deg"]]
+            if self.with_height and values.get("h_ell_m") is not None:
+                coordinates.append(values["h_ell_m"])
+        for line in self._lines.add(values, coordinates):  # a track that ended: its LineString
+            self._append(line)
+        if coordinates is None:
+            return
         properties = {k: v for k, v in values.items() if k not in ("lat_deg", "lon_deg")}
-        feature = {"type": "Feature", "geometry": {"type": "Point", "coordinates": coordinates}, "properties": properties}
+        self._append({"type": "Feature", "geometry": {"type": "Point", "coordinates": coordinates},
+                      "properties": properties})
+        self.rows += 1
+
+    def _append(self, feature: dict[str, object]) -> None:
+        """One more feature, the closing `]}` rewritten after it (the file stays valid GeoJSON)."""
         text = ("" if self._count == 0 else ",\n") + json.dumps(feature, allow_nan=False)
         self.write_text(text + self._TAIL, at=self._tail_at)
         self._tail_at += len(text.encode("utf-8"))
         self._count += 1
-        self.rows += 1
 
     def close(self) -> None:
+        if not self.closed:
+            for line in self._lines.finish():  # the last track's LineString
+                self._append(line)
         self.finish()
 
 

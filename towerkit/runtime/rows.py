@@ -70,6 +70,7 @@ class RowBuilder:
         if tracked is not None:
             fields["track"] = tracked.status
             fields["provisional"] = tracked.provisional if tracked.has_position else None
+            fields["track_id"] = self.track.track_id if self.track is not None else None
             if kept is not None:
                 fields.update(raw_lat_deg=kept[0], raw_lon_deg=kept[1], raw_h_ell_m=kept[2] if self.with_height else None)
         empty = dict.fromkeys(("lat_deg", "lon_deg", "h_ell_m", "h_msl_m", "along_m", "cross_m", "dtt_nm"))

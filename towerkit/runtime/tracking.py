@@ -15,6 +15,7 @@ from collections.abc import Callable
 from towerkit.bundle.load import Bundle
 from towerkit.positioning import RunwayPosition
 from towerkit.track import DEFAULT_MEASUREMENT, TrackEstimate, Tracker, TrackerConfig, measurement_noise_from_metrics
+from towerkit.runtime.track_ids import TrackNumbers
 
 
 def bundle_tracker_config(bundle: Bundle, base: TrackerConfig = TrackerConfig()) -> tuple[TrackerConfig, str | None]:
@@ -40,6 +41,9 @@ class TrackStage:
         self.notify = notify
         self.tracker = Tracker(resolved, runway_frame.touchdown_along_m, 3 if bundle.manifest.output.with_height else 2)
         self._last_t_s: float | None = None
+        self.numbers = TrackNumbers()
+        #: The id of the track of the latest `apply` (towerkit.runtime.track_ids); None while there is none.
+        self.track_id: int | None = None
 
     def apply(self, frame_index: int, t_s: float, position: RunwayPosition) -> TrackEstimate:
         """The filter's estimate at `t_s` (runway metres) with this frame-set's position as the measurement."""
@@ -47,4 +51,6 @@ class TrackStage:
             self.notify(f"frame {frame_index}: time {t_s:g} s is before the previous frame's; the track restarts")
             self.tracker.reset()
         self._last_t_s = t_s
-        return self.tracker.step(t_s, position.runway_m if position.located else None)
+        estimate = self.tracker.step(t_s, position.runway_m if position.located else None)
+        self.track_id = self.numbers.number(estimate.status)
+        return estimate
