@@ -33,8 +33,8 @@ def test_csv_partial_is_readable_after_every_row_and_renamed_at_close(tmp_path):
     sink.close()
     table = pd.read_csv(out, keep_default_na=True)
     assert list(table.columns) == ["frame", "t_s", "time_utc", "lat_deg", "lon_deg", "along_m", "cross_m", "dtt_nm",
-                                   "n_cameras", "cameras", "latency_ms", "raw_lat_deg", "raw_lon_deg", "track",
-                                   "provisional", "track_id"]
+                                   "n_cameras", "cameras", "camera_status", "latency_ms", "raw_lat_deg", "raw_lon_deg",
+                                   "track", "provisional", "track_id"]
     assert np.isnan(table.loc[1, "lat_deg"]) and table.loc[1, "n_cameras"] == 0
     assert table.loc[2, "cameras"] == "cam-a;cam-b" and table.loc[2, "lat_deg"] == pytest.approx(1.30002)
     assert not (tmp_path / "tracks.csv.partial").exists()
@@ -44,7 +44,7 @@ def test_csv_without_the_track_filter_has_no_track_columns(tmp_path):
     sink = CsvSink(tmp_path / "t.csv", with_height=True, with_track=False)
     sink.write(_row(0, height=True))
     sink.close()
-    assert list(pd.read_csv(tmp_path / "t.csv").columns)[-3:] == ["n_cameras", "cameras", "latency_ms"]
+    assert list(pd.read_csv(tmp_path / "t.csv").columns)[-4:] == ["n_cameras", "cameras", "camera_status", "latency_ms"]
 
 
 def test_geojson_is_valid_json_after_every_row(tmp_path):

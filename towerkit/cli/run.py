@@ -57,6 +57,8 @@ def run(
     detections: list[Path] = typer.Option([], "--detections",
                                           help="Per-frame boxes CSV instead of videos (docs/RUNTIME.md); repeat to "
                                                "merge several (e.g. one per camera) by time"),
+    site: Path = typer.Option(None, "--site", help="Site file (YAML: camera id -> feed URL, ${ENV} for secrets; "
+                                                   "docs/RUNTIME.md): live feeds that reconnect"),
     out: str = typer.Option(..., "--out", help="tracks.csv, tracks.geojson, tracks.jsonl, or - for JSON lines on stdout"),
     annotate: Path = typer.Option(None, "--annotate", help="Also write the annotated video (e.g. annotated.mp4)"),
     truth: Path = typer.Option(None, "--truth", help="truth.csv of the clip: draw the true position too (--annotate)"),
@@ -88,8 +90,8 @@ def run(
     from towerkit.runtime.loop import check_cameras
     from towerkit.runtime.time_utc import parse_start_time
 
-    if bool(video) == bool(detections):
-        raise DataError("give either --video CAMERA_ID=PATH (one per camera) or --detections boxes.csv")
+    if sum((bool(video), bool(detections), site is not None)) != 1:
+        raise DataError("give one of --video CAMERA_ID=PATH (one per camera), --site site.yaml or --detections boxes.csv")
     if annotate is not None and detections:
         raise DataError("--annotate needs the videos (--video); a detections CSV has no pixels to draw on")
     videos = _videos(video)
@@ -113,6 +115,12 @@ def run(
                 counts.append(video_properties(capture)[1])
                 capture.release()
         total = max(counts) if counts and max(counts) > 0 else None
+    loaded_site = None
+    if site is not None:
+        from towerkit.runtime.site import load_site
+
+        loaded_site = load_site(site)  # checked before any output exists; never prints an expanded address
+        check_cameras(opened, loaded_site.camera_ids)
     truth_positions = _truth(truth)
     properties = {"airport": opened.manifest.airport.icao, "runway": opened.runway, "bundle": str(bundle)}
     sink = open_sink(out, opened.manifest.output.with_height, properties, with_track=track, with_latency=latency)
@@ -137,6 +145,10 @@ def run(
             with stop_on_sigterm():
                 if videos:
                     summary = run_video(opened, videos, [sink], config, warn, annotate, on_row, truth_positions)
+                elif loaded_site is not None:
+                    from towerkit.runtime.site import run_site
+
+                    summary = run_site(opened, loaded_site, [sink], config, warn, annotate, on_row)
                 else:
                     summary = run_detections(opened, detections, [sink], config, warn, on_row)
         except BrokenPipeError:  # `--out - | head`: the reader left; stop quietly like any Unix filter

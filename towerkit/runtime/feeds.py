@@ -3,7 +3,9 @@
 Each video feed is decoded on its own reader thread into a small queue (OpenCV releases the GIL while decoding,
 so two feeds decode in parallel with detection), and frame-sets are assembled in step: frame index k of every
 live camera, at t_s = k / fps. A camera whose feed ends, stalls (no frame within `stall_timeout_s`) or raises is
-dropped with a warning and the others go on; the run ends when no camera is left.
+dropped with a warning and the others go on; the run ends when no camera is left. A live feed that reconnects
+(`towerkit.runtime.reconnect.ReconnectingSource`) is not dropped: while it reconnects or stalls the frame-sets go
+on without it (`LiveStatus`), and each frame-set carries every camera's status.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from towerkit.errors import DataError
+from towerkit.runtime.reconnect import LiveStatus
 
 class FrameSource(Protocol):
     """What a reader thread needs: `read() -> (ok, frame)` like cv2.VideoCapture, and `release()`."""
@@ -67,7 +70,7 @@ class ThreadedFeed:
 
     def __init__(self, camera_id: str, source: FrameSource, buffer: int = 4) -> None:
         self.camera_id = camera_id
-        self._source = source
+        self.source = self._source = source
         self._queue: queue.Queue[Any] = queue.Queue(maxsize=max(buffer, 1))
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"feed-{camera_id}", daemon=True)
@@ -99,6 +102,10 @@ class ThreadedFeed:
             except Exception:  # noqa: BLE001 - nothing useful to do with a failing release
                 pass
 
+    def buffered(self) -> int:
+        """Frames decoded and waiting in the queue."""
+        return self._queue.qsize()
+
     def next(self, timeout_s: float) -> tuple[str, Any]:
         """("frame", array) | ("end", None) | ("error", exception) | ("stall", None) after `timeout_s`."""
         try:
@@ -115,6 +122,9 @@ class ThreadedFeed:
         """Stop the reader and wait for it: a daemon thread still inside the decoder when the interpreter exits
         makes the C++ runtime abort the process ("terminate called without an active exception")."""
         self._stop.set()
+        stop = getattr(self._source, "stop", None)
+        if stop is not None:  # a reconnecting source waiting between attempts
+            stop()
         try:  # unblock a reader waiting on a full queue
             while True:
                 self._queue.get_nowait()
@@ -133,6 +143,8 @@ class FrameSet:
     images: dict[str, np.ndarray]
     ready_s: float
     wait_s: float = 0.0
+    #: camera id -> connected | reconnecting | stalled (towerkit.runtime.reconnect), for every camera still read.
+    status: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass
@@ -146,6 +158,11 @@ class FeedSet:
     first_frame_timeout_s: float = 30.0
     notify: Callable[[str], None] = print
     dropped: dict[str, str] = field(default_factory=dict)
+    live: LiveStatus | None = None
+
+    def __post_init__(self) -> None:
+        if self.live is None:
+            self.live = LiveStatus(self.notify)
 
     def drop(self, camera_id: str, frame_index: int, reason: str) -> None:
         """Stop reading `camera_id` (its feed ended, stalled or errored, or its detector failed) and say so."""
@@ -162,7 +179,8 @@ class FeedSet:
             while self.feeds:
                 started = time.perf_counter()
                 timeout = self.first_frame_timeout_s if frame_index == 0 else self.stall_timeout_s
-                results = {camera_id: self.feeds[camera_id].next(timeout) for camera_id in sorted(self.feeds)}
+                live = self.live
+                results = {c: self.feeds[c].next(live.wait_s(c, self.feeds[c], timeout)) for c in sorted(self.feeds)}
                 if all(kind == "end" for kind, _ in results.values()):
                     self.close()  # every feed ended together: the normal end of a clip, nothing to warn about
                     self.feeds.clear()
@@ -173,6 +191,7 @@ class FeedSet:
                         problem = _shape_problem(item, self.sizes[camera_id])
                         if problem is None:
                             images[camera_id] = item
+                            live.got_frame(camera_id, self.feeds[camera_id])
                             continue
                         if frame_index == 0:
                             raise DataError(f"camera {camera_id}: {problem}")
@@ -180,13 +199,18 @@ class FeedSet:
                     elif kind == "end":
                         self.drop(camera_id, frame_index, "feed ended")
                     elif kind == "stall":
-                        self.drop(camera_id, frame_index, f"no frame for {timeout:g} s (feed stalled)")
+                        if not live.stalled(camera_id, self.feeds[camera_id], timeout):
+                            self.drop(camera_id, frame_index, f"no frame_index for {timeout:g} s (feed stalled)")
                     else:
                         self.drop(camera_id, frame_index, f"feed error: {type(item).__name__}: {item}")
                 if not images:
+                    if live.waiting(self.feeds):  # live cameras may come back: wait for them, write nothing
+                        time.sleep(min(1.0 / self.fps, 0.1))
+                        continue
                     return
                 ready = time.perf_counter()
-                yield FrameSet(frame_index, frame_index / self.fps, images, ready, ready - started)
+                status = {c: live.status.get(c, "connected") for c in sorted(self.feeds)}
+                yield FrameSet(frame_index, frame_index / self.fps, images, ready, ready - started, status)
                 frame_index += 1
         finally:
             self.close()

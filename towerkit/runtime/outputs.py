@@ -8,7 +8,7 @@ SIGTERM, an error mid-run) or killed half-way therefore leaves a readable `<out>
 it produced, and nothing at `<out>` that could pass for a complete run.
 
 Row fields (docs/RUNTIME.md): frame, t_s, time_utc (ISO 8601, empty when unknown), lat_deg, lon_deg, [h_ell_m, h_msl_m when the model regresses height],
-along_m, cross_m, dtt_nm, n_cameras, cameras (ids joined by ';'), latency_ms; with the track filter (the default)
+along_m, cross_m, dtt_nm, n_cameras, cameras (ids joined by ';'), camera_status, latency_ms; with the track filter (the default)
 the position fields are the filtered track and raw_lat_deg, raw_lon_deg, [raw_h_ell_m], track (init, tracking,
 coast, rejected, restart, lost), provisional (1 while the track is not confirmed) and track_id (one per track,
 towerkit.runtime.track_ids) follow; latency_ms is left out with `with_latency=False` (`towerkit run
@@ -60,6 +60,8 @@ class PositionRow:
     time_utc: str | None = None
     #: Which track the filtered position belongs to (a new id per track: towerkit.runtime.track_ids).
     track_id: int | None = None
+    #: `id=connected|reconnecting|stalled;...` of the cameras being read (video runs; towerkit.runtime.reconnect).
+    camera_status: str | None = None
 
     @property
     def located(self) -> bool:
@@ -71,7 +73,7 @@ def _columns(with_height: bool, with_track: bool = True, with_latency: bool = Tr
     track = (["raw_lat_deg", "raw_lon_deg", *(["raw_h_ell_m"] if with_height else []), "track", "provisional",
               "track_id"] if with_track else [])
     return ["frame", "t_s", "time_utc", "lat_deg", "lon_deg", *height, "along_m", "cross_m", "dtt_nm", "n_cameras",
-            "cameras", *(["latency_ms"] if with_latency else []), *track]
+            "cameras", "camera_status", *(["latency_ms"] if with_latency else []), *track]
 
 
 _DIGITS = {"t_s": 4, "lat_deg": 8, "lon_deg": 8, "h_ell_m": 2, "h_msl_m": 2, "along_m": 2, "cross_m": 2, "dtt_nm": 4,
