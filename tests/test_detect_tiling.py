@@ -267,5 +267,25 @@ def test_overlap_slicing_finds_a_seam_aircraft_whole_without_a_second_pass():
 def test_second_pass_opens_at_most_max_windows():
     rects = [(50 + 150 * i, 100 + 60 * i, 12, 6) for i in range(8)]
     blob = BlobDetector()
-    TiledDetector(blob, TilingConfig(max_windows=2))(frame_with(rects))
+    TiledDetector(blob, TilingConfig(max_windows=2, merge_windows=False))(frame_with(rects))
     assert len(blob.calls) == 6 + 2
+
+
+def test_overlapping_second_pass_windows_are_merged_with_the_same_boxes():
+    """A cluster of hits (clutter, a formation) inside one 640 px window costs one second-pass call, not one per
+    hit, and finds exactly the boxes the unmerged second pass finds; a hit at a seam still gets its own window."""
+    cluster = [(300 + 40 * i, 300 + 25 * (i % 3), 10, 5) for i in range(6)]  # within 230 x 60 px
+    seam = (635, 800, 12, 6)  # cut by the x = 640 seam: its own window looks at it whole
+    frame = frame_with([*cluster, seam])
+    unmerged_blob, merged_blob = BlobDetector(), BlobDetector()
+    unmerged = TiledDetector(unmerged_blob, TilingConfig(merge_windows=False))
+    merged = TiledDetector(merged_blob, TilingConfig())
+    want, got = unmerged(frame), merged(frame)
+    np.testing.assert_array_equal(sorted(got.xywh.tolist()), sorted(want.xywh.tolist()))
+    np.testing.assert_array_equal(sorted(got.xywh.tolist()), sorted(extent_box(*r) for r in [*cluster, seam]))
+    assert unmerged.last_windows == 7 and len(unmerged_blob.calls) == 6 + 7  # one per hit (one for the seam's halves)
+    assert merged.last_windows == len(merged_blob.calls) - 6 < 4
+    # a hit too close to the edge of the window opened for another one is not merged into it
+    far = frame_with([(300, 300, 10, 5), (300, 625, 10, 5)])  # each 10 px from the other's window edge, less
+    spread = TiledDetector(BlobDetector(), TilingConfig())  # than its room (its size + the edge margin)
+    assert len(spread(far)) == 2 and spread.last_windows == 2

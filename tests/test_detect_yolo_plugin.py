@@ -146,7 +146,7 @@ def test_second_pass_windows_are_capped_at_the_strongest_hits(registry, tmp_path
             return inner(image)
 
     frame = np.full((640, 640, 3), 80, np.uint8)
-    TiledDetector(Counted(), TilingConfig(max_windows=3))(frame)
+    TiledDetector(Counted(), TilingConfig(max_windows=3, merge_windows=False))(frame)
     assert len(calls) == 1 + 3  # one tile, then three second-pass windows (not ten)
 
 

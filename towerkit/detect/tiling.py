@@ -10,8 +10,10 @@ the padding are dropped.
 
 Overlap slicing (`overlap_frac > 0`, like SAHI's sliced inference) cuts overlapping tiles instead, the last of
 each row and column ending on the frame's edge; an aircraft narrower than the overlap is whole in some tile.
-`max_windows` caps the second pass at the strongest coarse hits; a backend with `detect_batch` gets all tiles of
-a frame in one call.
+`max_windows` caps the second pass at the strongest coarse hits, and overlapping windows are merged
+(`merge_windows`): a hit lying whole inside a window already opened for a stronger hit, with room around it (its
+own size, or the frame's edge), is looked up in that window's boxes instead of opening one more window, so a
+cluster of hits costs one detector call. A backend with `detect_batch` gets all tiles of a frame in one call.
 
 ROI mode (`TiledDetector.detect(image, hints=[(x, y), ...])`) runs the detector only on small tiles centred on
 the positions predicted from the previous frame and falls back to full tiling when any hint finds nothing;
@@ -39,6 +41,8 @@ __all__ = [
 ]
 
 DetectFn = Callable[[np.ndarray], Detections]
+#: A window looked at: (x0, y0, extent in frame pixels, downsample factor).
+Window = tuple[int, int, int, int]
 
 
 class TilingConfig(BaseModel):
@@ -56,6 +60,9 @@ class TilingConfig(BaseModel):
     #: Second-pass windows per frame: the strongest coarse hits only (cost stays bounded on cluttered frames:
     #: every window is one more detector call); the other hits are kept as found unless a tile edge cut them.
     max_windows: int | None = Field(32, ge=1)
+    #: A second-pass hit inside a window already opened (whole, with its own size of room around it) reuses that
+    #: window's boxes instead of opening another: overlapping windows are merged.
+    merge_windows: bool = True
     #: Overlap slicing like SAHI's: > 0 replaces the padded grid by tiles overlapping by this fraction of a tile,
     #: the last of each row and column moved back to end on the frame's edge (no padding). An aircraft narrower
     #: than the overlap is whole in some tile, so seams need no second pass (set second_pass=false to save it).
@@ -176,6 +183,7 @@ class TiledDetector:
         name = inner.name if isinstance(inner, DetectorInfo) else getattr(detector, "__name__", "detector")
         self.info = DetectorInfo(name=f"tiled-{name}", version=inner.version if inner else "0")
         self.last_pass = "none"  # "full" or "roi": which path the latest call took (benchmarks, trackers)
+        self.last_windows = 0  # second-pass windows the latest full pass opened (detector calls; merged ones not)
 
     def __call__(self, image: np.ndarray) -> Detections:
         return self.detect(image)
@@ -215,6 +223,7 @@ class TiledDetector:
             # when no whole box holds its centre (an aircraft wider than the overlap)
             whole = coarse.filter(~cut)
             return self._merge(coarse.filter(~cut | ~_centres_in(coarse.xywh, whole.xywh, cfg.edge_margin_px)))
+        self.last_windows = 0
         if not cfg.second_pass or len(coarse) == 0:
             return self._merge(coarse)
         opened = coarse.xywh if cfg.max_windows is None else coarse.xywh[:cfg.max_windows]  # strongest first
@@ -229,21 +238,47 @@ class TiledDetector:
         was opened for, and a hit already inside a box found whole by an earlier window is not looked at again
         (the other half of a seam aircraft)."""
         parts: list[Detections] = []
+        opened: list[tuple[Window, Detections]] = []  # second-pass windows and all they found, for merging
         misses = 0
         for box in boxes:
             if refine and parts and _centres_in(box[None], Detections.concatenate(parts).xywh, 0.0)[0]:
                 continue
-            local = self._look(image, box, side)
+            reused = self._reusable(image, box, side, opened) if refine and self.config.merge_windows else None
+            if reused is not None:
+                local = reused
+            else:
+                local, window = self._look(image, box, side)
+                if refine:
+                    opened.append((window, local))
+                    self.last_windows += 1
             if refine:
                 local = local.filter(_about(local.xywh, box, self.config.edge_margin_px))
             misses += len(local) == 0
             parts.append(local)
         return Detections.concatenate(parts), misses
 
-    def _look(self, image: np.ndarray, box: np.ndarray, side: int) -> Detections:
+    def _reusable(self, image: np.ndarray, box: np.ndarray, side: int,
+                  opened: list[tuple[Window, Detections]]) -> Detections | None:
+        """The boxes of an opened window that holds `box` whole with room around it (its own size, unless the
+        window ends on the frame's edge there) at the scale `box` would get, or None."""
+        h, w = image.shape[:2]
+        size = float(max(box[2], box[3]))
+        scale = self._window_for(size, side)[1]
+        room = size + self.config.edge_margin_px * scale
+        low, high = box[:2] - box[2:] / 2, box[:2] + box[2:] / 2
+        for (x0, y0, extent, window_scale), found in opened:
+            if window_scale != scale:
+                continue
+            start, end = np.array([x0, y0], float), np.array([x0 + extent, y0 + extent], float)
+            at_edge_low, at_edge_high = start <= 0, end >= np.array([w, h])
+            if (((low - room >= start) | at_edge_low) & ((high + room <= end) | at_edge_high)).all():
+                return found
+        return None
+
+    def _look(self, image: np.ndarray, box: np.ndarray, side: int) -> tuple[Detections, Window]:
         """Detect on a window centred on `box`; boxes cut by the window are dropped, and when the one cut is
         `box`'s own object it is looked at again on the next larger window (tile, then 2 x tile downsampled),
-        centred on the cut box."""
+        centred on the cut box. Returns the boxes and the window looked at last (x0, y0, extent px, scale)."""
         cfg, (h, w) = self.config, image.shape[:2]
         window_side, scale = self._window_for(max(box[2], box[3]), side)
         centre = box[:2]
@@ -256,7 +291,7 @@ class TiledDetector:
             cut = inner_edge_mask(local, x0, y0, window_side, w, h, cfg.edge_margin_px * scale)
             own_cut = cut & _about(local.xywh, box, cfg.edge_margin_px)
             if not own_cut.any() or scale == 2:
-                return drop_outside(local.filter(~cut), w, h)
+                return drop_outside(local.filter(~cut), w, h), (x0, y0, window_side, scale)
             largest = int(np.argmax(np.where(own_cut, local.xywh[:, 2:].max(axis=1), -1.0)))
             centre = local.xywh[largest, :2]
             window_side, scale = (cfg.tile_px, 1) if window_side < cfg.tile_px else (2 * cfg.tile_px, 2)
