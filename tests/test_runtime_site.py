@@ -141,3 +141,57 @@ def test_cli_site_run_never_prints_the_credentials(setup, tmp_path: Path):
                              env={k: v for k, v in env.items() if k != "TK_CAM_PASSWORD"})
     assert missing.returncode == 2 and "TK_CAM_PASSWORD is not set" in missing.stderr
     assert len(missing.stderr.strip().splitlines()) == 1 and not (tmp_path / "x.csv").exists()
+
+
+def test_a_live_feed_that_stalls_is_kept_marked_stalled_and_comes_back(setup, tmp_path: Path):
+    """wsss-cam2's stream (its real clip through OpenCV) stops sending after 5 frames: after the stall timeout it
+    is `stalled`, kept and not waited for (the run goes on with wsss-cam1 at full speed); frames resume and it is
+    `connected` again."""
+    import threading
+
+    import cv2
+
+    from towerkit.runtime import run_sources
+    from towerkit.runtime.reconnect import ReconnectConfig, ReconnectingSource
+
+    resume = threading.Event()
+
+    class StallingStream:
+        def __init__(self, path: Path) -> None:
+            self.capture, self.reads = cv2.VideoCapture(str(path)), 0
+
+        def read(self):
+            self.reads += 1
+            if self.reads == 6:
+                resume.wait(20)  # the network hangs
+            return self.capture.read()
+
+        def release(self) -> None:
+            self.capture.release()
+
+    config = ReconnectConfig(initial_s=0.05, max_s=0.1)
+    messages: list[str] = []
+    sources = {
+        "wsss-cam1": ReconnectingSource("wsss-cam1", str(setup["wsss-cam1"]), "cam1.mp4", config, messages.append),
+        "wsss-cam2": ReconnectingSource("wsss-cam2", "unused", "cam2-stream", config, messages.append,
+                                        opener=lambda url, cfg: StallingStream(setup["wsss-cam2"])),
+    }
+    rows = []
+
+    def on_row(row) -> None:
+        rows.append(row)
+        if len(rows) == 25:
+            resume.set()
+
+    started = time.perf_counter()
+    summary = run_sources(open_bundle(setup["bundle"]), sources, [open_sink(tmp_path / "t.csv", False)],
+                          RuntimeConfig(max_frames=40, stall_timeout_s=0.3), messages.append, on_row=on_row)
+    resume.set()
+    assert summary.frames == 40 and summary.dropped == {}
+    status = [dict(item.split("=") for item in r.camera_status.split(";"))["wsss-cam2"] for r in rows]
+    stalled = status.index("stalled")
+    assert status[:stalled] == ["connected"] * stalled and stalled <= 6
+    assert set(status[stalled:25]) == {"stalled"} and "connected" in status[25:]
+    assert all("wsss-cam2" not in r.cameras for r in rows[stalled:25])
+    assert time.perf_counter() - started < 15  # one stall timeout, not one per frame-set
+    assert "camera wsss-cam2: stalled (no frame for 0.3 s)" in messages
