@@ -91,9 +91,11 @@ def test_verify_and_run_use_the_bundled_model_after_the_original_is_gone(yolo_bu
         assert "2 setting(s) use files inside the bundle" in str(report.checks)
         out = tmp_path / f"{name}.csv"
         cli("run", "--bundle", str(yolo_bundle[name]), "--video", f"wsss-cam1={yolo_bundle['video']}", "--out", str(out),
-            "--no-track")
+            "--no-track", "--start-time", "2026-12-16T16:30:00+08:00")
         rows = pd.read_csv(out)
         assert len(rows) == 3 and rows.lat_deg.notna().all() and (rows.cameras == "wsss-cam1").all()
+        # a video file: time_utc = --start-time (here in Singapore time) + frame / fps (the camera's 30 fps)
+        assert list(rows.time_utc) == ["2026-12-16T08:30:00.000Z", "2026-12-16T08:30:00.033Z", "2026-12-16T08:30:00.067Z"]
     # the same box replayed from a CSV gives the same positions: the detector saw BOX_PX
     boxes = tmp_path / "boxes.csv"
     pd.DataFrame([{"frame": k, "t_s": k / 25.0, "camera_id": "wsss-cam1", "x_px": BOX_PX[0], "y_px": BOX_PX[1],

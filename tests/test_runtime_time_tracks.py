@@ -70,7 +70,8 @@ def test_two_files_merged_by_time_give_the_rows_of_one_merged_file(site: Path, m
 def test_time_utc_is_the_start_time_plus_t_s(merged: pd.DataFrame):
     out = merged
     start = datetime(2026, 12, 16, 8, 30, tzinfo=timezone.utc)
-    expected = [(start + timedelta(seconds=t)).isoformat(timespec="milliseconds").replace("+00:00", "Z") for t in out.t_s]
+    expected = [(start + timedelta(milliseconds=round(f * 1000 / FPS))).isoformat(timespec="milliseconds")
+                .replace("+00:00", "Z") for f in out.frame]  # frame / fps, to the nearest millisecond
     assert list(out.time_utc) == expected
     assert out.time_utc.iloc[181] == "2026-12-16T08:30:06.033Z"
     for value in out.time_utc:  # ISO 8601, UTC

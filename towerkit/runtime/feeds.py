@@ -180,7 +180,7 @@ class FeedSet:
                 started = time.perf_counter()
                 timeout = self.first_frame_timeout_s if frame_index == 0 else self.stall_timeout_s
                 live = self.live
-                results = {c: self.feeds[c].next(live.wait_s(c, self.feeds[c], timeout)) for c in sorted(self.feeds)}
+                results = {c: live.next(c, self.feeds[c], timeout) for c in sorted(self.feeds)}
                 if all(kind == "end" for kind, _ in results.values()):
                     self.close()  # every feed ended together: the normal end of a clip, nothing to warn about
                     self.feeds.clear()

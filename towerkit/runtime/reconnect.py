@@ -89,8 +89,9 @@ class ReconnectingSource:
         self._capture: Any | None = None
         self._stop = threading.Event()
         self._last_frame_at = time.monotonic()
-        #: True while the feed is being reopened (read by LiveStatus from the consumer's thread).
-        self.reconnecting = True
+        #: True while the feed is being reopened after a failed open or a loss (read by LiveStatus from the
+        #: consumer's thread); False while connecting the first time and while frames arrive.
+        self.reconnecting = False
         self.reconnects = 0
 
     def read(self) -> tuple[bool, Any]:
@@ -135,6 +136,7 @@ class ReconnectingSource:
         if capture is not None:
             self._capture = capture
             return True
+        self.reconnecting = True
         delay = self._backoff.next()
         self._notify(f"camera {self.camera_id}: feed {self.display} {detail}; next try in {delay:g} s")
         self._stop.wait(delay)
@@ -172,6 +174,21 @@ class LiveStatus:
         if self.status.get(camera_id) != status:
             self.status[camera_id] = status
             self.notify(f"camera {camera_id}: {status}{why}")
+
+    def next(self, camera_id: str, feed: Any, timeout_s: float) -> tuple[str, Any]:
+        """`feed.next` for FeedSet: a live camera is waited for in short slices, so one that starts reconnecting
+        while the others have their frame (a failed first connection, a drop) stops holding the frame-set up."""
+        wait = self.wait_s(camera_id, feed, timeout_s)
+        if wait <= 0.0 or not self.is_live(feed.source):
+            return feed.next(wait)
+        deadline = time.perf_counter() + wait
+        while True:
+            left = deadline - time.perf_counter()
+            kind, item = feed.next(max(min(0.05, left), 0.0))
+            if kind != "stall" or left <= 0.05 or (feed.source.reconnecting and feed.buffered() == 0):
+                if kind == "stall" and feed.source.reconnecting:
+                    self._set(camera_id, "reconnecting")
+                return kind, item
 
     def wait_s(self, camera_id: str, feed: Any, timeout_s: float) -> float:
         """How long to wait for this camera's next frame (`feed`: a ThreadedFeed): not at all while its source

@@ -17,8 +17,9 @@ __all__ = ["UtcClock", "format_utc", "parse_start_time"]
 
 
 def format_utc(moment: datetime) -> str:
-    """ISO 8601 in UTC with milliseconds and a `Z` (e.g. 2026-12-16T20:10:00.040Z)."""
-    return moment.astimezone(timezone.utc).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+    """ISO 8601 in UTC, rounded to the millisecond, with a `Z` (e.g. 2026-12-16T20:10:00.067Z for 2/30 s)."""
+    rounded = moment.astimezone(timezone.utc) + timedelta(microseconds=500)  # isoformat truncates: round half up
+    return rounded.isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
 def parse_start_time(text: str) -> datetime:
