@@ -98,6 +98,15 @@ def test_register_adds_a_camera_from_the_run_directory_alone(walk: Path, tmp_pat
     assert (tmp_path / "runs/lszh-3/descriptors/cameras/LSZH/lszh-cam3.yaml").is_file()
     assert (tmp_path / "runs/lszh-3/descriptors/cameras/LSZH/lszh-cam1.yaml").is_file()
     assert "usable range" in result.output
+    # the added camera's model (whatever usable range the rule chose) bundles, verifies and runs (the walk's tree
+    # for LSZH: this directory's tree names lszh-cam3 without its airport, which discovery refuses)
+    cli("bundle", "build", "--model", "runs/lszh-3", "--out", "LSZH-14-3.tkb", "--root", str(walk))
+    assert "FAILED" not in cli("bundle", "verify", "LSZH-14-3.tkb")
+    chosen = json.loads((tmp_path / "LSZH-14-3.tkb/manifest.json").read_text())["cameras"][2]["min_box_width_px"]
+    assert chosen == json.loads((tmp_path / "runs/lszh-3/config.json").read_text())["cameras"][2]["min_box_width_px"]
+    cli("run", "--bundle", "LSZH-14-3.tkb", "--detections", str(walk / "boxes.csv"), "--out", "tracks-3.csv")
+    tracks = pd.read_csv(tmp_path / "tracks-3.csv")
+    assert len(tracks) > 100 and tracks.lat_deg.between(47.4, 47.8).all()
 
 
 def test_list_show_and_inspect_speak_json(walk: Path, monkeypatch):
