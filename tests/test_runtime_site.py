@@ -18,7 +18,8 @@ from benchmarks.untrained_bundle import approach_boxes, make_run, write_clip
 
 pytest.importorskip("torch")
 
-from towerkit.bundle import build_bundle, open_bundle  # noqa: E402
+from towerkit.bundle import open_bundle  # noqa: E402
+from towerkit.export import build_bundle  # noqa: E402
 from towerkit.errors import DataError  # noqa: E402
 from towerkit.runtime import RuntimeConfig, open_sink  # noqa: E402
 from towerkit.runtime.site import load_site, redact, run_site  # noqa: E402

@@ -17,7 +17,7 @@ from benchmarks.untrained_bundle import approach_boxes, make_run
 
 pytest.importorskip("torch")
 
-from towerkit.bundle import build_bundle  # noqa: E402
+from towerkit.export import build_bundle  # noqa: E402
 from towerkit.cli.main import app  # noqa: E402
 from towerkit.errors import DataError  # noqa: E402
 

@@ -32,7 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from towerkit.bundle.load import Bundle
 from towerkit.errors import DataError, first_validation_problem
 from towerkit.runtime.outputs import PositionRow, Sink
-from towerkit.runtime.pipeline import RunSummary, RuntimeConfig, check_cameras, run_sources
+from towerkit.runtime.loop import RunSummary, RuntimeConfig, check_cameras, run_sources
 from towerkit.runtime.reconnect import ReconnectConfig, ReconnectingSource
 
 __all__ = ["Site", "SiteFeed", "SiteFile", "Scrubber", "load_site", "redact", "run_site"]
