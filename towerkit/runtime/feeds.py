@@ -200,7 +200,7 @@ class FeedSet:
                         self.drop(camera_id, frame_index, "feed ended")
                     elif kind == "stall":
                         if not live.stalled(camera_id, self.feeds[camera_id], timeout):
-                            self.drop(camera_id, frame_index, f"no frame_index for {timeout:g} s (feed stalled)")
+                            self.drop(camera_id, frame_index, f"no frame for {timeout:g} s (feed stalled)")
                     else:
                         self.drop(camera_id, frame_index, f"feed error: {type(item).__name__}: {item}")
                 if not images:
