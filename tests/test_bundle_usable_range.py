@@ -40,7 +40,7 @@ def smoke_detections_csv(bundle, path: Path) -> np.ndarray:
     return mask
 
 
-@pytest.mark.parametrize("min_width_px", [0.0, 13.0, ONLY_WHEN_ALONE_PX])
+@pytest.mark.parametrize("min_width_px", [13.0, ONLY_WHEN_ALONE_PX])  # 0 (always used): every other bundle test
 def test_every_usable_range_bundles_verifies_runs_and_matches_torch(base_run: Path, tmp_path: Path, min_width_px: float):
     import torch
 
@@ -58,7 +58,7 @@ def test_every_usable_range_bundles_verifies_runs_and_matches_torch(base_run: Pa
     smoke = bundle.manifest.smoke
     boxes, mask = np.array(smoke.boxes_px), np.array(smoke.mask)
     small = mask[:, 2] & (boxes[:, 2, 2] < min_width_px) & mask[:, :2].any(axis=1)
-    assert small.any() == (min_width_px > 0)  # the smoke batch exercises the range
+    assert small.any()  # the smoke batch exercises the range
     model, _ = load_run(run)
     with torch.no_grad():
         box_tensor = torch.as_tensor(boxes, dtype=torch.float32)
