@@ -30,14 +30,18 @@ def base_run(tmp_path_factory, registry) -> Path:
 
 
 def smoke_detections_csv(bundle, path: Path) -> np.ndarray:
-    """The smoke batch as a detections CSV (frame k = smoke row k, one box per camera it masks); its rows' mask."""
+    """The smoke batch as a detections CSV (frame k = smoke row k, one box per camera it masks and whose centre is
+    inside that camera's image: the runtime discards the others); the mask of the boxes written."""
     smoke = bundle.manifest.smoke
     boxes, mask = np.array(smoke.boxes_px), np.array(smoke.mask)
-    rows = [{"frame": k, "t_s": k / 25.0, "camera_id": camera_id, "x_px": boxes[k, i, 0], "y_px": boxes[k, i, 1],
+    sizes = np.array([(c.intrinsics.width_px, c.intrinsics.height_px) for c in bundle.cameras], float)
+    inside = ((boxes[..., :2] >= -0.5) & (boxes[..., :2] <= sizes[None] - 0.5)).all(axis=2)
+    written = mask & inside
+    rows = [{"frame": k, "t_s": k / 30.0, "camera_id": camera_id, "x_px": boxes[k, i, 0], "y_px": boxes[k, i, 1],
              "w_px": boxes[k, i, 2], "h_px": boxes[k, i, 3], "score": 1.0}
-            for k in range(len(boxes)) for i, camera_id in enumerate(bundle.camera_ids) if mask[k, i]]
+            for k in range(len(boxes)) for i, camera_id in enumerate(bundle.camera_ids) if written[k, i]]
     pd.DataFrame(rows).to_csv(path, index=False)
-    return mask
+    return written
 
 
 @pytest.mark.parametrize("min_width_px", [13.0, ONLY_WHEN_ALONE_PX])  # 0 (always used): every other bundle test
@@ -68,12 +72,16 @@ def test_every_usable_range_bundles_verifies_runs_and_matches_torch(base_run: Pa
     np.testing.assert_allclose(got[rows], expected[rows], atol=1e-3)  # metres: the runtime's positions are torch's
 
     # run: the CLI over the smoke frame-sets writes torch's positions (per-frame estimates: --no-track)
-    smoke_detections_csv(bundle, tmp_path / "boxes.csv")
+    written = smoke_detections_csv(bundle, tmp_path / "boxes.csv")
     result = CliRunner().invoke(app, ["run", "--bundle", str(result.path), "--detections", str(tmp_path / "boxes.csv"),
                                       "--out", str(tmp_path / "out.csv"), "--no-track"], catch_exceptions=False)
     assert result.exit_code == 0, result.output
+    with torch.no_grad():
+        box_tensor = torch.as_tensor(boxes, dtype=torch.float32)
+        expected = model.estimate_m(box_tensor, model.usable(box_tensor, torch.as_tensor(written))).double().numpy()
     out = pd.read_csv(tmp_path / "out.csv")
-    assert len(out) == len(boxes) and out.lat_deg.notna().all()
+    assert len(out) == len(boxes) and (out.lat_deg.notna() == written.any(axis=1)).all() and written.all(axis=1).any()
+    out, expected = out[written.any(axis=1)], expected[written.any(axis=1)]
     np.testing.assert_allclose(out.along_m, expected[:, 0], atol=0.02)  # the CSV keeps centimetres
     np.testing.assert_allclose(out.cross_m, expected[:, 1], atol=0.02)
     lat, lon, _ = bundle.runway_frame().runway_to_geodetic(expected[:, 0], expected[:, 1], np.zeros(len(expected)))
