@@ -151,3 +151,11 @@ def test_verify_fails_on_a_setting_that_points_outside_the_bundle(yolo_bundle, t
     assert str(gone) in failure.detail and "no such file" in failure.detail
     assert [c.name for c in report.checks if c.ok][:4] == ["files, checksums and schemas", "models load",
                                                            "model signatures", "smoke inference"]
+
+
+def test_a_spec_without_file_settings_writes_no_assets_field():
+    """detector.json of a bundle without file settings is what a towerkit from before assets reads."""
+    from towerkit.detect.spec import DetectorSpec
+
+    data = json.loads(DetectorSpec(backend="contrast", settings={"k_sigma": 7.0}).to_json())
+    assert "assets" not in data and DetectorSpec.model_validate(data).assets == ()

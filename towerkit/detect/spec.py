@@ -94,4 +94,7 @@ class DetectorSpec(BaseModel):
         return DetectorSpec.model_validate({**self.model_dump(), **update})
 
     def to_json(self) -> bytes:
-        return (json.dumps(self.model_dump(mode="json"), indent=2) + "\n").encode("utf-8")
+        """detector.json bytes; `assets` only when there are some, so a bundle without file settings stays
+        readable by a towerkit from before assets (its DetectorSpec forbids unknown fields)."""
+        data = self.model_dump(mode="json", exclude={"assets"} if not self.assets else None)
+        return (json.dumps(data, indent=2) + "\n").encode("utf-8")
