@@ -94,3 +94,31 @@ def test_registry_with_run_fills_only_what_the_tree_lacks(tmp_path: Path, regist
     assert merged.path_of("wsss-cam1") == registry.path_of("wsss-cam1")  # the tree's own file wins
     assert registry.with_run(tmp_path / "no-run") is registry
     assert embedded_root().is_dir()
+
+
+def test_a_tree_camera_may_name_an_airport_only_the_run_carries(tmp_path):
+    """A new camera file in the user's tree, its airport only in the run directory: bundle build / camera add
+    must find both (the plain tree alone still refuses the camera, naming the airport)."""
+    import shutil
+
+    import pytest
+
+    from towerkit.descriptors import Registry
+    from towerkit.descriptors.registry import RUN_DESCRIPTORS_DIR
+    from towerkit.errors import DescriptorError
+
+    repo = Path(__file__).resolve().parents[1]
+    tree = tmp_path / "project"
+    (tree / "airports").mkdir(parents=True)
+    (tree / "cameras" / "WSSS").mkdir(parents=True)
+    shutil.copy(repo / "cameras" / "WSSS" / "wsss-cam3.yaml", tree / "cameras" / "WSSS" / "wsss-cam3.yaml")
+    run = tmp_path / "run"
+    (run / RUN_DESCRIPTORS_DIR / "airports").mkdir(parents=True)
+    shutil.copy(repo / "airports" / "WSSS.yaml", run / RUN_DESCRIPTORS_DIR / "airports" / "WSSS.yaml")
+
+    with pytest.raises(DescriptorError, match="unknown airport"):
+        Registry.discover(tree)
+    registry = Registry.discover_for_run(tree, run)
+    assert registry.camera("wsss-cam3").airport == "WSSS"
+    assert registry.airport("WSSS").icao == "WSSS"
+    assert registry.paths["camera:wsss-cam3"].is_relative_to(tree)

@@ -124,7 +124,7 @@ def camera_add(
     if path.suffix in (".yaml", ".yml") or path.is_file():
         descriptor = load_camera(path)
     else:  # an id: the descriptor tree first, else the copy the model's run directory carries
-        descriptor = Registry.discover(root).with_run(model).camera(camera)
+        descriptor = Registry.discover_for_run(root, model).camera(camera)
     base = AddCameraConfig()
     update: dict[str, Any] = {"seed": seed, "max_minutes": max_minutes, "threads": threads}
     if epochs is not None:
@@ -188,5 +188,5 @@ def camera_register(
 
     config = read_config(model)
     path = new_camera(camera_id, config.airport.icao, config.airport.runway, at, hfov, fx, size, aim_nm, roll, fps,
-                      root, descriptor, force, Registry.discover(root).with_run(model))
+                      root, descriptor, force, Registry.discover_for_run(root, model))
     camera_add(str(path), model, out, data, observations, epochs, seed, None, threads, root)

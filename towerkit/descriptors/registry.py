@@ -46,6 +46,16 @@ class Registry:
         found = find_root(root)
         return replace(cls.from_root(found.path), source=found.source)
 
+    @classmethod
+    def discover_for_run(cls, root: Path | str | None, run_dir: Path | str) -> "Registry":
+        """`discover(root).with_run(run_dir)`, except that the tree's cameras may name an airport only the run
+        carries (a new camera of an airport whose descriptor stayed in the run directory)."""
+        carried = Path(run_dir) / RUN_DESCRIPTORS_DIR
+        fallback = Registry.from_root(carried) if (carried / "airports").is_dir() else None
+        found = find_root(root)
+        tree = replace(cls.from_root(found.path, fallback), source=found.source)
+        return tree.with_run(run_dir)
+
     def with_run(self, run_dir: Path | str) -> "Registry":
         """This registry plus the descriptors a run directory carries for what this one lacks (this tree wins:
         a run's copy never overrides the user's file; the model's sha256 checks catch a changed descriptor)."""
@@ -59,8 +69,9 @@ class Registry:
         return replace(self, airports=airports, cameras=cameras, paths=paths)
 
     @classmethod
-    def from_root(cls, root: Path) -> "Registry":
-        """Load every descriptor under root; all problems of all files are collected into one DescriptorError."""
+    def from_root(cls, root: Path, fallback: "Registry | None" = None) -> "Registry":
+        """Load every descriptor under root; all problems of all files are collected into one DescriptorError.
+        `fallback`'s airports count for the cameras' cross-file checks (they are not added to this registry)."""
         root = Path(root)
         problems: list[str] = []
         airports: dict[str, Airport] = {}
@@ -88,8 +99,9 @@ class Registry:
             cameras[camera.id] = camera
             paths[f"camera:{camera.id}"] = path
         registry = cls(root=root, airports=airports, cameras=cameras, paths=paths)
+        checker = registry if fallback is None else replace(registry, airports={**fallback.airports, **airports})
         for camera in cameras.values():
-            problems.extend(registry.camera_problems(camera, paths[f"camera:{camera.id}"]))
+            problems.extend(checker.camera_problems(camera, paths[f"camera:{camera.id}"]))
         if problems:
             raise DescriptorError("\n".join(problems), problems)
         return registry

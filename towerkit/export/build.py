@@ -115,7 +115,7 @@ def build_bundle(
     detector = detector or DetectorSpec()
     as_zip = out.suffix.lower() == ".zip" if as_zip is None else as_zip
     model, config = load_run(run_dir)
-    registry = Registry.discover(root).with_run(run_dir)
+    registry = Registry.discover_for_run(root, run_dir)
     cameras = _camera_descriptors(registry, list(config.cameras))
     unknown = sorted(set(detector.camera_settings) - set(config.camera_ids))
     if unknown:
