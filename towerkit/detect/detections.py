@@ -18,7 +18,14 @@ import numpy as np
 
 from towerkit.errors import DetectorError
 
-__all__ = ["Detections"]
+__all__ = ["Detections", "centres_inside"]
+
+
+def centres_inside(xywh: np.ndarray, width_px: int, height_px: int) -> np.ndarray:
+    """(N,) bool: box centres inside a width x height image, pixel centres 0 .. size - 1 with half a pixel of slack
+    (the image's outer edge). Used wherever boxes are kept or dropped by where they are (tiling, the runtime guard)."""
+    x, y = xywh[:, 0], xywh[:, 1]
+    return (x >= -0.5) & (x <= width_px - 0.5) & (y >= -0.5) & (y <= height_px - 0.5)
 
 
 def _frozen(array: Any, dtype: type, shape_tail: tuple[int, ...], field: str) -> np.ndarray:

@@ -30,7 +30,7 @@ from collections.abc import Callable, Iterator, Sequence
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from towerkit.detect.detections import Detections
+from towerkit.detect.detections import Detections, centres_inside
 from towerkit.detect.nms import nms, stable_order
 from towerkit.detect.protocol import DetectorInfo, check_image
 from towerkit.errors import DetectorError
@@ -320,8 +320,7 @@ def _as_box(hint: Sequence[float]) -> tuple[float, float, float, float]:
 
 
 def _centre_inside(dets: Detections, width_px: int, height_px: int) -> np.ndarray:
-    x, y = dets.xywh[:, 0], dets.xywh[:, 1]
-    return (x >= -0.5) & (x <= width_px - 0.5) & (y >= -0.5) & (y <= height_px - 0.5)
+    return centres_inside(dets.xywh, width_px, height_px)
 
 
 def _centres_in(points_xywh: np.ndarray, boxes_xywh: np.ndarray, margin_px: float) -> np.ndarray:

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from towerkit.detect.detections import Detections
+from towerkit.detect.detections import Detections, centres_inside
 from towerkit.errors import DetectorError
 
 
@@ -90,8 +90,7 @@ def valid_boxes(found: Any, width_px: int, height_px: int) -> tuple[Detections, 
         raise BackendFault(f"backend returned {len(boxes)} boxes with {len(scores)} scores, {len(classes)} classes")
     with np.errstate(invalid="ignore"):
         keep = (np.isfinite(boxes).all(axis=1) & np.isfinite(scores) & (boxes[:, 2] > 0) & (boxes[:, 3] > 0)
-                & (boxes[:, 0] >= -0.5) & (boxes[:, 0] <= width_px - 0.5)
-                & (boxes[:, 1] >= -0.5) & (boxes[:, 1] <= height_px - 0.5)
+                & centres_inside(boxes, width_px, height_px)
                 & (boxes[:, 2] <= 2.0 * width_px) & (boxes[:, 3] <= 2.0 * height_px))
     rejected = int(len(boxes) - keep.sum())
     if rejected == 0:
