@@ -81,7 +81,7 @@ def eval_set(seeds: tuple[int, ...] = (1, 2), noise: NoiseConfig | None = NoiseC
             scenario_id=np.full(n, f"s{seed:02d}"), frame=np.arange(n), t_s=np.asarray(t.t_s, np.float64), time_of_day=np.full(n, times[k % len(times)]),
             lat_deg=t.lat_deg, lon_deg=t.lon_deg, h_ell_m=t.h_ell_m,
             runway_m=np.stack([t.along_m, t.cross_m, t.up_m], axis=1), dtt_nm=t.dtt_nm,
-            track_deg=t.track_deg, pitch_deg=t.pitch_deg, bank_deg=t.bank_deg,
+            track_deg=t.track_deg, heading_deg=t.heading_deg, pitch_deg=t.pitch_deg, bank_deg=t.bank_deg,
             true_boxes_px=true, visible=visible, boxes_px=boxes, detected=detected,
         ))
     merged = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
@@ -89,4 +89,4 @@ def eval_set(seeds: tuple[int, ...] = (1, 2), noise: NoiseConfig | None = NoiseC
 
 
 def true_attitude(samples: EvalSet) -> Attitude:
-    return Attitude(samples.track_deg, samples.pitch_deg, samples.bank_deg)
+    return Attitude(samples.heading_deg, samples.pitch_deg, samples.bank_deg)

@@ -7,6 +7,19 @@ import numpy as np
 from towerkit.camera import CameraModel
 from towerkit.descriptors import Airport, Camera
 from towerkit.geo import enu_to_geodetic
+from towerkit.sim.flight.trajectory import ApproachConfig
+
+#: The nominal intercept of the first simulator: no flight-technical error, no wind, the type's default approach
+#: speed (tests of the guidance geometry itself; docs/DATASET.md "Approaches as flown" for the defaults).
+CALM_INTERCEPT = dict(
+    family="intercept", lateral_fte_m=(0.0, 0.0), vertical_fte_m=(0.0, 0.0), lateral_fte_floor_m=0.0,
+    vertical_fte_floor_m=0.0, headwind_kt=(0.0, 0.0), crosswind_kt=(0.0, 0.0), approach_speed_model="type_default",
+)
+
+
+def calm_intercept(**updates: object) -> ApproachConfig:
+    """ApproachConfig of CALM_INTERCEPT with `updates`."""
+    return ApproachConfig(**{**CALM_INTERCEPT, **updates})
 
 
 def small_camera(camera: Camera, scale: float = 0.125, **updates: object) -> Camera:

@@ -30,7 +30,7 @@ def test_numpy_projection_equals_cv2_project_points_with_distortion():
 def test_projector_reproduces_the_simulators_true_boxes():
     t = trajectory(3)
     p = projector()
-    boxes = p.boxes(np.stack([t.along_m, t.cross_m, t.up_m], 1), Attitude(t.track_deg, t.pitch_deg, t.bank_deg))
+    boxes = p.boxes(np.stack([t.along_m, t.cross_m, t.up_m], 1), Attitude(t.heading_deg, t.pitch_deg, t.bank_deg))
     for j, model in enumerate(camera_models()):
         expected, _ = observe_boxes(t, model, aircraft_type("B738"))
         assert np.nanmax(np.abs(boxes[:, j] - expected)) < 1e-5
@@ -41,7 +41,7 @@ def test_cheap_projection_from_extreme_points_equals_the_full_one_nearby():
     t = trajectory(3)
     p = projector()
     pos = np.stack([t.along_m, t.cross_m, t.up_m], 1)
-    att = Attitude(t.track_deg, t.pitch_deg, t.bank_deg)
+    att = Attitude(t.heading_deg, t.pitch_deg, t.bank_deg)
     at = p.project(pos, att)
     moved = pos + [3.0, -0.5, 0.5]
     cheap = p.project(moved, att, at.extremes, at.rotations).boxes
@@ -91,7 +91,7 @@ def test_least_squares_is_efficient_at_the_cramer_rao_bound():
     i = int(np.argmin(np.abs(t.dtt_nm - 6.0)))
     n = 400
     pos = np.repeat([[t.along_m[i], t.cross_m[i], t.up_m[i]]], n, axis=0)
-    att = Attitude.constant(n, t.track_deg[i], t.pitch_deg[i], t.bank_deg[i])
+    att = Attitude.constant(n, t.heading_deg[i], t.pitch_deg[i], t.bank_deg[i])
     p = projector()
     true = p.boxes(pos, att)
     noise = NoiseConfig(miss_prob_large=0.0, miss_prob_small=0.0)

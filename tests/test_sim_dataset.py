@@ -88,7 +88,7 @@ def test_truth_csv_reproduces_the_stored_boxes(small_dataset, registry, wsss):
     rows = truth.iloc[::7]
     for camera_id in ("wsss-cam1", "wsss-cam2"):
         camera = CameraModel.from_descriptor(registry.camera(camera_id), wsss)
-        expected = independent_boxes(*(rows[c].to_numpy() for c in ("lat_deg", "lon_deg", "h_ell_m", "track_deg", "pitch_deg", "bank_deg")), vertices, camera)
+        expected = independent_boxes(*(rows[c].to_numpy() for c in ("lat_deg", "lon_deg", "h_ell_m", "heading_deg", "pitch_deg", "bank_deg")), vertices, camera)
         stored = rows[["scenario_id", "frame"]].merge(boxes[boxes["camera_id"] == camera_id], on=["scenario_id", "frame"])
         assert len(stored) == len(rows)
         np.testing.assert_allclose(stored[["true_x_px", "true_y_px"]].to_numpy(), expected[:, :2], atol=0.01)

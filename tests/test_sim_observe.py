@@ -53,7 +53,7 @@ def test_boxes_match_an_independent_pyproj_route(registry, approach, egll_approa
     t = sample(approach if icao == "WSSS" else egll_approach, 40)
     aircraft = B738 if icao == "WSSS" else aircraft_type("A359")
     boxes, _ = observe_boxes(t, camera, aircraft)
-    expected = independent_boxes(t.lat_deg, t.lon_deg, t.h_ell_m, t.track_deg, t.pitch_deg, t.bank_deg,
+    expected = independent_boxes(t.lat_deg, t.lon_deg, t.h_ell_m, t.heading_deg, t.pitch_deg, t.bank_deg,
                                  np.asarray(aircraft.mesh()[0]), camera)
     np.testing.assert_allclose(boxes, expected, atol=1e-6)
 

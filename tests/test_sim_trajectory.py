@@ -20,9 +20,9 @@ from towerkit.sim.flight.aircraft import KNOTS_PER_MPS, aircraft_type
 from towerkit.sim.flight.profile import vertical_profile
 from towerkit.sim.flight.trajectory import ApproachConfig, Trajectory, simulate_approach
 
-from .sim_helpers import without_fixes
+from .sim_helpers import calm_intercept, without_fixes
 
-CONFIG = ApproachConfig()
+CONFIG = calm_intercept(approach_speed_offset_kt=(0.0, 5.0))
 RUNWAYS = [("WSSS", "02L"), ("WSSS", "20R"), ("WSSS", "02C"), ("EGLL", "27R"), ("EGLL", "09L")]
 _CACHE: dict[tuple[str, str, int], Trajectory] = {}
 
@@ -186,7 +186,7 @@ def test_configuration_errors_say_what_is_wrong(wsss):
 
 
 def test_wide_body_flies_its_own_approach_speed(wsss):
-    config = ApproachConfig(aircraft="B77W", approach_speed_offset_kt=(0.0, 0.0))
+    config = calm_intercept(aircraft="B77W")
     t = simulate_approach(wsss, "02L", config, np.random.default_rng(5))
     assert t.gs_mps[-1] * KNOTS_PER_MPS == pytest.approx(aircraft_type("B77W").approach_speed_kt, abs=0.05)
     assert math.isclose(t.up_m[-1], wsss.runway("02L").ils.tch_m, abs_tol=2.0)

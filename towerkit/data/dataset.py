@@ -19,6 +19,8 @@ import pandas as pd
 from towerkit.data.frames import FrameSets, SlotBoxes, pivot_boxes
 from towerkit.data.schema import (
     BOX_COLUMNS,
+    LEGACY_SCENARIO_COLUMNS,
+    LEGACY_TRUTH_COLUMNS,
     SCENARIO_COLUMNS,
     SCHEMA_VERSION,
     TRUTH_COLUMNS,
@@ -133,8 +135,8 @@ def load_dataset(root: Path | str) -> Dataset:
         manifest = check_manifest(json.loads(path.read_text(encoding="utf-8")), path)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DataError(f"{path}: not valid JSON ({exc})") from None
-    scenarios = read_table(root / "scenarios.csv", SCENARIO_COLUMNS)
-    truth = read_table(root / "truth.csv", TRUTH_COLUMNS)
+    scenarios = read_table(root / "scenarios.csv", SCENARIO_COLUMNS, LEGACY_SCENARIO_COLUMNS)
+    truth = read_table(root / "truth.csv", TRUTH_COLUMNS, LEGACY_TRUTH_COLUMNS)
     boxes = read_table(root / "boxes.csv", BOX_COLUMNS)
     check_consistency(manifest, scenarios, truth, boxes, root)
     dataset = Dataset(root, manifest, scenarios, truth, boxes)

@@ -4,6 +4,7 @@ found. The simulator writes with these formats (towerkit.data.write_dataset); ev
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -17,11 +18,13 @@ FILES = ("manifest.json", "scenarios.csv", "truth.csv", "boxes.csv")
 
 SCENARIO_COLUMNS: dict[str, ColumnFormat] = {
     "scenario_id": "str", "split": "str", "time_of_day": "str", "aircraft_type": "str", "seed": "int",
-    "start_cross_m": 4, "start_up_m": 4, "start_speed_kt": 4, "n_samples": "int",
+    "start_cross_m": 4, "start_up_m": 4, "start_speed_kt": 4,
+    "family": "str", "lateral_fte_m": 4, "vertical_fte_m": 4, "headwind_kt": 4, "crosswind_kt": 4, "n_samples": "int",
 }
 TRUTH_COLUMNS: dict[str, ColumnFormat] = {
     "scenario_id": "str", "frame": "int", "t_s": 4, "lat_deg": 9, "lon_deg": 9, "h_ell_m": 4, "h_msl_m": 4,
-    "along_m": 4, "cross_m": 4, "up_m": 4, "dtt_nm": 6, "gs_mps": 4, "track_deg": 6, "pitch_deg": 6, "bank_deg": 6,
+    "along_m": 4, "cross_m": 4, "up_m": 4, "dtt_nm": 6, "gs_mps": 4, "track_deg": 6,
+    "heading_deg": 6, "pitch_deg": 6, "bank_deg": 6,
 }
 BOX_COLUMNS: dict[str, ColumnFormat] = {
     "scenario_id": "str", "frame": "int", "camera_id": "str", "visible": "int",
@@ -31,11 +34,21 @@ BOX_COLUMNS: dict[str, ColumnFormat] = {
 # Floats must parse correctly rounded (the floats written are the floats read): pandas >= 3 does by default,
 # older pandas needs the round-trip parser (deprecated in 3).
 _EXACT_FLOATS: dict[str, str] = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
-TEXT_COLUMNS = {"scenario_id": str, "split": str, "time_of_day": str, "aircraft_type": str, "camera_id": str}
+TEXT_COLUMNS = {"scenario_id": str, "split": str, "time_of_day": str, "aircraft_type": str, "camera_id": str, "family": str}
+
+Fill = Callable[[pd.DataFrame], object]
+#: Columns added to schema version 1 after its first datasets, and what a dataset written before them means by
+#: their absence: every approach was an intercept with no flight-technical error and no wind, flown heading = track.
+LEGACY_SCENARIO_COLUMNS: dict[str, Fill] = {
+    "family": lambda t: "intercept", "lateral_fte_m": lambda t: 0.0, "vertical_fte_m": lambda t: 0.0,
+    "headwind_kt": lambda t: 0.0, "crosswind_kt": lambda t: 0.0,
+}
+LEGACY_TRUTH_COLUMNS: dict[str, Fill] = {"heading_deg": lambda t: t["track_deg"]}
 
 
-def read_table(path: Path, columns: dict[str, ColumnFormat]) -> pd.DataFrame:
-    """Read one CSV of the dataset and check it has exactly the schema's columns, in order."""
+def read_table(path: Path, columns: dict[str, ColumnFormat], legacy: Mapping[str, Fill] | None = None) -> pd.DataFrame:
+    """Read one CSV of the dataset and check it has exactly the schema's columns, in order. A file that lacks only
+    some `legacy` columns (written before they existed) is accepted and gets them filled in by their rule."""
     if not path.is_file():
         raise DataError(f"{path}: missing; a dataset directory holds {', '.join(FILES)} (written by `towerkit simulate`)")
     try:
@@ -49,6 +62,11 @@ def read_table(path: Path, columns: dict[str, ColumnFormat]) -> pd.DataFrame:
     except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
         raise DataError(f"{path}: not a readable CSV ({str(exc).splitlines()[0]})") from None
     expected = list(columns)
+    absent = [c for c in (legacy or {}) if c not in table.columns]
+    if absent and list(table.columns) == [c for c in expected if c not in absent]:
+        for name in absent:
+            table[name] = legacy[name](table)  # type: ignore[index]
+        table = table[expected]
     if list(table.columns) != expected:
         missing = [c for c in expected if c not in table.columns]
         extra = [c for c in table.columns if c not in expected]

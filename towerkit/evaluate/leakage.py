@@ -9,6 +9,10 @@ trajectory and the same detector noise, so its error is a training error.
 What a run saw is read from its config.json `dataset` block: `fit_scenarios` (seed and start parameters of every
 train and validation scenario, written by `towerkit.train` since issue 11) or, for older runs, the scenario ids of
 `split.train` / `split.val` and the dataset's master `seed`, from which `scenario_seed` gives each one's seed.
+
+A start match needs equal START_PARAMETERS and, where both sides recorded them (runs and datasets since approaches
+are flown with FTE and wind), equal APPROACH_PARAMETERS: two controlled datasets (fixed speed, no FTE) can share a
+start point without sharing a trajectory.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from typing import Any
 import pandas as pd
 
 from towerkit.errors import DataError
-from towerkit.sim.flight.scenarios import START_PARAMETERS, scenario_seed
+from towerkit.sim.flight.scenarios import APPROACH_PARAMETERS, START_PARAMETERS, scenario_seed
 
 #: scenarios.csv stores them with 4 decimals; equal to that precision = the same start.
 _DECIMALS = 4
@@ -37,6 +41,7 @@ class SeenScenario:
     role: str
     seed: int | None
     start: tuple[float, ...] | None
+    draws: tuple[object, ...] | None = None
 
 
 def _start(row: Mapping[str, Any]) -> tuple[float, ...] | None:
@@ -46,13 +51,27 @@ def _start(row: Mapping[str, Any]) -> tuple[float, ...] | None:
         return None
 
 
+def _draws(row: Mapping[str, Any]) -> tuple[object, ...] | None:
+    try:
+        return tuple(
+            str(row[name]) if name == "family" else round(float(row[name]), _DECIMALS) for name in APPROACH_PARAMETERS
+        )
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def _same_approach(seen: SeenScenario, row: Mapping[str, Any]) -> bool:
+    draws = _draws(row)
+    return seen.draws is None or draws is None or seen.draws == draws
+
+
 def seen_scenarios(run_dataset: Mapping[str, Any]) -> list[SeenScenario]:
     """The train and validation scenarios of a run (its config.json `dataset` block; see the module docstring)."""
     recorded = run_dataset.get("fit_scenarios")
     if isinstance(recorded, list) and recorded:
         return [
             SeenScenario(str(r.get("scenario_id")), str(r.get("role")),
-                         None if r.get("seed") is None else int(r["seed"]), _start(r))
+                         None if r.get("seed") is None else int(r["seed"]), _start(r), _draws(r))
             for r in recorded if isinstance(r, Mapping)
         ]
     split = run_dataset.get("split") or {}
@@ -74,13 +93,17 @@ def refuse_seen_test_scenarios(
     trained or validated on."""
     seen = seen_scenarios(run_dataset)
     by_seed = {s.seed: s for s in seen if s.seed is not None}
-    by_start = {s.start: s for s in seen if s.start is not None}
+    by_start: dict[tuple[float, ...], list[SeenScenario]] = {}
+    for s in seen:
+        if s.start is not None:
+            by_start.setdefault(s.start, []).append(s)
     test = scenarios[scenarios["split"].astype(str) == "test"]
     for _, row in test.sort_values("scenario_id").iterrows():
         seed = int(row["seed"]) if "seed" in row and pd.notna(row["seed"]) else None
         hit, what = by_seed.get(seed), "seed"
         if hit is None:
-            hit, what = by_start.get(_start(row)), "start (" + ", ".join(START_PARAMETERS) + ")"
+            same = [s for s in by_start.get(_start(row), []) if _same_approach(s, row)]  # type: ignore[arg-type]
+            hit, what = (same[0] if same else None), "start (" + ", ".join(START_PARAMETERS) + ")"
         if hit is not None:
             role = "training" if hit.role == "train" else "validation"
             raise DataError(

@@ -49,18 +49,19 @@ def camera_to_pixel(
 
 @dataclass(frozen=True)
 class Attitude:
-    """Track, pitch and bank (deg) per frame (S,) (docs/CONVENTIONS.md section 5; scalars broadcast)."""
+    """Heading (the body yaw: track + crab), pitch and bank (deg) per frame (S,) (docs/CONVENTIONS.md section 5;
+    scalars broadcast)."""
 
-    track_deg: np.ndarray
+    heading_deg: np.ndarray
     pitch_deg: np.ndarray
     bank_deg: np.ndarray
 
     @classmethod
-    def constant(cls, n: int, track_deg: float, pitch_deg: float = 0.0, bank_deg: float = 0.0) -> "Attitude":
-        return cls(np.full(n, float(track_deg)), np.full(n, float(pitch_deg)), np.full(n, float(bank_deg)))
+    def constant(cls, n: int, heading_deg: float, pitch_deg: float = 0.0, bank_deg: float = 0.0) -> "Attitude":
+        return cls(np.full(n, float(heading_deg)), np.full(n, float(pitch_deg)), np.full(n, float(bank_deg)))
 
     def take(self, index: np.ndarray) -> "Attitude":
-        return Attitude(self.track_deg[index], self.pitch_deg[index], self.bank_deg[index])
+        return Attitude(self.heading_deg[index], self.pitch_deg[index], self.bank_deg[index])
 
 
 @dataclass(frozen=True)
@@ -117,7 +118,7 @@ class BoxProjector:
             centre_cam = np.stack([e, nn, u], axis=1) @ camera.rotation.T
             if rotations is None:
                 turned[:, j] = camera.rotation @ body_to_target_enu_rotation(
-                    attitude.track_deg, attitude.pitch_deg, attitude.bank_deg, lat, lon, camera.origin
+                    attitude.heading_deg, attitude.pitch_deg, attitude.bank_deg, lat, lon, camera.origin
                 ).reshape(n, 3, 3)
             for chunk in range(0, n, CHUNK_FRAMES):
                 part = slice(chunk, min(n, chunk + CHUNK_FRAMES))

@@ -30,8 +30,9 @@ class EvalSet:
     """S frames over N camera slots (`camera_ids`, sorted).
 
     Per frame (S,): scenario_id, frame, time_of_day ('HH:MM'), lat_deg, lon_deg, h_ell_m, runway_m (S, 3: along,
-    cross, up), dtt_nm (true distance to touchdown), track_deg, pitch_deg, bank_deg, and t_s (seconds since the
-    scenario's start; None when the source has no times: methods that filter over time then cannot run).
+    cross, up), dtt_nm (true distance to touchdown), track_deg, pitch_deg, bank_deg, t_s (seconds since the
+    scenario's start; None when the source has no times: methods that filter over time then cannot run) and
+    heading_deg (the body yaw; None at construction means no wind: heading = track).
     Per frame and camera: true_boxes_px (S, N, 4) and visible (S, N); boxes_px (S, N, 4, NaN where missed) and
     detected (S, N). Arrays are read-only; the `with_*` methods return new sets.
     """
@@ -53,8 +54,11 @@ class EvalSet:
     boxes_px: np.ndarray
     detected: np.ndarray
     t_s: np.ndarray | None = None
+    heading_deg: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if self.heading_deg is None:
+            object.__setattr__(self, "heading_deg", self.track_deg)
         n = self.frame.shape[0]
         for item in fields(self):
             value = getattr(self, item.name)
@@ -123,6 +127,7 @@ def eval_set_of(dataset: Dataset, split: str | None = "test") -> EvalSet:
         runway_m=rows[["along_m", "cross_m", "up_m"]].to_numpy(np.float64),
         dtt_nm=rows["dtt_nm"].to_numpy(np.float64),
         track_deg=rows["track_deg"].to_numpy(np.float64),
+        heading_deg=rows["heading_deg"].to_numpy(np.float64),
         pitch_deg=rows["pitch_deg"].to_numpy(np.float64),
         bank_deg=rows["bank_deg"].to_numpy(np.float64),
         true_boxes_px=slots.true_boxes_px[take],

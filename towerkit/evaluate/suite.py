@@ -147,7 +147,7 @@ def learned_result(name: str, positioner: Positioner, geometry: Geometry, sample
 
 def frame_bound(geometry: Geometry, samples: EvalSet) -> FrameBound:
     """The per-frame Cramer-Rao bound at the true positions and attitudes with each frame's detecting cameras."""
-    attitude = Attitude(samples.track_deg, samples.pitch_deg, samples.bank_deg)
+    attitude = Attitude(samples.heading_deg, samples.pitch_deg, samples.bank_deg)
     return cramer_rao_bound(
         geometry.projector(), samples.runway_m, attitude, samples.true_boxes_px, samples.detected, geometry.noise,
         geometry.profile_slope(samples.runway_m[:, 0]),

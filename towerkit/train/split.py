@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from towerkit.errors import DataError
-from towerkit.sim.flight.scenarios import START_PARAMETERS
+from towerkit.sim.flight.scenarios import APPROACH_PARAMETERS, START_PARAMETERS
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,7 @@ def split_scenarios(scenarios: pd.DataFrame, n_val: int, seed: int) -> ScenarioS
 
 
 def fit_scenario_records(scenarios: pd.DataFrame, split: ScenarioSplit) -> list[dict[str, Any]]:
-    """config.json `dataset.fit_scenarios`: id, role, seed and start parameters (scenarios.csv) of every train and
+    """config.json `dataset.fit_scenarios`: id, role, seed, start parameters and approach draws (scenarios.csv) of every train and
     validation scenario, so that an evaluation can refuse test scenarios the run has seen
     (`towerkit.evaluate.leakage`) whatever their id in another dataset."""
     table = scenarios.assign(scenario_id=scenarios["scenario_id"].astype(str)).set_index("scenario_id")
@@ -67,5 +67,9 @@ def fit_scenario_records(scenarios: pd.DataFrame, split: ScenarioSplit) -> list[
             if "seed" in table.columns:
                 record["seed"] = int(row["seed"])
             record.update({name: float(row[name]) for name in START_PARAMETERS if name in table.columns})
+            record.update({
+                name: (str(row[name]) if name == "family" else float(row[name]))
+                for name in APPROACH_PARAMETERS if name in table.columns
+            })
             records.append(record)
     return records

@@ -3,8 +3,9 @@
 Sources, per field:
 - span, length, fuselage width and height, wing area and quarter-chord sweep, engine count: OpenAP's aircraft
   properties (`openap.prop.aircraft`), which ship offline with the openap package.
-- approach speed: OpenAP's WRAP kinematic model (`openap.WRAP(code).finalapp_vcas()`, the default final-approach
-  calibrated airspeed fitted to ADS-B data). No wind and a sea-level airport: ground speed = TAS ~ CAS.
+- approach speed: OpenAP's WRAP kinematic model (`openap.WRAP(code).finalapp_vcas()`: the default final-approach
+  calibrated airspeed fitted to ADS-B data, and its minimum / maximum, the range the simulator draws from). A
+  sea-level airport is assumed: TAS ~ CAS (the trajectory adds the wind to get ground speed).
 - overall height (wheels to fin top; OpenAP has no such field): the manufacturers' published type dimensions
   (Boeing and Airbus airport-planning figures), in `_SUPPLEMENTS` below.
 - approach angle of attack and fuselage belly clearance: ASSUMED typical values (pitch on a 3 deg glide path is
@@ -59,6 +60,8 @@ class AircraftType(BaseModel):
     wing_sweep_deg: Annotated[float, Field(ge=0.0, lt=60.0)]
     n_engines: Annotated[int, Field(ge=2, le=4)]
     approach_speed_kt: Annotated[float, Field(gt=60.0, lt=250.0)]
+    approach_speed_min_kt: Annotated[float, Field(gt=60.0, lt=250.0)]
+    approach_speed_max_kt: Annotated[float, Field(gt=60.0, lt=250.0)]
     angle_of_attack_deg: Annotated[float, Field(ge=0.0, le=15.0)]
     belly_clearance_m: Positive
 
@@ -126,7 +129,7 @@ def aircraft_type(code: str) -> AircraftType:
     data = prop.aircraft(key)
     height_m, aoa_deg, clearance_m = _SUPPLEMENTS[key]
     wing, fuselage = data["wing"], data["fuselage"]
-    approach_mps = float(WRAP(key).finalapp_vcas()["default"])
+    approach = WRAP(key).finalapp_vcas()
     return AircraftType(
         code=key,
         name=str(data["aircraft"]),
@@ -138,7 +141,9 @@ def aircraft_type(code: str) -> AircraftType:
         wing_area_m2=float(wing["area"]),
         wing_sweep_deg=float(wing["sweep"]),
         n_engines=int(data["engine"]["number"]),
-        approach_speed_kt=approach_mps * KNOTS_PER_MPS,
+        approach_speed_kt=float(approach["default"]) * KNOTS_PER_MPS,
+        approach_speed_min_kt=float(approach["minimum"]) * KNOTS_PER_MPS,
+        approach_speed_max_kt=float(approach["maximum"]) * KNOTS_PER_MPS,
         angle_of_attack_deg=aoa_deg,
         belly_clearance_m=clearance_m,
     )

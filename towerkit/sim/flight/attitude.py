@@ -1,8 +1,8 @@
 """Aircraft attitude as rotations: body axes -> ENU at the aircraft -> ENU at a camera (docs/CONVENTIONS.md sections 3, 5).
 
-Body axes are x forward, y right, z down. Attitude is the aerospace 3-2-1 sequence: track (heading; no wind, so the
-two coincide) from true north clockwise, then pitch (nose up positive), then bank (right wing down positive, which is
-a right turn). Every function takes scalars or equal-length arrays; arrays of N samples give (N, 3, 3) stacks.
+Body axes are x forward, y right, z down. Attitude is the aerospace 3-2-1 sequence: heading (where the nose points:
+the ground track plus the crab angle in a crosswind; the argument keeps its historical name track_deg) from true
+north clockwise, then pitch (nose up positive), then bank (right wing down positive, which is a right turn). Every function takes scalars or equal-length arrays; arrays of N samples give (N, 3, 3) stacks.
 
 Directions move between the ENU frames of two places by the exact rotation through ECEF (no flat-earth shortcut): the
 result equals `towerkit.geo.enu_to_enu_rotation`, sample by sample, and the tests hold that.

@@ -28,9 +28,11 @@ SMOOTHSTEP_MAX_SLOPE = 1.875  # max of d/dt smoothstep(t), at t = 1/2
 class VerticalProfile:
     """Level at `level_up_m` (height above the threshold) until the glide path comes down to it, then the glide path.
 
-    The corner is rounded by a parabola tangent to both lines over `transition_m` centred on the intercept, so the
-    aircraft starts down half a transition early and joins the glide path from below: the profile never lies above
-    min(level, glide path). Far out, the runway's glide path is above the level segment (capture from below).
+    The corner is rounded over `transition_m` centred on the intercept: the slope goes from level to the glide path's
+    along a quintic smoothstep, so the aircraft starts down half a transition early and joins the glide path from
+    below (the slope is monotonic, so the curve never lies above min(level, glide path)), and the vertical
+    acceleration is continuous at both ends (a parabola would step it). Far out, the runway's glide path is above the
+    level segment (capture from below).
     """
 
     level_up_m: float
@@ -57,8 +59,9 @@ class VerticalProfile:
         start = self.level_end_along_m
         if self.transition_m <= 0.0:
             return np.minimum(self.level_up_m, self.glide_path_up_m(along))
-        into = np.clip(along - start, 0.0, self.transition_m)
-        fillet = self.level_up_m - self.tan_glide * into**2 / (2.0 * self.transition_m)
+        u = np.clip(along - start, 0.0, self.transition_m) / self.transition_m
+        # The integral of smoothstep from 0 to u (1/2 at u = 1: the same end point as the parabola it replaces).
+        fillet = self.level_up_m - self.tan_glide * self.transition_m * u**4 * (u * (u - 3.0) + 2.5)
         return np.where(along <= start + self.transition_m, fillet, self.glide_path_up_m(along))
 
 

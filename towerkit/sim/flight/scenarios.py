@@ -22,6 +22,9 @@ import numpy as np
 PAPER_TIMES_OF_DAY: tuple[str, ...] = ("06:00", "08:00", "12:00", "17:00", "18:00")
 #: The scenarios.csv columns that, with its seed and the approach configuration, define a scenario's trajectory.
 START_PARAMETERS: tuple[str, ...] = ("start_cross_m", "start_up_m", "start_speed_kt")
+#: The per-approach draws recorded beside them (trajectory.ApproachParameters; absent from datasets written before
+#: approaches were flown with FTE and wind, which read them as intercept, 0, 0, 0, 0).
+APPROACH_PARAMETERS: tuple[str, ...] = ("family", "lateral_fte_m", "vertical_fte_m", "headwind_kt", "crosswind_kt")
 _HHMM = re.compile(r"^([01][0-9]|2[0-3]):[0-5][0-9]$")
 
 

@@ -35,7 +35,7 @@ from towerkit.sim.flight.aircraft import KNOTS_PER_MPS, aircraft_type
 from towerkit.detect.noise import DetectorNoise, NoiseConfig
 from towerkit.sim.observation.observe import observe_boxes
 from towerkit.sim.flight.scenarios import PAPER_TIMES_OF_DAY, ScenarioSpec, noise_rng, scenario_grid, trajectory_rng, valid_time_of_day
-from towerkit.sim.flight.trajectory import TRAJECTORY_FIELDS, ApproachConfig, Trajectory, simulate_approach
+from towerkit.sim.flight.trajectory import TRAJECTORY_FIELDS, ApproachConfig, ApproachParameters, Trajectory, fly_approach
 
 Progress = Callable[[int, int, str], None]
 
@@ -91,13 +91,15 @@ def quantise(trajectory: Trajectory) -> Trajectory:
     return Trajectory.from_columns(columns)
 
 
-def simulate_scenario(airport: Airport, runway: str, spec: ScenarioSpec, config: DatasetConfig) -> Trajectory:
-    """The (quantised, possibly truncated) trajectory of one scenario of the grid."""
-    trajectory = simulate_approach(airport, runway, config.approach, trajectory_rng(spec.seed))
+def simulate_scenario(
+    airport: Airport, runway: str, spec: ScenarioSpec, config: DatasetConfig
+) -> tuple[Trajectory, ApproachParameters]:
+    """The (quantised, possibly truncated) trajectory of one scenario of the grid, and its per-approach draws."""
+    trajectory, parameters = fly_approach(airport, runway, config.approach, trajectory_rng(spec.seed))
     if config.max_seconds is not None:
         # The first max_seconds: samples with t_s < max_seconds (as the renderer counts frames), at least one.
         trajectory = trajectory.slice(stop=max(1, int(math.floor(config.max_seconds * config.approach.fps + 1e-9))))
-    return quantise(trajectory)
+    return quantise(trajectory), parameters
 
 
 def _camera_rows(
@@ -194,7 +196,7 @@ def generate_dataset(
     truth_parts: list[dict[str, np.ndarray]] = []
     box_parts: list[dict[str, np.ndarray]] = []
     for done, spec in enumerate(specs, start=1):
-        trajectory = simulate_scenario(airport, runway, spec, config)
+        trajectory, parameters = simulate_scenario(airport, runway, spec, config)
         n = len(trajectory)
         truth_parts.append({"scenario_id": np.full(n, spec.scenario_id, dtype=object), "frame": np.arange(n), **trajectory.columns()})
         rows = _camera_rows(trajectory, models, noise, code, spec.seed)
@@ -203,7 +205,7 @@ def generate_dataset(
         scenario_rows.append({
             "scenario_id": spec.scenario_id, "split": spec.split, "time_of_day": spec.time_of_day, "aircraft_type": code,
             "seed": spec.seed, "start_cross_m": float(trajectory.cross_m[0]), "start_up_m": float(trajectory.up_m[0]),
-            "start_speed_kt": float(trajectory.gs_mps[0] * KNOTS_PER_MPS), "n_samples": n,
+            "start_speed_kt": float(trajectory.gs_mps[0] * KNOTS_PER_MPS), **parameters.record(), "n_samples": n,
         })
         if progress is not None:
             progress(done, len(specs), spec.scenario_id)

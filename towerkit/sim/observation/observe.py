@@ -33,10 +33,13 @@ MIN_VISIBLE_WIDTH_PX = 3.0
 
 def camera_poses(trajectory: Trajectory, camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
     """Per sample: the aircraft origin in the camera's ENU frame (N, 3), metres, and the rotation (N, 3, 3) taking
-    body-axis vectors to the camera's ENU frame. A body point p is at centre + rotation @ p in camera ENU."""
+    body-axis vectors to the camera's ENU frame. A body point p is at centre + rotation @ p in camera ENU.
+
+    The body yaw is the heading (where the nose points), not the track: in a crosswind the aircraft crabs, and the
+    camera sees the fuselage at that angle."""
     centres = np.stack(geodetic_to_enu(trajectory.lat_deg, trajectory.lon_deg, trajectory.h_ell_m, camera.origin), axis=-1)
     rotations = body_to_target_enu_rotation(
-        trajectory.track_deg, trajectory.pitch_deg, trajectory.bank_deg, trajectory.lat_deg, trajectory.lon_deg, camera.origin
+        trajectory.heading_deg, trajectory.pitch_deg, trajectory.bank_deg, trajectory.lat_deg, trajectory.lon_deg, camera.origin
     )
     return centres.reshape(-1, 3), rotations.reshape(-1, 3, 3)
 
