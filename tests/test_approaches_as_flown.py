@@ -3,11 +3,15 @@ crab, reproducibility, and datasets written before heading_deg existed."""
 
 from __future__ import annotations
 
+import json
 import math
+import re
+import sys
 
 import numpy as np
 import pandas as pd
 import pytest
+import yaml
 
 from towerkit.camera import CameraModel
 from towerkit.data import load_dataset
@@ -290,3 +294,49 @@ def test_leakage_check_refuses_a_seen_approach_and_accepts_a_controlled_twin(sma
     legacy = {"fit_scenarios": [{k: v for k, v in r.items() if k not in APPROACH_PARAMETERS} for r in seen["fit_scenarios"]]}
     with pytest.raises(DataError, match="has the start"):  # a run from before the draws: the start alone decides
         refuse_seen_test_scenarios(tmp_path, legacy, other_wind, small_dataset)
+
+
+def simulate_cli(tmp_path, monkeypatch, *args: str) -> None:
+    """`towerkit simulate` in-process through the console entry point (errors -> one stderr line per problem, exit 2)."""
+    from towerkit.cli.main import main
+
+    monkeypatch.setattr(sys, "argv", ["towerkit", "simulate", "--airport", "WSSS", "--runway", "02L", "--scenarios", "2",
+                                      "--max-seconds", "1", "--cameras", "wsss-cam1", "--out", str(tmp_path / "d"), *args])
+    main()
+
+
+@pytest.mark.parametrize("suffix", [".yaml", ".json"])
+def test_simulate_flies_the_approach_file(tmp_path, monkeypatch, suffix):
+    fields = {"family": "straight_in", "lateral_offset_m": 25.0, "crosswind_kt": [10.0, 10.0], "headwind_kt": [0.0, 0.0]}
+    path = tmp_path / f"approach{suffix}"
+    path.write_text(json.dumps(fields) if suffix == ".json" else yaml.safe_dump(fields), encoding="utf-8")
+    with pytest.raises(SystemExit) as exit_:
+        simulate_cli(tmp_path, monkeypatch, "--approach", str(path))
+    assert exit_.value.code in (None, 0)
+    dataset = load_dataset(tmp_path / "d")
+    approach = ApproachConfig.model_validate(dataset.manifest["approach"])
+    assert approach.family == "straight_in" and approach.lateral_offset_m == 25.0 and approach.fps == 30.0
+    assert set(dataset.scenarios["family"]) == {"straight_in"}
+    crab = (dataset.truth["heading_deg"] - dataset.truth["track_deg"] + 180.0) % 360.0 - 180.0
+    assert (crab < -2.0).all()
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("straight_in_fraction: 1.5\n", r"approach.yaml:1:\d+: straight_in_fraction: Input should be less than or equal to 1"),
+        ("famliy: straight_in\n", r"approach.yaml:1:1: famliy: unknown key"),
+        ("crosswind_kt: [10, -10]\n", r"approach.yaml:1:\d+: crosswind_kt: a range must be two finite numbers"),
+        ("fps: 25\n", r"approach.yaml: fps: set by the cameras' frame rate"),
+        ("- 1\n", r"approach.yaml:1:1: \(document\): expected a mapping"),
+    ],
+)
+def test_a_bad_approach_file_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys, text, message):
+    path = tmp_path / "approach.yaml"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(SystemExit) as exit_:
+        simulate_cli(tmp_path, monkeypatch, "--approach", str(path))
+    assert exit_.value.code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and re.search(message, lines[0]), lines
+    assert not (tmp_path / "d").exists()

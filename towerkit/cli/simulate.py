@@ -25,6 +25,10 @@ def simulate(
     camera_ids: str = typer.Option(
         None, "--cameras", help="Comma-separated camera ids to observe with (default: every camera watching the runway)"
     ),
+    approach_file: Path = typer.Option(
+        None, "--approach", help="YAML or JSON of ApproachConfig fields (families, FTE, offsets, speeds, wind; "
+        "docs/DATASET.md 'Approaches as flown'); aircraft and fps come from --aircraft and the cameras",
+    ),
 ) -> None:
     """Generate the dataset (docs/DATASET.md); prints rows written and frames with a detection per camera."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -54,9 +58,9 @@ def simulate(
     if len(rates) != 1:
         raise DataError(f"the cameras watching {airport} {runway} run at different frame rates {rates}; one dataset has one rate")
     code = aircraft_type(aircraft).code
+    approach = ApproachConfig(aircraft=code, fps=rates[0]) if approach_file is None else load_approach(approach_file, code, rates[0])
     config = DatasetConfig(
-        n_scenarios=scenarios, seed=seed, approach=ApproachConfig(aircraft=code, fps=rates[0]),
-        max_seconds=max_seconds if max_seconds else None,
+        n_scenarios=scenarios, seed=seed, approach=approach, max_seconds=max_seconds if max_seconds else None,
     )
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, transient=True) as bar:
@@ -75,6 +79,22 @@ def simulate(
     )
     if render:
         _render(summary.out_dir, airport_descriptor, cameras, max_seconds if max_seconds else None)
+
+
+def load_approach(path: Path, aircraft: str, fps: float):  # type: ignore[no-untyped-def]
+    """The ApproachConfig of an --approach file (yaml.safe_load, validated by pydantic; one `file:line:col: field:
+    rule` line per problem, exit 2). aircraft and fps are the command's (--aircraft, the cameras' frame rate): a
+    file that sets them is refused rather than silently overridden."""
+    from towerkit.descriptors import load_model
+    from towerkit.errors import DataError
+    from towerkit.sim.flight.trajectory import ApproachConfig
+
+    loaded = load_model(Path(path), ApproachConfig)
+    fixed = sorted(loaded.model_fields_set & {"aircraft", "fps"})
+    if fixed:
+        source = "--aircraft" if fixed[0] == "aircraft" else "the cameras' frame rate"
+        raise DataError(f"{path}: {fixed[0]}: set by {source}, not by the approach file (remove it)")
+    return ApproachConfig.model_validate({**loaded.model_dump(), "aircraft": aircraft, "fps": fps})
 
 
 def _render(dataset_dir: Path, airport, cameras, max_seconds: float | None) -> None:  # type: ignore[no-untyped-def]
