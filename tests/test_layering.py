@@ -1,7 +1,7 @@
 """Architecture rules (docs/ARCHITECTURE.md), checked on the source: data flows one way down the package order, only
 the model, the trainer and the bundle export import torch, and the tower side needs nothing of the training side.
 
-ORDER lists the tower's packages first (up to `runtime`), then the training side; a package imports only packages
+ORDER lists the tower's packages first (up to `recorded`), then the training side; a package imports only packages
 before it. The tower side (TOWER_PACKAGES and TOWER_CLI) must import, directly or through anything it imports
 (function-level imports included: a lazy import still runs when the command does), neither a training-side package
 nor a module of the `train` extra, so `pip install towerkit` without extras runs bundles.
@@ -16,8 +16,8 @@ from towerkit.cli.extras import TRAIN_EXTRA_MODULES
 
 PACKAGE = Path(__file__).resolve().parents[1] / "towerkit"
 ORDER = ["errors", "files", "descriptors", "geo", "camera", "positioning", "track", "data", "detect", "bundle", "runtime",
-         "sim", "model", "train", "export", "evaluate", "workflows", "cli"]
-TOWER_PACKAGES = tuple(ORDER[:ORDER.index("runtime") + 1])
+         "recorded", "sim", "model", "train", "export", "evaluate", "workflows", "cli"]
+TOWER_PACKAGES = tuple(ORDER[:ORDER.index("recorded") + 1])
 TRAIN_PACKAGES = ("sim", "model", "train", "export", "evaluate", "workflows")
 TORCH_ALLOWED = ("towerkit.model", "towerkit.train", "towerkit.export")
 #: The CLI modules a tower runs (their commands need only the base install).

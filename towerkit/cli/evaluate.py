@@ -64,23 +64,35 @@ def _print_checks(output: Any) -> None:
 
 
 def evaluate(
-    model: Path = typer.Option(..., "--model", help="Trained run directory (model.safetensors, config.json)"),
-    data: Path = typer.Option(..., "--data", help="Dataset directory; its test scenarios are scored"),
+    model: Path = typer.Option(None, "--model", help="Trained run directory (model.safetensors, config.json)"),
+    data: Path = typer.Option(None, "--data", help="Dataset directory; its test scenarios are scored"),
     out: Path = typer.Option(..., "--out", help="Report directory to write (report.md, metrics.json, PNG figures)"),
+    recorded: Path = typer.Option(None, "--recorded", help="Recording directory (docs/DATASET.md, Recorded data) "
+                                  "to score instead of --data: camera boxes against ADS-B / multilateration truth"),
+    bundle: Path = typer.Option(None, "--bundle", help="With --recorded: a bundle (.tkb or directory) to score, "
+                                "through onnxruntime, instead of or beside --model"),
     extra: list[str] = typer.Option([], "--extra", help="More runs to score beside it, as NAME=RUN_DIR"),
     baselines: bool = typer.Option(True, "--baselines/--no-baselines", help="Geometric and monocular baselines"),
-    bound: bool = typer.Option(True, "--bound/--no-bound", help="Per-frame Cramer-Rao bound"),
+    bound: bool = typer.Option(True, "--bound/--no-bound", help="Per-frame Cramer-Rao bound (not on a recording)"),
     robustness: bool = typer.Option(True, "--robustness/--no-robustness", help="Camera missing, miscalibration, noise x2"),
     track: bool = typer.Option(True, "--track/--no-track", help="Also score the model through the causal track filter"),
     root: Path = root_option(),
 ) -> None:
-    """Score a trained model on a dataset's test scenarios against the paper, the baselines and the bound."""
+    """Score a trained model on a dataset's test scenarios (or a recording) against the paper, the baselines and the bound."""
+    from rich.markup import escape
+
     from towerkit.descriptors import Registry
     from towerkit.errors import DataError
     from towerkit.evaluate.suite import SuiteOptions
     from towerkit.workflows.evaluate_runs import REFERENCE, evaluate_runs
 
-    models = {REFERENCE: model}
+    if (data is None) == (recorded is None):
+        raise DataError("give exactly one of --data DATASET_DIR and --recorded RECORDING_DIR")
+    if bundle is not None and recorded is None:
+        raise DataError("--bundle scores a recording: pass --recorded RECORDING_DIR (datasets take --model)")
+    if model is None and bundle is None:
+        raise DataError("give the model to score: --model RUN_DIR" + (" or --bundle FILE.tkb" if recorded else ""))
+    models = {} if model is None else {REFERENCE: model}
     for item in extra:
         name, sep, path = item.partition("=")
         if not sep or not name or not path:
@@ -94,7 +106,18 @@ def evaluate(
     registry = Registry.discover(root)
     for run_dir in models.values():
         registry = registry.with_run(run_dir)  # cameras the tree lacks come from the runs' own copies
-    output = _run_with_progress(lambda progress: evaluate_runs(models, data, out, options, registry, progress))
+    if recorded is not None:
+        from towerkit.workflows.evaluate_recorded import evaluate_recorded
+
+        err = Console(stderr=True)
+
+        def warn(message: str) -> None:
+            err.print(f"[yellow]warning:[/yellow] {escape(message)}", soft_wrap=True)
+
+        output = _run_with_progress(lambda progress: evaluate_recorded(
+            recorded, out, models, bundle, options, registry, progress, warn))
+    else:
+        output = _run_with_progress(lambda progress: evaluate_runs(models, data, out, options, registry, progress))
     console.print(_summary(output))
     _print_checks(output)
     console.print(f"wrote {out / 'report.md'}, {out / 'metrics.json'} and figures", soft_wrap=True)

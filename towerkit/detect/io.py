@@ -53,14 +53,16 @@ def write_csv_atomic(table: pd.DataFrame, path: Path, float_format: str = "%.4f"
     write_csv_file(path, table, float_format)
 
 
-def read_csv_columns(path: Path | str, required: tuple[str, ...], what: str) -> pd.DataFrame:
-    """A CSV that must have the `required` columns (DataError naming the file and what is missing); camera_id as
-    text. Shared by every reader of towerkit's CSV formats (detections, truth, the runtime's boxes)."""
+def read_csv_columns(path: Path | str, required: tuple[str, ...], what: str, text: tuple[str, ...] = ()
+                     ) -> pd.DataFrame:
+    """A CSV that must have the `required` columns (DataError naming the file and what is missing); camera_id and
+    the `text` columns as text (an icao24 of digits stays '760001'). Shared by every reader of towerkit's CSV formats
+    (detections, truth, the runtime's boxes, recordings)."""
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{what} file {path} does not exist; pass the CSV written by the previous step")
     try:
-        table = pd.read_csv(path, dtype={"camera_id": str})
+        table = pd.read_csv(path, dtype={"camera_id": str, **{c: str for c in text}})
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise DataError(f"{path}: not a readable CSV ({exc})") from None
     missing = [c for c in required if c not in table.columns]
