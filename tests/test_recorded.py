@@ -372,3 +372,23 @@ def test_epoch_seconds_and_unsynchronised_cameras(recording, tmp_path):
     both = shifted.detected.all(axis=1)
     np.testing.assert_allclose((shifted.t_utc_s - full.t_utc_s)[both], 0.002, atol=1e-5)
     np.testing.assert_array_equal(shifted.detected, full.detected)
+
+
+def test_simulate_recorded_out_writes_the_test_split_as_a_recording(tmp_path, monkeypatch, capsys):
+    """`towerkit simulate --recorded-out` at the cameras' 30 fps: truth at 1 Hz (every 30th frame and the last one),
+    every detected frame aligned, one approach per test scenario at its local time of day."""
+    data, rec = tmp_path / "data", tmp_path / "rec"
+    code, out, err = towerkit(monkeypatch, capsys, "simulate", "--scenarios", "10", "--max-seconds", "4", "--out",
+                              str(data), "--cameras", ",".join(CAMERAS), "--recorded-out", str(rec),
+                              "--utc-offset-hours", "8")
+    assert code == 0, err
+    assert f"wrote the test scenarios as a recording to {rec}" in out
+    recording = load_recording(rec)
+    assert len(recording.surveillance) == 5 * 5  # frames 0, 30, 60, 90 and the last (119) of each test approach
+    aligned = align_recording(recording, frame_of(), notify=pytest.fail)
+    dataset = load_dataset(data)
+    test = dataset.scenarios[dataset.scenarios["split"] == "test"]
+    assert sorted(set(aligned.approach.tolist())) == sorted(test["scenario_id"])
+    assert sorted(set(aligned.time_of_day.tolist())) == sorted(test["time_of_day"])
+    detected_frames = dataset.boxes[dataset.boxes["scenario_id"].isin(test["scenario_id"]) & (dataset.boxes["detected"] == 1)]
+    assert len(aligned) == aligned.n_frame_sets == len(detected_frames.groupby(["scenario_id", "frame"]))

@@ -21,6 +21,12 @@ def simulate(
     aircraft: str = typer.Option("B738", help="Aircraft type code (B738, A320, A321, B789, B77W, A359, B744, A388)"),
     max_seconds: float = typer.Option(None, min=0.0, help="Keep only the first S seconds of each approach"),
     render: bool = typer.Option(False, "--render", help="Also render each scenario's video per camera (slow)"),
+    recorded_out: Path = typer.Option(None, "--recorded-out", help="Also write the test scenarios as a recording "
+                                      "directory (docs/DATASET.md, Recorded data): UTC boxes, 1 Hz ADS-B-like truth"),
+    recorded_qnh: float = typer.Option(1021.0, "--recorded-qnh", min=870.0, max=1085.0,
+                                       help="QNH (hPa) of the recording's barometric altitudes"),
+    utc_offset_hours: float = typer.Option(0.0, "--utc-offset-hours", min=-14.0, max=14.0,
+                                           help="The recording's local time (times of day) = UTC + this"),
     root: Path = root_option(),
     camera_ids: str = typer.Option(
         None, "--cameras", help="Comma-separated camera ids to observe with (default: every camera watching the runway)"
@@ -77,6 +83,12 @@ def simulate(
         f"(frames with a detection: {detections}) to {summary.out_dir} in {summary.seconds:.1f} s",
         soft_wrap=True,
     )
+    if recorded_out is not None:
+        from towerkit.recorded import RecordingWriteConfig, write_recording
+
+        write_recording(summary.out_dir, recorded_out,
+                        RecordingWriteConfig(qnh_hpa=recorded_qnh, utc_offset_hours=utc_offset_hours))
+        console.print(f"wrote the test scenarios as a recording to {recorded_out}", soft_wrap=True)
     if render:
         _render(summary.out_dir, airport_descriptor, cameras, max_seconds if max_seconds else None)
 
