@@ -76,6 +76,9 @@ def evaluate(
     bound: bool = typer.Option(True, "--bound/--no-bound", help="Per-frame Cramer-Rao bound (not on a recording)"),
     robustness: bool = typer.Option(True, "--robustness/--no-robustness", help="Camera missing, miscalibration, noise x2"),
     track: bool = typer.Option(True, "--track/--no-track", help="Also score the model through the causal track filter"),
+    ood: bool = typer.Option(False, "--ood", help="Also re-fly the test scenarios off the nominal approach (OUT/ood/, "
+                             "minutes) and score the runs against the geometric baselines there"),
+    reuse: bool = typer.Option(False, "--reuse", help="With --ood: keep OUT/ood/* datasets whose manifest matches"),
     root: Path = root_option(),
 ) -> None:
     """Score a trained model on a dataset's test scenarios (or a recording) against the paper, the baselines and the bound."""
@@ -90,6 +93,8 @@ def evaluate(
         raise DataError("give exactly one of --data DATASET_DIR and --recorded RECORDING_DIR")
     if bundle is not None and recorded is None:
         raise DataError("--bundle scores a recording: pass --recorded RECORDING_DIR (datasets take --model)")
+    if ood and recorded is not None:
+        raise DataError("--ood re-flies a simulated dataset's test scenarios: pass --data DATASET_DIR, not --recorded")
     if model is None and bundle is None:
         raise DataError("give the model to score: --model RUN_DIR" + (" or --bundle FILE.tkb" if recorded else ""))
     models = {} if model is None else {REFERENCE: model}
@@ -116,8 +121,17 @@ def evaluate(
 
         output = _run_with_progress(lambda progress: evaluate_recorded(
             recorded, out, models, bundle, options, registry, progress, warn))
-    else:
+    elif not ood:
         output = _run_with_progress(lambda progress: evaluate_runs(models, data, out, options, registry, progress))
+    else:
+        from towerkit.workflows.evaluate_runs import write_output
+        from towerkit.workflows.ood import OodConfig, run_ood, with_ood
+
+        output = _run_with_progress(lambda progress: evaluate_runs(models, data, None, options, registry, progress))
+        result = _run_with_progress(lambda progress: run_ood(models, data, out, output, OodConfig(reuse=reuse), options,
+                                                             registry, progress))
+        output = with_ood(output, result)
+        write_output(out, output, models)
     console.print(_summary(output))
     _print_checks(output)
     console.print(f"wrote {out / 'report.md'}, {out / 'metrics.json'} and figures", soft_wrap=True)
@@ -136,6 +150,8 @@ def paper(
     development_seed: bool = typer.Option(False, "--development-seed",
                                           help="Run on the development seed the defaults were chosen on (not held out)"),
     reuse: bool = typer.Option(False, "--reuse", help="Reuse OUT/data and OUT/runs/* of an earlier run (re-score only)"),
+    ood: bool = typer.Option(True, "--ood/--no-ood",
+                             help="The out-of-distribution stage: test scenarios re-flown off the nominal approach"),
     root: Path = root_option(),
     threads: int = typer.Option(2, "--threads", min=1, max=64,
                                 help="torch CPU threads (1 trains faster when other jobs share the cores)"),
@@ -152,6 +168,8 @@ def paper(
         overrides.update(one_view_cameras=(), same_budget_two_view=False)
     if not robustness:
         overrides["robustness"] = None
+    if not ood:
+        overrides["ood"] = None
     config = BenchmarkConfig.quick_config(**overrides) if quick else BenchmarkConfig.paper(**overrides)
     registry = Registry.discover(root)
 

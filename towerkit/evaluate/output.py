@@ -13,6 +13,7 @@ from towerkit.evaluate.plots import (
     plot_error_vs_distance,
     plot_latlon_errors,
     plot_methods,
+    plot_ood,
     plot_training_curves,
     plot_trajectories,
 )
@@ -72,6 +73,8 @@ def write_report_dir(
         written.append(path)
     if output.nominal:
         add(plot_methods(out / "methods.png", output.nominal, output.samples, bound))
+    if report.ood is not None:
+        add(plot_ood(out / "ood.png", report.ood))
     write_text_atomic(out / "metrics.json", report.to_json())
     write_text_atomic(out / "report.md", render_markdown(report, figures))
     return [out / "metrics.json", out / "report.md", *written]

@@ -6,7 +6,9 @@
   the paper's mean and the Cramer-Rao bound;
 - Fig. 10 `latlon_error.png`: latitude and longitude errors per bin (box plots);
 - `methods.png`: mean Euclidean error per bin of every method, the paper and the mean error an efficient estimator
-  would make at the bound (log scale).
+  would make at the bound (log scale);
+- `ood.png`: mean Euclidean error per bin under each out-of-distribution condition, the reference model against the
+  geometric baseline, with the reference's nominal errors (log scale).
 Boxes span the quartiles, whiskers the 5th to 95th percentiles; outliers are not drawn.
 """
 
@@ -201,6 +203,48 @@ def plot_training_curves(path: Path, history: Any) -> Path | None:
     return _save(fig, path)
 
 
+def plot_ood(path: Path, ood: Any) -> Path | None:
+    """One panel per scored OOD condition (towerkit.evaluate.ood.OodReport): the reference model and the geometric
+    baseline per bin under it (95 % approach-bootstrap intervals as bars) and the reference's nominal errors. None
+    when no condition was scored."""
+    scored = [c for c in ood.conditions if c.status == "scored"]
+    if not scored:
+        return None
+    plt = _pyplot()
+    cols = min(4, len(scored))
+    rows = (len(scored) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 2.8 * rows), layout="constrained", squeeze=False,
+                             sharex=True, sharey=True)
+    x = np.array(BIN_EDGES_NM[1:])
+
+    def draw(ax: Any, row: Any, style: str, label: str, shift: float) -> None:
+        if row is None:
+            return
+        mean = np.array([np.nan if g.mean is None else g.mean for g in row.by_distance])
+        low = np.array([np.nan if g.low is None else g.low for g in row.by_distance])
+        high = np.array([np.nan if g.high is None else g.high for g in row.by_distance])
+        ax.errorbar(x + shift, mean, yerr=np.vstack([mean - low, high - mean]), fmt=style, ms=4, capsize=2,
+                    label=label)
+
+    nominal = ood.nominal_method(ood.reference_method)
+    for ax, c in zip(axes.flat, scored):
+        draw(ax, nominal, "o:", f"{ood.reference_method}, nominal", -0.15)
+        draw(ax, c.method(ood.reference_method), "o-", ood.reference_method, 0.0)
+        draw(ax, c.method(ood.geometric_method), "s--", ood.geometric_method, 0.15)
+        ax.set_title(c.condition, fontsize=9)
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3, which="both")
+    for ax in axes.flat[len(scored):]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xticks(x, [bin_title(e) for e in x], fontsize=7)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("mean Euclidean error (m)", fontsize=8)
+    axes.flat[0].legend(fontsize=6)
+    fig.suptitle("out of distribution: test scenarios flown off the nominal approach", fontsize=11)
+    return _save(fig, path)
+
+
 FIGURE_CAPTIONS = {
     "training_curves.png": "Fig. 7: latitude and longitude MAPE and validation error during training",
     "trajectories.png": "Fig. 8: predicted versus true tracks of the test scenarios (runway frame)",
@@ -208,5 +252,7 @@ FIGURE_CAPTIONS = {
     "(triangles) and the Cramer-Rao bound (dashed)",
     "latlon_error.png": "Fig. 10: latitude and longitude errors per distance bin",
     "methods.png": "Mean Euclidean error of every method, the paper and the bound",
+    "ood.png": "Out of distribution: mean Euclidean error per bin under each condition, the reference model against "
+    "the geometric baseline (95 % approach-bootstrap intervals), with its nominal errors",
 }
 

@@ -192,6 +192,44 @@ def robustness_section(report: EvaluationReport) -> list[str]:
     return lines
 
 
+OOD_NOTE = (
+    "The test scenarios re-flown off the simulator's nominal approach (towerkit.workflows.ood): same scenario seeds, "
+    "so the same detector-noise streams and times of day; only the flown path differs. Cells: mean Euclidean error "
+    "(m) of {reference} / of the {geometric} baseline under the condition, and ({reference} under the condition) / "
+    "({reference} nominal). Checks per condition: every bin within {limit:g}x nominal, and at or below the geometric "
+    "baseline."
+)
+
+
+def ood_section(report: EvaluationReport) -> list[str]:
+    ood = report.ood
+    if ood is None:
+        return []
+    mark = {True: "yes", False: "**no**", None: "-"}
+    labels = [g.label for g in ood.nominal[0].by_distance] if ood.nominal else []
+    reference, geometric = ood.nominal_method(ood.reference_method), ood.nominal_method(ood.geometric_method)
+    head = ["condition"] + [bin_title(label) for label in labels] + [f"<= {ood.ratio_limit:g}x nominal", "<= geometric"]
+    rows = [["nominal"] + [f"{_f(a.mean)} / {_f(b.mean)}" for a, b in zip(reference.by_distance, geometric.by_distance)]
+            + ["", ""]] if reference is not None and geometric is not None else []
+    for c in ood.conditions:
+        if c.status != "scored":
+            continue
+        cells = [f"{_f(b.learned_m)} / {_f(b.geometric_m)} (x{_f(b.ratio_to_nominal, 2)})" for b in c.bins]
+        rows.append([c.condition] + cells + [mark[c.within_1_5x_nominal], mark[c.at_or_below_geometric]])
+    lines = ["## Out of distribution", "",
+             OOD_NOTE.format(reference=ood.reference_method, geometric=ood.geometric_method, limit=ood.ratio_limit), ""]
+    lines += [_table(head, rows), ""]
+    every = [("nominal", m) for m in ood.nominal] + [(c.condition, m) for c in ood.conditions for m in c.methods]
+    if every:
+        lines += ["Every method, mean Euclidean error (m) with its 95 % approach-bootstrap interval:", "",
+                  _table(["condition", "method"] + [bin_title(label) for label in labels] + ["all"],
+                         [[name, m.method] + [g.text() for g in m.by_distance] + [m.overall.text()] for name, m in every]),
+                  ""]
+    lines += [f"- {c.condition}: {c.note} ({', '.join(f'{k}={v}' for k, v in c.overrides.items())})"
+              + (f"; {c.reason}" if c.reason else f"; {c.data_dir}") for c in ood.conditions]
+    return lines + [""]
+
+
 INTERVALS_NOTE = (
     "Mean Euclidean error (m) with its 95 % bootstrap interval over test approaches: each resample draws the test "
     "approaches with replacement and keeps all of each one's frames (frames of one approach are not independent). "
@@ -265,6 +303,7 @@ def render_markdown(report: EvaluationReport, figures: Sequence[tuple[str, str]]
             lines += [f"Frames detected by {label}:", "", bound_table(bins), ""]
     lines += robustness_section(report)
     lines += intervals_section(report)
+    lines += ood_section(report)
     if ref is not None:
         lines += [f"## Breakdowns ({ref.method})", "", "By time of day:", "", breakdown_table(ref.by_time_of_day, "time"), "",
                   "By number of cameras that detected the aircraft:", "",

@@ -10,10 +10,12 @@
    wrong descriptors; a camera bumped after deployment and its recovery by `camera add`;
 5. evaluate on the test scenarios: Table II with the paper beside it, the geometric and monocular baselines, the
    per-frame Cramer-Rao bound, robustness, approach-bootstrap intervals; refuse a reused run that saw a test scenario;
-6. write the report directory (report.md, metrics.json, PNG figures, predictions.csv).
+6. out of distribution (towerkit.workflows.ood): the test scenarios re-flown off the nominal approach (offsets,
+   wind, speed, approach family), the trained runs against the geometric baselines;
+7. write the report directory (report.md, metrics.json, PNG figures, predictions.csv).
 
 Layout of OUT: data/ (the dataset), runs/learned/, runs/one-view-<camera>/, runs/two-view-short/ (run directories),
-robustness/ (its datasets and runs), then the report files at the top. Training runs use a fixed number of epochs
+robustness/ (its datasets and runs), ood/<condition>/ (the re-flown test scenarios), then the report files at the top. Training runs use a fixed number of epochs
 and samples per epoch so that the same command gives the same table; `max_minutes` is only a safety net (a run that
 hits it says so in the report).
 """
@@ -29,8 +31,10 @@ from typing import Annotated, Any
 from pydantic import BaseModel, ConfigDict, Field
 
 from towerkit.descriptors import Registry
+from towerkit.evaluate.ood import QUICK_CONDITIONS
 from towerkit.evaluate.suite import Progress, SuiteOptions, SuiteOutput
-from towerkit.workflows.evaluate_runs import REFERENCE, evaluate_runs
+from towerkit.workflows.evaluate_runs import REFERENCE, evaluate_runs, write_output
+from towerkit.workflows.ood import OodConfig
 from towerkit.workflows.robustness import SHORT_TWO_VIEW, RobustnessConfig
 from towerkit.sim.observation.dataset import DatasetConfig
 from towerkit.train.config import AddCameraConfig, PhaseConfig, TrainConfig
@@ -92,6 +96,8 @@ class BenchmarkConfig(BaseModel):
     robustness: RobustnessConfig | None = RobustnessConfig(
         training=SHORT_TRAINING, add_camera=AddCameraConfig(seed=MASTER_SEED, max_minutes=12.0))
     suite: SuiteOptions = SuiteOptions()
+    #: The out-of-distribution stage (None: skip): the test scenarios re-flown under each condition.
+    ood: OodConfig | None = OodConfig()
     quick: bool = False
     #: Reuse an existing dataset directory / trained run instead of simulating / training (same protocol checks).
     data_dir: Path | None = None
@@ -131,6 +137,7 @@ class BenchmarkConfig(BaseModel):
             "suite": SuiteOptions(miscalibration_deg=(0.5,)),
             "same_budget_two_view": False,
             "robustness": None,
+            "ood": OodConfig(conditions=QUICK_CONDITIONS),
             "quick": True,
         }
         settings.update(overrides)
@@ -177,6 +184,7 @@ def run_paper_benchmark(
     stages += ["train two-view (short schedule)"] if config.same_budget_two_view else []
     stages += ["robustness: simulate and train"] if config.robustness is not None else []
     stages += ["evaluate"]
+    stages += ["out of distribution"] if config.ood is not None else []
     notes: list[str] = [protocol_note(config.dataset.seed)]
 
     def begin(i: int) -> float:
@@ -230,11 +238,19 @@ def run_paper_benchmark(
         hook, more = _robustness(out, data_dir, models[REFERENCE], config, registry, train_reporter)
         trained.update(more)
         seconds[stages[-2]] = time.perf_counter() - started
-    started = begin(len(stages) - 1)
+    started = begin(stages.index("evaluate"))
     title = "towerkit paper benchmark" + (" (--quick: reduced protocol, not the paper's numbers)" if config.quick else "")
     fields = {"protocol": protocol_record(config), "runs": {name: run_budget(run) for name, run in trained.items()}}
-    output = evaluate_runs(models, data_dir, out, config.suite, registry, suite_progress, title, notes, hook, fields)
+    output = evaluate_runs(models, data_dir, None, config.suite, registry, suite_progress, title, notes, hook, fields)
     seconds["evaluate"] = time.perf_counter() - started
+    if config.ood is not None:
+        from towerkit.workflows.ood import run_ood, with_ood
+
+        started = begin(stages.index("out of distribution"))
+        ood = config.ood.model_copy(update={"reuse": config.ood.reuse or config.reuse})
+        output = with_ood(output, run_ood(models, data_dir, out, output, ood, config.suite, registry, suite_progress))
+        seconds["out of distribution"] = time.perf_counter() - started
+    write_output(out, output, models)
     if stage is not None:
         stage("done", len(stages), len(stages))
     return BenchmarkOutcome(out, output, seconds)

@@ -173,6 +173,12 @@ def evaluate_runs(
         "tracker_sigma_source": tracker_source, **dict(report_fields)})
     output = replace(output, report=report)
     if out_dir is not None:
-        history = read_history(Path(models[reference])) if reference is not None else None
-        write_report_dir(out_dir, output, history)
+        write_output(out_dir, output, models)
     return output
+
+
+def write_output(out_dir: Path, output: SuiteOutput, models: Mapping[str, Path]) -> None:
+    """The report directory of `output`, with the reference run's training curves."""
+    reference = next(iter(models), None)
+    history = read_history(Path(models[reference])) if reference is not None else None
+    write_report_dir(out_dir, output, history)

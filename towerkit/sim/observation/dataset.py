@@ -177,8 +177,12 @@ def generate_dataset(
     config: DatasetConfig,
     out_dir: Path,
     progress: Progress | None = None,
+    scenarios: Sequence[ScenarioSpec] | None = None,
 ) -> DatasetSummary:
     """Fly, observe and write the dataset directory; `progress(done, total, scenario_id)` after each scenario.
+
+    `scenarios` (default: the config's grid) flies only these, with their ids, splits and seeds: the out-of-distribution
+    datasets re-fly a dataset's test scenarios with another approach (towerkit.workflows.ood).
 
     Samples are taken at `config.approach.fps`: normally the cameras' frame rate (then frame k is video frame k, and
     `towerkit simulate` sets it so); a lower rate gives a sub-sampled box-level dataset (fast tests), which the
@@ -189,7 +193,8 @@ def generate_dataset(
     models = [CameraModel.from_descriptor(c, airport) for c in cameras]
     noise = DetectorNoise(config.noise)
     code = aircraft_type(config.approach.aircraft).code
-    specs = scenario_grid(config.n_scenarios, config.seed, config.times_of_day, config.test_per_time_of_day)
+    specs = list(scenarios) if scenarios is not None else scenario_grid(
+        config.n_scenarios, config.seed, config.times_of_day, config.test_per_time_of_day)
     out_dir = Path(out_dir)
 
     scenario_rows: list[dict[str, object]] = []
@@ -212,8 +217,10 @@ def generate_dataset(
 
     truth = _concat(truth_parts, list(TRUTH_COLUMNS))
     boxes = _concat(box_parts, list(BOX_COLUMNS))
-    scenarios = {name: np.array([row[name] for row in scenario_rows], dtype=object) for name in SCENARIO_COLUMNS}
-    counts = write_dataset(out_dir, _manifest(airport, runway, cameras, config), scenarios, truth, boxes)
+    table = {name: np.array([row[name] for row in scenario_rows], dtype=object) for name in SCENARIO_COLUMNS}
+    manifest = _manifest(airport, runway, cameras, config)
+    manifest["n_scenarios"] = len(specs)
+    counts = write_dataset(out_dir, manifest, table, truth, boxes)
     ids = np.asarray(boxes["camera_id"], dtype=object)
     return DatasetSummary(
         out_dir=out_dir,
