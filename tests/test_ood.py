@@ -35,10 +35,10 @@ BAD = OodCondition(name="bad range", overrides={"start_cross_m": (10.0, -10.0)})
 @pytest.fixture(scope="module")
 def scored(dataset, run_dir, tmp_path_factory):  # noqa: F811
     out = tmp_path_factory.mktemp("ood") / "report"
-    models = {REFERENCE: run_dir}
+    models = {REFERENCE: run_dir, "same run again": run_dir}
     nominal = evaluate_runs(models, dataset, None, SUITE, registry())
-    ood = run_ood(models, dataset, out, nominal, OodConfig(conditions=(SAME, HIGH, WIDE, UNKNOWN, BAD)), SUITE,
-                  registry())
+    config = OodConfig(conditions=(SAME, HIGH, WIDE, UNKNOWN, BAD), track=True, all_runs=True)
+    ood = run_ood(models, dataset, out, nominal, config, SUITE, registry())
     output = with_ood(nominal, ood)
     write_output(out, output, models)
     return out, nominal, ood
@@ -55,7 +55,7 @@ def test_section_table_and_figure_are_written(scored):
     assert [c.condition for c in report.ood.conditions] == ["unchanged", "start 150 m high", "start 900 m right",
                                                              "no such field", "bad range"]
     assert [m.method for m in report.ood.condition("start 150 m high").methods] == [
-        REFERENCE, TRACKED, GEOMETRIC, GEOMETRIC_PRIOR]
+        REFERENCE, "same run again", TRACKED, GEOMETRIC, GEOMETRIC_PRIOR]
     text = (out / "report.md").read_text()
     section = text[text.index("## Out of distribution"):]
     assert "| start 150 m high |" in section and "| nominal |" in section and "<= 1.5x nominal" in section
@@ -169,7 +169,7 @@ def test_benchmark_runs_the_stage_after_the_evaluation(dataset, run_dir, tmp_pat
     config = BenchmarkConfig.quick_config(
         data_dir=dataset, model_dir=run_dir, one_view_cameras=(), suite=SUITE.model_copy(update={"track": False}),
         dataset=DatasetConfig(n_scenarios=10, seed=0, approach=ApproachConfig(fps=0.5)),
-        ood=OodConfig(conditions=(HIGH, UNKNOWN), track=False))
+        ood=OodConfig(conditions=(HIGH, UNKNOWN)))
     stages: list[str] = []
     out = tmp_path / "bench"
     outcome = run_paper_benchmark(out, config, registry(), stage=lambda name, *_: stages.append(name))

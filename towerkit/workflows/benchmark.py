@@ -48,6 +48,8 @@ DEVELOPMENT_SEED = 0
 #: drawn for issue 11 (2026-12-16) and never used for any choice. The README's tables are this seed.
 MASTER_SEED = 20261216
 
+ROBUSTNESS_STAGE = "robustness: simulate and train"
+
 #: Stage callback: (stage description, stages done, stages in all).
 StageProgress = Callable[[str, int, int], None]
 
@@ -182,7 +184,7 @@ def run_paper_benchmark(
     seconds: dict[str, float] = {}
     stages = ["simulate", "train learned"] + [f"train one-view {c}" for c in config.one_view_cameras]
     stages += ["train two-view (short schedule)"] if config.same_budget_two_view else []
-    stages += ["robustness: simulate and train"] if config.robustness is not None else []
+    stages += [ROBUSTNESS_STAGE] if config.robustness is not None else []
     stages += ["evaluate"]
     stages += ["out of distribution"] if config.ood is not None else []
     notes: list[str] = [protocol_note(config.dataset.seed)]
@@ -234,10 +236,10 @@ def run_paper_benchmark(
         seconds[stages[i]] = time.perf_counter() - started
     hook, trained = None, dict(models)
     if config.robustness is not None:
-        started = begin(len(stages) - 2)
+        started = begin(stages.index(ROBUSTNESS_STAGE))
         hook, more = _robustness(out, data_dir, models[REFERENCE], config, registry, train_reporter)
         trained.update(more)
-        seconds[stages[-2]] = time.perf_counter() - started
+        seconds[ROBUSTNESS_STAGE] = time.perf_counter() - started
     started = begin(stages.index("evaluate"))
     title = "towerkit paper benchmark" + (" (--quick: reduced protocol, not the paper's numbers)" if config.quick else "")
     fields = {"protocol": protocol_record(config), "runs": {name: run_budget(run) for name, run in trained.items()}}

@@ -44,8 +44,12 @@ class OodConfig(BaseModel):
 
     conditions: tuple[OodCondition, ...] = DEFAULT_CONDITIONS
     reuse: bool = False
-    #: Also score the reference model through the track filter under each condition (cheap: seconds).
-    track: bool = True
+    #: Also score the other learned runs (the benchmark's one-view and short-schedule models), not only the reference:
+    #: each costs about as much as the geometric baseline per condition (measured: docs/EVALUATION.md).
+    all_runs: bool = False
+    #: Also score the reference model through the track filter: a per-frame Python loop, about half of a condition's
+    #: time at 30 fps, so off by default.
+    track: bool = False
 
 
 def folder_name(condition: str) -> str:
@@ -148,8 +152,8 @@ def run_ood(
     registry: Registry | None = None,
     progress: Progress | None = None,
 ) -> OodReport:
-    """Fly every condition of `config` into `out_dir`/ood/<condition>/ and score `models` (name -> RUN_DIR; the first
-    is the reference) and the geometric baselines on it; `nominal` is the suite's output on the nominal test split
+    """Fly every condition of `config` into `out_dir`/ood/<condition>/ and score the reference run (the first of
+    `models`, name -> RUN_DIR; all of them with `config.all_runs`) and the geometric baselines on it; `nominal` is the suite's output on the nominal test split
     (its per-frame results give the nominal rows). Conditions this towerkit cannot fly are skipped with the reason."""
     from towerkit.data import load_dataset
     from towerkit.workflows.evaluate_runs import geometry_of, load_positioner, refuse_seen_scenarios, tracker_for_run
@@ -160,10 +164,11 @@ def run_ood(
     dataset = load_dataset(data_dir)
     geometry = geometry_of(dataset, registry)
     base, specs = source_config(dataset), held_out_specs(dataset)
-    positioners = {name: load_positioner(Path(run), geometry) for name, run in models.items()}
+    scored_runs = dict(models) if config.all_runs else {reference: models[reference]}
+    positioners = {name: load_positioner(Path(run), geometry) for name, run in scored_runs.items()}
     if config.track and options.track and options.tracker.measurement is None:
         options = options.model_copy(update={"tracker": tracker_for_run(Path(models[reference]), options.tracker)[0]})
-    wanted = set(positioners) | {TRACKED, GEOMETRIC, GEOMETRIC_PRIOR}
+    wanted = set(positioners) | {GEOMETRIC, GEOMETRIC_PRIOR} | ({TRACKED} if config.track else set())
     rows = {r.method: r for r in _intervals({k: v for k, v in nominal.nominal.items() if k in wanted},
                                             nominal.samples, "")}
     results = []
