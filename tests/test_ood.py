@@ -22,7 +22,7 @@ from towerkit.workflows.evaluate_runs import REFERENCE, evaluate_runs, refuse_se
 from towerkit.workflows.ood import OodConfig, run_ood, simulate_condition, source_config, with_ood
 
 from .evaluate_helpers import registry
-from .test_evaluate_report import PNG_MAGIC, dataset, run_dir  # noqa: F401  (module fixtures: 10 scenarios, a tiny run)
+from .test_evaluate_report import PNG_MAGIC, dataset, run_dir, towerkit  # noqa: F401  (module fixtures: 10 scenarios, a tiny run)
 
 SUITE = SuiteOptions(bound=False, camera_missing=False, miscalibration_deg=(), noise_factor=None)
 SAME = OodCondition(name="unchanged", overrides={"start_altitude_offset_m": (-60.0, 60.0)}, note="the nominal range")
@@ -180,3 +180,19 @@ def test_benchmark_runs_the_stage_after_the_evaluation(dataset, run_dir, tmp_pat
     assert "out of distribution" in outcome.seconds and "## Out of distribution" in (out / "report.md").read_text()
     quick = BenchmarkConfig.quick_config()
     assert quick.ood is not None and len(quick.ood.conditions) == 4 and len(BenchmarkConfig().ood.conditions) == 16
+
+
+def test_evaluate_cli_runs_the_stage_with_the_default_conditions(dataset, run_dir, tmp_path, monkeypatch, capsys):  # noqa: F811
+    from towerkit.evaluate.ood import DEFAULT_CONDITIONS, condition_approach
+    from towerkit.sim.flight.trajectory import ApproachConfig
+
+    out = tmp_path / "r"
+    code, _, stderr = towerkit(monkeypatch, capsys, "evaluate", "--model", str(run_dir), "--data", str(dataset),
+                               "--out", str(out), "--no-robustness", "--no-bound", "--no-track", "--ood")
+    assert code == 0, stderr
+    ood = read_report(out / "metrics.json").ood
+    assert [c.condition for c in ood.conditions] == [c.name for c in DEFAULT_CONDITIONS]
+    for condition, wanted in zip(ood.conditions, DEFAULT_CONDITIONS):  # skipped exactly where this towerkit lacks a field
+        flyable = not isinstance(condition_approach(ApproachConfig(), wanted), str)
+        assert condition.status == ("scored" if flyable else "skipped")
+        assert flyable or "has no field" in condition.reason

@@ -68,7 +68,7 @@ def condition_approach(base: ApproachConfig, condition: OodCondition) -> Approac
     except ValidationError as exc:
         first = exc.errors()[0]
         where = ".".join(str(p) for p in first["loc"])
-        return f"skipped: ApproachConfig.{where}: {first['msg']} (got {condition.overrides})"
+        return f"skipped: ApproachConfig.{where}: {first['msg']}"
 
 
 class _Frozen(BaseModel):

@@ -225,8 +225,10 @@ def ood_section(report: EvaluationReport) -> list[str]:
                   _table(["condition", "method"] + [bin_title(label) for label in labels] + ["all"],
                          [[name, m.method] + [g.text() for g in m.by_distance] + [m.overall.text()] for name, m in every]),
                   ""]
-    lines += [f"- {c.condition}: {c.note} ({', '.join(f'{k}={v}' for k, v in c.overrides.items())})"
-              + (f"; {c.reason}" if c.reason else f"; {c.data_dir}") for c in ood.conditions]
+    for c in ood.conditions:
+        overrides = ", ".join(f"{k}={v}" for k, v in c.overrides.items())
+        lines.append(f"- {c.condition}: " + (f"{c.note} ({overrides})" if c.note else overrides)
+                     + (f"; {c.reason}" if c.reason else f"; {c.data_dir}"))
     return lines + [""]
 
 
