@@ -39,8 +39,8 @@ def _c(name: str, note: str, **overrides: Any) -> OodCondition:
     return OodCondition(name=name, overrides=overrides, note=note)
 
 
-#: The benchmark's conditions (issue 17 item 3). Their fields come with the as-flown simulator (issue 17 item 1); a
-#: towerkit whose ApproachConfig lacks a field skips the condition and says so.
+#: The benchmark's conditions (issue 17 item 3), flown with the as-flown simulator's fields (issue 17 item 1); an
+#: ApproachConfig that lacks a field skips the condition and says so.
 DEFAULT_CONDITIONS: tuple[OodCondition, ...] = (
     *(_c(f"lateral {d:+g} m", "held off the centreline over the whole approach (+ = runway +cross side)",
          lateral_offset_m=float(d)) for d in (30, -30, 60, -60, 150, -150)),
