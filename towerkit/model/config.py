@@ -25,6 +25,10 @@ class NetworkConfig(BaseModel):
     lstm_layers: Annotated[int, Field(ge=1, le=8)] = 2
     activation: Literal["relu", "silu", "gelu", "tanh"] = "silu"
     with_height: bool = False
+    #: "none": the paper's estimator. "geometric": each calibration graph also computes what its box means by the
+    #: camera's descriptor (towerkit.model.geometry), the estimator fuses those monocular points by weighted least
+    #: squares and learns only a correction to the fused point (issue 17: measure, don't memorise).
+    anchor: Literal["none", "geometric"] = "none"
 
     @property
     def n_outputs(self) -> int:

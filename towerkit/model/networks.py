@@ -14,6 +14,7 @@ import torch
 from torch import nn
 
 from towerkit.model.config import NetworkConfig
+from towerkit.model.geometry import GEOMETRIC_DIMS, CameraPose, GeometricFront, fuse_views
 from towerkit.model.normalize import MIN_SIDE_PX
 
 _ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "silu": nn.SiLU, "gelu": nn.GELU, "tanh": nn.Tanh}
@@ -34,11 +35,17 @@ class CalibrationNet(nn.Module):
 
     The fixed box map of `towerkit.model.normalize` and the per-camera standardisation are buffers inside the
     module, so callers (and the exported graph) feed raw full-frame pixel boxes. (B, 4) -> (B, F).
+
+    With `config.anchor == "geometric"` the last GEOMETRIC_DIMS numbers of the feature are the box's geometry from
+    the camera's descriptor (`towerkit.model.geometry.GeometricFront`) and the MLP fills the rest.
     """
 
-    def __init__(self, config: NetworkConfig, width_px: int, height_px: int) -> None:
+    def __init__(self, config: NetworkConfig, width_px: int, height_px: int, pose: CameraPose | None = None) -> None:
         super().__init__()
-        self.mlp = mlp([4, *config.calibration_hidden, config.feature_dim], config.activation)
+        anchored = config.anchor == "geometric"
+        learned_dim = config.feature_dim - (GEOMETRIC_DIMS if anchored else 0)
+        self.mlp = mlp([4, *config.calibration_hidden, learned_dim], config.activation)
+        self.geometry = GeometricFront(pose) if anchored else None
         self.register_buffer("image_size_px", torch.tensor([float(width_px), float(height_px)]))
         self.register_buffer("feature_mean", torch.zeros(4))
         self.register_buffer("feature_std", torch.ones(4))
@@ -56,7 +63,10 @@ class CalibrationNet(nn.Module):
         return (torch.cat([centre, log_size], dim=1) - self.feature_mean) / self.feature_std
 
     def forward(self, boxes_px: torch.Tensor) -> torch.Tensor:
-        return self.mlp(self.box_features(boxes_px))
+        learned = self.mlp(self.box_features(boxes_px))
+        if self.geometry is None:
+            return learned
+        return torch.cat([learned, self.geometry(boxes_px)], dim=1)
 
 
 class AuxHead(nn.Module):
@@ -99,12 +109,20 @@ class CoordinateEstimator(nn.Module):
 
     def __init__(self, config: NetworkConfig) -> None:
         super().__init__()
+        self.anchored = config.anchor == "geometric"
+        self.n_outputs = config.n_outputs
         self.lstm = nn.LSTM(config.feature_dim, config.lstm_hidden, config.lstm_layers, batch_first=True)
-        self.head = nn.Linear(config.lstm_hidden, config.n_outputs)
+        self.head = nn.Linear(config.lstm_hidden + (3 if self.anchored else 0), config.n_outputs)
 
     def forward(self, features: torch.Tensor, used: torch.Tensor) -> torch.Tensor:
         compacted, lengths = compact_used(features, used)
         outputs, _ = self.lstm(compacted)
         positions = torch.arange(features.shape[1], device=features.device, dtype=features.dtype)
         last = (positions.view(1, -1) == (lengths.clamp_min(1.0) - 1.0).unsqueeze(1)).to(features.dtype)
-        return self.head((outputs * last.unsqueeze(-1)).sum(dim=1))
+        hidden = (outputs * last.unsqueeze(-1)).sum(dim=1)
+        if not self.anchored:
+            return self.head(hidden)
+        # Anchored: the used views' geometric points fused by least squares, plus a learned correction.
+        clean = torch.where(used.unsqueeze(-1), features, torch.zeros_like(features))
+        anchor = fuse_views(clean[..., -GEOMETRIC_DIMS:], used)
+        return anchor[:, : self.n_outputs] + self.head(torch.cat([hidden, anchor], dim=1))

@@ -15,6 +15,7 @@ import torch
 from torch import nn
 
 from towerkit.model.config import NetworkConfig
+from towerkit.model.geometry import CameraPose
 from towerkit.model.networks import AuxHead, CalibrationNet, CoordinateEstimator
 
 _MODULE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -30,6 +31,9 @@ class CameraShape:
     #: The camera's view is left out when its box is narrower than this and another camera saw the aircraft
     #: (towerkit.camera.usable; chosen by add-camera; 0 = always used).
     min_box_width_px: float = 0.0
+    #: The camera in the runway frame, from its descriptor: needed to build a geometry-anchored model's new
+    #: calibration net (a loaded one gets it from its weights file).
+    pose: CameraPose | None = None
 
 
 @dataclass
@@ -78,7 +82,9 @@ class PositionModel(nn.Module):
                 raise ValueError(f"camera id {camera_id!r} must use only letters, digits, '-' and '_'")
         self.config = config
         self.cameras: tuple[CameraShape, ...] = tuple(ordered)
-        self.calibration = nn.ModuleDict({c.camera_id: CalibrationNet(config, c.width_px, c.height_px) for c in ordered})
+        self.calibration = nn.ModuleDict(
+            {c.camera_id: CalibrationNet(config, c.width_px, c.height_px, c.pose) for c in ordered}
+        )
         self.aux = nn.ModuleDict({c.camera_id: AuxHead(config) for c in ordered})
         self.estimator = CoordinateEstimator(config)
         self.target_scaler = TargetScaler(config.n_outputs)
@@ -86,7 +92,7 @@ class PositionModel(nn.Module):
     def set_min_box_width(self, camera_id: str, width_px: float) -> None:
         """Set one camera's usable range (towerkit.camera.usable); recorded in the run's config.json."""
         self.cameras = tuple(
-            CameraShape(c.camera_id, c.width_px, c.height_px, float(width_px)) if c.camera_id == camera_id else c
+            CameraShape(c.camera_id, c.width_px, c.height_px, float(width_px), c.pose) if c.camera_id == camera_id else c
             for c in self.cameras
         )
 

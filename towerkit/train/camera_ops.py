@@ -17,6 +17,7 @@ from towerkit.descriptors import Airport, Camera, descriptor_sha256
 from towerkit.errors import DataError, ModelMismatchError
 from towerkit.geo import RunwayFrame
 from towerkit.model import CameraShape, PositionModel, with_cameras
+from towerkit.model.geometry import CameraPose
 from towerkit.train.checkpoint import RunConfig, camera_record, load_run, run_cameras, save_run
 from towerkit.train.config import AddCameraConfig
 from towerkit.train.validation import error_summary, head_row
@@ -140,7 +141,10 @@ def add_camera(
     reporter.advance()
     reporter.end_phase("read boxes")
     reporter.start_phase("prepare", 1, 1)  # new slot, normalisation, tensors, the frozen cameras' aux targets
-    shapes = [*old_model.cameras, CameraShape(camera.id, camera.intrinsics.width_px, camera.intrinsics.height_px)]
+    pose = None
+    if old_model.config.anchor == "geometric":
+        pose = CameraPose.of(camera, old_config.airport_descriptor(), old_config.airport.runway)
+    shapes = [*old_model.cameras, CameraShape(camera.id, camera.intrinsics.width_px, camera.intrinsics.height_px, pose=pose)]
     torch.manual_seed(config.seed)
     model = with_cameras(old_model, shapes)
     if config.init_from is not None:

@@ -20,6 +20,7 @@ from towerkit.descriptors import Airport, Camera
 from towerkit.errors import DataError
 from towerkit.geo import RunwayFrame
 from towerkit.model import CameraShape, NetworkConfig, PositionModel
+from towerkit.model.geometry import CameraPose
 from towerkit.train.augment import BoxJitter, add_virtual_camera
 from towerkit.train.checkpoint import CameraRecord, RunConfig, airport_record, save_run
 from towerkit.train.config import TrainConfig
@@ -43,6 +44,17 @@ class TrainResult:
     phases: list[PhaseOutcome]
     metrics: dict[str, Any]
     seconds: float
+
+
+def _pose(network: NetworkConfig, camera_id: str, descriptors: tuple[Camera, ...], airport: Airport,
+          runway: str) -> CameraPose | None:
+    """The camera's pose for a geometry-anchored model (None for the paper's model, which reads no descriptor)."""
+    if network.anchor != "geometric":
+        return None
+    by_id = {c.id: c for c in descriptors}
+    if camera_id not in by_id:
+        raise DataError(f"camera {camera_id}: a geometry-anchored model needs its descriptor (not found)")
+    return CameraPose.of(by_id[camera_id], airport, runway)
 
 
 def _single_camera_detections(data: TensorSet) -> dict[str, torch.Tensor]:
@@ -78,14 +90,15 @@ def train(
     parts = {role: frames.of_scenarios(getattr(split, role)) for role in ("train", "val", "test")}
     if len(parts["train"]) == 0:
         raise DataError(f"{dataset.root}: no frame-set of the training scenarios {list(split.train)} has a detection")
-    cameras = [CameraShape(cid, *dataset.camera_sizes[cid]) for cid in frames.camera_ids]
+    cameras = [CameraShape(cid, *dataset.camera_sizes[cid], pose=_pose(network, cid, descriptors, airport, runway))
+               for cid in frames.camera_ids]
     model = PositionModel(network, cameras)
-    fit_normalisation(model, parts["train"])
+    jitter = BoxJitter.from_manifest(dataset.manifest)
+    fit_normalisation(model, parts["train"], noise=(jitter.centre_sigma_px, jitter.size_sigma_px, jitter.size_sigma_frac))
     data = {role: to_tensors(part, model) for role, part in parts.items()}
     val = data["val"] if len(data["val"]) else data["train"]
     train_set = data["train"]
     kind, beta = config.loss, config.huber_beta
-    jitter = BoxJitter.from_manifest(dataset.manifest)
     budget_s = None if config.max_minutes is None else config.max_minutes * 60.0
     used_share = 0.0
 
@@ -134,7 +147,12 @@ def train(
     def check_aux() -> tuple[float, list[dict[str, Any]]]:
         return validate_aux(model, val, frame, kind, beta, config.eval_batch_size)
 
-    calibration_params = [p for name in ("calibration", "aux") for p in getattr(model, name).parameters()]
+    # A camera's pose correction (anchored model) stays at zero here: the descriptors are this training's
+    # calibration; `camera add` fits it for a camera that moved.
+    calibration_params = [
+        p for name in ("calibration", "aux") for key, p in getattr(model, name).named_parameters()
+        if not key.endswith("pose_correction")
+    ]
     history: list[dict[str, Any]] = []
 
     def record(rows: list[dict[str, Any]]) -> None:
@@ -150,8 +168,8 @@ def train(
                   deadline=deadline("calibration"), **common),  # type: ignore[arg-type]
         run_phase("estimator", model, list(model.estimator.parameters()), estimator_step, check_estimator,
                   config.estimator, deadline=deadline("estimator"), **common),  # type: ignore[arg-type]
-        run_phase("finetune", model, list(model.parameters()), finetune_step, check_estimator, config.finetune,
-                  deadline=deadline("finetune"), validate_first=True, **common),  # type: ignore[arg-type]
+        run_phase("finetune", model, [*calibration_params, *model.estimator.parameters()], finetune_step,
+                  check_estimator, config.finetune, deadline=deadline("finetune"), validate_first=True, **common),  # type: ignore[arg-type]
     ]
     write_history(out_dir / "history.csv", history)
     metrics = _final_metrics(model, data, config.eval_batch_size, phases)

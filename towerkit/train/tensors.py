@@ -10,6 +10,7 @@ import torch
 from towerkit.data import FrameSets
 from towerkit.errors import DataError
 from towerkit.model import PositionModel, fit_standardisation
+from towerkit.model.geometry import fit_effective_span_m
 from towerkit.model.normalize import box_features_np
 
 
@@ -37,8 +38,13 @@ def to_tensors(frames: FrameSets, model: PositionModel) -> TensorSet:
     return TensorSet(frames, boxes, detected, target)
 
 
-def fit_normalisation(model: PositionModel, frames: FrameSets, cameras: tuple[str, ...] | None = None) -> None:
-    """Fit each (or the listed) camera's box standardisation and, for a full training, the target scaler."""
+def fit_normalisation(
+    model: PositionModel, frames: FrameSets, cameras: tuple[str, ...] | None = None,
+    noise: tuple[float, float, float] = (0.5, 0.5, 0.03),
+) -> None:
+    """Fit each (or the listed) camera's box standardisation and, for a full training, the target scaler; for a
+    geometry-anchored model also each camera's effective span, with `noise` (centre px, size px, size fraction:
+    the dataset's detector noise model) for the geometric spreads."""
     for i, camera_id in enumerate(frames.camera_ids):
         if cameras is not None and camera_id not in cameras:
             continue
@@ -56,6 +62,38 @@ def fit_normalisation(model: PositionModel, frames: FrameSets, cameras: tuple[st
         # or height error like a metre of along-track error, as the Euclidean error does. Per-component scaling
         # would blow the few-metre cross-track errors up by std_along / std_cross (~100x) and let them dominate.
         model.target_scaler.set(mean.tolist(), [float(std.max())] * n_outputs)
+    if model.config.anchor == "geometric":
+        _fit_geometry(model, frames, cameras, noise)
+
+
+def _fit_geometry(
+    model: PositionModel, frames: FrameSets, cameras: tuple[str, ...] | None, noise: tuple[float, float, float]
+) -> None:
+    """Each fitted camera's effective span, and the anchor normalisation = the target scaler's (height: the
+    training mean when fitted here, else the one the model's other cameras carry)."""
+    scaler = model.target_scaler
+    mean = np.zeros(3)
+    n_outputs = model.config.n_outputs
+    mean[:n_outputs] = scaler.mean_m.numpy()
+    if cameras is None:
+        mean[2] = float(np.nanmean(frames.runway_m[:, 2]))
+    else:
+        others = [c for c in model.camera_ids if c not in cameras]
+        if others:  # a camera added later shares the others' normalisation and noise model
+            reference = model.calibration[others[0]].geometry
+            mean[2] = float(reference.anchor_mean_m[2])
+            noise = tuple(float(v) for v in reference.noise)  # type: ignore[assignment]
+    scale = float(scaler.std_m[0])
+    for i, camera_id in enumerate(frames.camera_ids):
+        if cameras is not None and camera_id not in cameras:
+            continue
+        front = model.calibration[camera_id].geometry
+        pose = model.cameras[model.camera_ids.index(camera_id)].pose
+        if pose is None:
+            raise DataError(f"camera {camera_id}: a geometry-anchored model needs the camera's descriptor (pose)")
+        rows = frames.detected[:, i]
+        span = fit_effective_span_m(pose, frames.boxes_px[rows, i], frames.runway_m[rows])
+        front.set_fit(span, noise, mean, scale)
 
 
 @torch.no_grad()

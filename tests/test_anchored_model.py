@@ -1,0 +1,183 @@
+"""The geometry-anchored model (towerkit.model.geometry): rays, monocular points and their fusion against the
+simulator's own observation of a flown approach (real pyproj and OpenCV), and ONNX parity of the anchored graphs."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from towerkit.bundle.inference import OnnxPositioner  # noqa: E402
+from towerkit.bundle.manifest import OutputSpec  # noqa: E402
+from towerkit.camera import CameraModel  # noqa: E402
+from towerkit.export.graphs import PARITY_ATOL, export_model, parity  # noqa: E402
+from towerkit.geo import RunwayFrame, enu_to_enu_rotation  # noqa: E402
+from towerkit.model import CameraShape, NetworkConfig, PositionModel  # noqa: E402
+from towerkit.model.geometry import (  # noqa: E402
+    CameraPose,
+    GeometricFront,
+    cartesian_to_runway,
+    course_rotation,
+    fit_effective_span_m,
+    fuse_views,
+    runway_to_cartesian,
+)
+from towerkit.sim.flight.aircraft import aircraft_type  # noqa: E402
+from towerkit.sim.flight.trajectory import ApproachConfig, simulate_approach  # noqa: E402
+from towerkit.sim.observation.observe import observe_boxes  # noqa: E402
+
+CAMERAS = ("wsss-cam1", "wsss-cam2")
+
+
+@pytest.fixture(scope="module")
+def flown(registry, wsss):
+    """One approach flown at 2 fps and its true (noise-free) boxes in both WSSS cameras."""
+    trajectory = simulate_approach(wsss, "02L", ApproachConfig(fps=2.0), np.random.default_rng(3))
+    aircraft = aircraft_type("B738")
+    boxes, visible = [], []
+    for camera_id in CAMERAS:
+        b, v = observe_boxes(trajectory, CameraModel.from_descriptor(registry.camera(camera_id), wsss), aircraft)
+        boxes.append(b)
+        visible.append(v)
+    runway_m = np.stack([trajectory.along_m, trajectory.cross_m, trajectory.up_m], axis=1)
+    return np.stack(boxes, axis=1), np.stack(visible, axis=1), runway_m, trajectory.dtt_nm
+
+
+def _front(registry, wsss, camera_id, flown, distorted: bool = False) -> tuple[GeometricFront, CameraPose]:
+    camera = registry.camera(camera_id)
+    if distorted:
+        camera = camera.model_copy(update={"distortion": [-0.08, 0.02, 0.001, -0.0005, 0.0]})
+    pose = CameraPose.of(camera, wsss, "02L")
+    boxes, visible, runway_m, _ = flown
+    slot = CAMERAS.index(camera_id)
+    span = fit_effective_span_m(pose, boxes[visible[:, slot], slot], runway_m[visible[:, slot]])
+    front = GeometricFront(pose)
+    front.set_fit(span, (0.5, 0.5, 0.03), np.zeros(3), 5000.0)
+    return front, pose
+
+
+def test_cartesian_frame_plus_curvature_is_the_runway_frame(wsss):
+    """The Cartesian frame (ENU at the threshold turned to the course) plus the curvature term is the runway frame."""
+    frame = RunwayFrame.of(wsss, "02L")
+    runway = np.array([[-18_520.0, 150.0, 980.0], [-3_000.0, -40.0, 160.0], [-500.0, 5.0, 30.0]])
+    lat, lon, h = frame.runway_to_geodetic(runway[:, 0], runway[:, 1], runway[:, 2])
+    from towerkit.geo import geodetic_to_enu
+
+    enu = np.stack(geodetic_to_enu(lat, lon, h, frame.origin), axis=1)
+    cartesian = enu @ course_rotation(frame).T
+    converted = cartesian_to_runway(cartesian)
+    assert np.allclose(converted[:, 2], runway[:, 2], atol=0.5)
+    # horizontally the tangent plane is stretched by 1 + up / R (the aircraft is above the plane's origin)
+    assert np.allclose(converted[:, :2], runway[:, :2] * (1.0 + runway[:, 2:] / 6.371e6), atol=0.5)
+    assert np.allclose(runway_to_cartesian(cartesian_to_runway(cartesian)), cartesian)
+    # without the curvature term the height would be ~27 m off at 10 NM: the term is needed
+    assert abs(cartesian[0, 2] - runway[0, 2]) > 20.0
+
+
+@pytest.mark.parametrize("distorted", [False, True])
+def test_rays_equal_opencv_undistortion_rotated_into_the_runway_frame(registry, wsss, flown, distorted):
+    front, pose = _front(registry, wsss, "wsss-cam1", flown, distorted)
+    camera = registry.camera("wsss-cam1")
+    if distorted:
+        camera = camera.model_copy(update={"distortion": [-0.08, 0.02, 0.001, -0.0005, 0.0]})
+    model = CameraModel.from_descriptor(camera, wsss)
+    pixels = np.array([[10.0, 20.0, 5.0, 3.0], [960.0, 540.0, 9.0, 3.0], [1900.0, 1070.0, 30.0, 8.0]])
+    with torch.no_grad():
+        rays = front.rays(torch.tensor(pixels, dtype=torch.float32)).numpy()
+    frame = RunwayFrame.of(wsss, "02L")
+    expected = model.pixel_to_ray_enu(pixels[:, 0], pixels[:, 1]) @ enu_to_enu_rotation(model.origin, frame.origin).T
+    expected = expected @ course_rotation(frame).T
+    angle = np.degrees(np.arccos(np.clip((rays * expected).sum(axis=1), -1.0, 1.0)))
+    assert angle.max() < 1e-4  # float32 pixels: well below a pixel (0.01 deg) at any focal length here
+
+
+def test_monocular_point_lies_on_the_ray_at_the_range_the_width_gives(registry, wsss, flown):
+    boxes, visible, runway_m, dtt = flown
+    front, pose = _front(registry, wsss, "wsss-cam1", flown)
+    rows = visible[:, 0]
+    with torch.no_grad():
+        geometry = front(torch.tensor(boxes[rows, 0], dtype=torch.float32)).double().numpy()
+    point = geometry[:, :3] * 5000.0
+    truth = runway_m[rows]
+    true_range = np.linalg.norm(runway_to_cartesian(truth) - pose.position_m, axis=1)
+    # the true position is on the ray, up to the box centre's offset from the aircraft's reference point (the
+    # silhouette's middle is not the origin of the body axes: metres, never tens) ...
+    cross_ray = np.linalg.norm(np.cross(runway_to_cartesian(truth) - pose.position_m, geometry[:, 3:6]), axis=1)
+    assert cross_ray.max() < 5.0
+    # ... and the width gives the range to within the effective-span approximation (a few per cent)
+    predicted_range = np.linalg.norm(runway_to_cartesian(point) - pose.position_m, axis=1)
+    assert np.median(np.abs(predicted_range / true_range - 1.0)) < 0.03
+    # the spreads grow with range: across-ray ~ range x 0.5 px / fx
+    sigma_across = np.exp(geometry[:, 6]) * 5000.0
+    assert np.allclose(sigma_across, predicted_range * 0.5 / pose.camera_matrix[0, 0], rtol=1e-5)
+
+
+def test_two_views_fuse_to_far_better_than_one_on_true_boxes(registry, wsss, flown):
+    """Triangulation across the two rays: the fused point beats either camera's own point (bearings vs width)."""
+    boxes, visible, runway_m, dtt = flown
+    both = visible.all(axis=1)
+    geometry = []
+    for camera_id in CAMERAS:
+        front, _ = _front(registry, wsss, camera_id, flown)
+        with torch.no_grad():
+            geometry.append(front(torch.tensor(boxes[both, CAMERAS.index(camera_id)], dtype=torch.float32)))
+    stacked = torch.stack(geometry, dim=1)
+    used = torch.ones(int(both.sum()), 2, dtype=torch.bool)
+    fused = fuse_views(stacked, used).double().numpy() * 5000.0
+    alone = fuse_views(stacked, torch.tensor([[True, False]]).expand(int(both.sum()), 2)).double().numpy() * 5000.0
+    error_fused = np.hypot(*(fused[:, :2] - runway_m[both, :2]).T)
+    error_alone = np.hypot(*(alone[:, :2] - runway_m[both, :2]).T)
+    far = dtt[both] > 5.0  # far out the width ranges poorly; the second ray fixes the range
+    assert error_fused[far].mean() < 0.5 * error_alone[far].mean()
+    near = dtt[both] < 4.0
+    assert np.median(error_fused[near]) < 30.0  # within 4 NM on true boxes: tens of metres at most
+    # one camera alone is exactly that camera's monocular point
+    assert np.allclose(alone, stacked[:, 0, :3].double().numpy() * 5000.0, atol=1.0)
+
+
+def _anchored_model(registry, wsss, flown, seed: int) -> PositionModel:
+    torch.manual_seed(seed)
+    network = NetworkConfig(calibration_hidden=(32, 32), feature_dim=40, lstm_hidden=32, anchor="geometric")
+    shapes = [CameraShape(c, 1920, 1080, pose=CameraPose.of(registry.camera(c), wsss, "02L")) for c in CAMERAS]
+    model = PositionModel(network, shapes)
+    model.target_scaler.set([-9000.0, 0.0], [5000.0, 5000.0])
+    boxes, visible, runway_m, _ = flown
+    for slot, camera_id in enumerate(CAMERAS):
+        pose = model.cameras[slot].pose
+        span = fit_effective_span_m(pose, boxes[visible[:, slot], slot], runway_m[visible[:, slot]])
+        model.calibration[camera_id].geometry.set_fit(span, (0.5, 0.5, 0.03), np.array([-9000.0, 0.0, 400.0]), 5000.0)
+    return model.eval()
+
+
+def test_anchored_model_starts_at_the_geometric_fusion_and_exports_with_parity(registry, wsss, flown):
+    model = _anchored_model(registry, wsss, flown, seed=1)
+    boxes, visible, runway_m, _ = flown
+    rows = visible.all(axis=1)
+    with torch.no_grad():
+        torch.nn.init.zeros_(model.estimator.head.weight)
+        torch.nn.init.zeros_(model.estimator.head.bias)
+        b = torch.tensor(boxes[rows], dtype=torch.float32)
+        used = torch.ones(int(rows.sum()), 2, dtype=torch.bool)
+        estimate = model.estimate_m(b, used).numpy()
+        fused = fuse_views(model.features(b, used)[..., -8:], used).double().numpy()
+    # a zero correction leaves exactly the fused geometric point (in metres through the target scaler)
+    assert np.allclose(estimate, fused[:, :2] * 5000.0 + np.array([-9000.0, 0.0]), atol=0.05)
+    model = _anchored_model(registry, wsss, flown, seed=2)
+    exported = export_model(model)
+    output = OutputSpec(names=("along_m", "cross_m"), mean_m=(-9000.0, 0.0), std_m=(5000.0, 5000.0))
+    positioner = OnnxPositioner(model.camera_ids, exported.calibration, exported.estimator, output)
+    masks = np.array([m for m in itertools.product([False, True], repeat=2) if any(m)], bool)
+    mask = masks[np.arange(int(rows.sum())) % len(masks)]
+    gap = parity(model, positioner, boxes[rows].astype(np.float32), mask)
+    assert gap.ok, gap
+    assert gap.estimate <= PARITY_ATOL
+
+
+def test_paper_model_has_no_geometry(registry, wsss):
+    model = PositionModel(NetworkConfig(calibration_hidden=(8,), feature_dim=8, lstm_hidden=8),
+                          [CameraShape("wsss-cam1", 1920, 1080)])
+    assert model.calibration["wsss-cam1"].geometry is None
+    assert not any(name.endswith("pose_correction") for name, _ in model.named_parameters())
