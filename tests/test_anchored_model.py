@@ -138,9 +138,9 @@ def test_two_views_fuse_to_far_better_than_one_on_true_boxes(registry, wsss, flo
     assert np.allclose(alone, stacked[:, 0, :3].double().numpy() * 5000.0, atol=1.0)
 
 
-def _anchored_model(registry, wsss, flown, seed: int) -> PositionModel:
+def _anchored_model(registry, wsss, flown, seed: int, anchor: str = "geometric") -> PositionModel:
     torch.manual_seed(seed)
-    network = NetworkConfig(calibration_hidden=(32, 32), feature_dim=40, lstm_hidden=32, anchor="geometric")
+    network = NetworkConfig(calibration_hidden=(32, 32), feature_dim=40, lstm_hidden=32, anchor=anchor)
     shapes = [CameraShape(c, 1920, 1080, pose=CameraPose.of(registry.camera(c), wsss, "02L")) for c in CAMERAS]
     model = PositionModel(network, shapes)
     model.target_scaler.set([-9000.0, 0.0], [5000.0, 5000.0])
@@ -152,8 +152,9 @@ def _anchored_model(registry, wsss, flown, seed: int) -> PositionModel:
     return model.eval()
 
 
-def test_anchored_model_starts_at_the_geometric_fusion_and_exports_with_parity(registry, wsss, flown):
-    model = _anchored_model(registry, wsss, flown, seed=1)
+@pytest.mark.parametrize("anchor", ["geometric", "relative"])
+def test_anchored_model_starts_at_the_geometric_fusion_and_exports_with_parity(registry, wsss, flown, anchor):
+    model = _anchored_model(registry, wsss, flown, seed=1, anchor=anchor)
     boxes, visible, runway_m, _ = flown
     rows = visible.all(axis=1)
     with torch.no_grad():
@@ -165,7 +166,7 @@ def test_anchored_model_starts_at_the_geometric_fusion_and_exports_with_parity(r
         fused = fuse_views(model.features(b, used)[..., -8:], used).double().numpy()
     # a zero correction leaves exactly the fused geometric point (in metres through the target scaler)
     assert np.allclose(estimate, fused[:, :2] * 5000.0 + np.array([-9000.0, 0.0]), atol=0.05)
-    model = _anchored_model(registry, wsss, flown, seed=2)
+    model = _anchored_model(registry, wsss, flown, seed=2, anchor=anchor)
     exported = export_model(model)
     output = OutputSpec(names=("along_m", "cross_m"), mean_m=(-9000.0, 0.0), std_m=(5000.0, 5000.0))
     positioner = OnnxPositioner(model.camera_ids, exported.calibration, exported.estimator, output)
@@ -181,3 +182,30 @@ def test_paper_model_has_no_geometry(registry, wsss):
                           [CameraShape("wsss-cam1", 1920, 1080)])
     assert model.calibration["wsss-cam1"].geometry is None
     assert not any(name.endswith("pose_correction") for name, _ in model.named_parameters())
+
+
+def test_train_command_default_anchor_is_the_network_default():
+    from towerkit.cli.train import DEFAULT_ANCHOR
+
+    assert DEFAULT_ANCHOR.value == NetworkConfig().anchor
+
+
+def test_relative_correction_cannot_see_where_the_aircraft_is(registry, wsss, flown):
+    """Move every view's geometry by the same offset (an aircraft 30 m higher seen consistently by both cameras):
+    the "relative" model's correction is unchanged, so its estimate moves by exactly that offset; the "geometric"
+    model's correction reads absolute features and changes."""
+    boxes, visible, _, _ = flown
+    rows = visible.all(axis=1)
+    shift = torch.tensor([0.0, 0.0, 30.0 / 5000.0])
+    for anchor, invariant in (("relative", True), ("geometric", False)):
+        model = _anchored_model(registry, wsss, flown, seed=3, anchor=anchor)
+        with torch.no_grad():
+            b = torch.tensor(boxes[rows], dtype=torch.float32)
+            used = torch.ones(int(rows.sum()), 2, dtype=torch.bool)
+            features = model.features(b, used)
+            moved = features.clone()
+            moved[..., -8:-5] += shift
+            base = model.estimator(features, used) - fuse_views(features[..., -8:], used)[:, :2]
+            other = model.estimator(moved, used) - fuse_views(moved[..., -8:], used)[:, :2]
+        gap = float((base - other).abs().max())
+        assert (gap < 1e-5) == invariant, (anchor, gap)

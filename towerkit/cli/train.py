@@ -6,6 +6,7 @@ torch loads only when one of these commands runs (the imports are inside the fun
 
 from __future__ import annotations
 
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,19 @@ from towerkit.descriptors import Registry
 from towerkit.geo.bins import bin_title
 
 console = Console()
+
+
+class Anchor(str, Enum):
+    """`--anchor` choices (NetworkConfig.anchor)."""
+
+    geometric = "geometric"
+    relative = "relative"
+    none = "none"
+
+
+#: `--anchor`'s default: NetworkConfig().anchor (written out so this module imports no torch on a tower install;
+#: tests/test_anchored_model.py holds the two equal).
+DEFAULT_ANCHOR = Anchor.none
 
 
 def _bins_table(title: str, summary: dict[str, Any]) -> Table:
@@ -42,6 +56,11 @@ def train(
     epochs: int = typer.Option(None, "--epochs", help="Max estimator epochs (calibration N/4, --finetune N/8; default 80)"),
     seed: int = typer.Option(0, "--seed", help=SEED_HELP),
     with_height: bool = typer.Option(False, "--with-height", help="Also predict ellipsoidal height"),
+    anchor: Anchor = typer.Option(
+        DEFAULT_ANCHOR, "--anchor",
+        help="geometric: the estimator corrects the cameras' geometric fix (from their descriptors); none: the "
+             "paper's estimator, which learns the geometry from the data (docs/TRAINING.md)",
+    ),
     batch_size: int = typer.Option(512, "--batch-size", help="Mini-batch size"),
     max_minutes: float = typer.Option(None, "--max-minutes", help="Wall-clock budget (makes runs non-reproducible)"),
     samples_per_epoch: int = typer.Option(None, "--samples-per-epoch", help="Frame-sets drawn per epoch (default 50000; 0 = all)"),
@@ -65,7 +84,7 @@ def train(
                              finetune, threads)
     console.print(f"training on {data}: {len(dataset.frames)} frame-sets, cameras {list(dataset.frames.camera_ids)}")
     with RichReporter(console) as reporter:
-        result = run_training(dataset, airport, runway, out, config, NetworkConfig(with_height=with_height), reporter,
+        result = run_training(dataset, airport, runway, out, config, NetworkConfig(with_height=with_height, anchor=anchor.value), reporter,
                               dataset_cameras(dataset, registry))
     for phase in result.metrics["phases"]:
         console.print(

@@ -27,8 +27,15 @@ class NetworkConfig(BaseModel):
     with_height: bool = False
     #: "none": the paper's estimator. "geometric": each calibration graph also computes what its box means by the
     #: camera's descriptor (towerkit.model.geometry), the estimator fuses those monocular points by weighted least
-    #: squares and learns only a correction to the fused point (issue 17: measure, don't memorise).
-    anchor: Literal["none", "geometric"] = "none"
+    #: squares and learns a correction to the fused point from everything the cameras' features hold. "relative":
+    #: the same fused point, but the correction reads only how the views disagree with it and how far and how
+    #: large the aircraft is, never where it is, so it cannot learn the approach path (issue 17).
+    anchor: Literal["none", "geometric", "relative"] = "none"
+
+    @property
+    def anchored(self) -> bool:
+        """Whether the calibration graphs carry the box's geometry (towerkit.model.geometry)."""
+        return self.anchor != "none"
 
     @property
     def n_outputs(self) -> int:

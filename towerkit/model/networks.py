@@ -17,6 +17,9 @@ from towerkit.model.config import NetworkConfig
 from towerkit.model.geometry import GEOMETRIC_DIMS, CameraPose, GeometricFront, fuse_views
 from towerkit.model.normalize import MIN_SIDE_PX
 
+#: Width of the per-view description the "relative" anchored estimator feeds its LSTM.
+RELATIVE_DIM = 64
+
 _ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "silu": nn.SiLU, "gelu": nn.GELU, "tanh": nn.Tanh}
 
 
@@ -42,7 +45,7 @@ class CalibrationNet(nn.Module):
 
     def __init__(self, config: NetworkConfig, width_px: int, height_px: int, pose: CameraPose | None = None) -> None:
         super().__init__()
-        anchored = config.anchor == "geometric"
+        anchored = config.anchored
         learned_dim = config.feature_dim - (GEOMETRIC_DIMS if anchored else 0)
         self.mlp = mlp([4, *config.calibration_hidden, learned_dim], config.activation)
         self.geometry = GeometricFront(pose) if anchored else None
@@ -109,20 +112,35 @@ class CoordinateEstimator(nn.Module):
 
     def __init__(self, config: NetworkConfig) -> None:
         super().__init__()
-        self.anchored = config.anchor == "geometric"
+        self.anchor = config.anchor
+        self.anchored = config.anchored
         self.n_outputs = config.n_outputs
-        self.lstm = nn.LSTM(config.feature_dim, config.lstm_hidden, config.lstm_layers, batch_first=True)
-        self.head = nn.Linear(config.lstm_hidden + (3 if self.anchored else 0), config.n_outputs)
+        # "relative": each view is described only by its disagreement with the fused point (3), its two spreads
+        # (range and size, 2), through a small per-view MLP; nothing that says where the aircraft is.
+        self.relative = mlp([5, RELATIVE_DIM, RELATIVE_DIM], config.activation) if config.anchor == "relative" else None
+        lstm_input = RELATIVE_DIM if self.relative is not None else config.feature_dim
+        self.lstm = nn.LSTM(lstm_input, config.lstm_hidden, config.lstm_layers, batch_first=True)
+        head_input = config.lstm_hidden + (3 if config.anchor == "geometric" else 0)
+        self.head = nn.Linear(head_input, config.n_outputs)
+
+    def _last_hidden(self, sequence: torch.Tensor, used: torch.Tensor) -> torch.Tensor:
+        compacted, lengths = compact_used(sequence, used)
+        outputs, _ = self.lstm(compacted)
+        positions = torch.arange(sequence.shape[1], device=sequence.device, dtype=sequence.dtype)
+        last = (positions.view(1, -1) == (lengths.clamp_min(1.0) - 1.0).unsqueeze(1)).to(sequence.dtype)
+        return (outputs * last.unsqueeze(-1)).sum(dim=1)
 
     def forward(self, features: torch.Tensor, used: torch.Tensor) -> torch.Tensor:
-        compacted, lengths = compact_used(features, used)
-        outputs, _ = self.lstm(compacted)
-        positions = torch.arange(features.shape[1], device=features.device, dtype=features.dtype)
-        last = (positions.view(1, -1) == (lengths.clamp_min(1.0) - 1.0).unsqueeze(1)).to(features.dtype)
-        hidden = (outputs * last.unsqueeze(-1)).sum(dim=1)
         if not self.anchored:
-            return self.head(hidden)
+            return self.head(self._last_hidden(features, used))
         # Anchored: the used views' geometric points fused by least squares, plus a learned correction.
         clean = torch.where(used.unsqueeze(-1), features, torch.zeros_like(features))
-        anchor = fuse_views(clean[..., -GEOMETRIC_DIMS:], used)
-        return anchor[:, : self.n_outputs] + self.head(torch.cat([hidden, anchor], dim=1))
+        geometry = clean[..., -GEOMETRIC_DIMS:]
+        anchor = fuse_views(geometry, used)
+        if self.relative is None:
+            correction = self.head(torch.cat([self._last_hidden(features, used), anchor], dim=1))
+        else:
+            disagreement = geometry[..., 0:3] - anchor.unsqueeze(1)
+            views = self.relative(torch.cat([disagreement, geometry[..., 6:8]], dim=-1))
+            correction = self.head(self._last_hidden(views, used))
+        return anchor[:, : self.n_outputs] + correction

@@ -142,7 +142,7 @@ def add_camera(
     reporter.end_phase("read boxes")
     reporter.start_phase("prepare", 1, 1)  # new slot, normalisation, tensors, the frozen cameras' aux targets
     pose = None
-    if old_model.config.anchor == "geometric":
+    if old_model.config.anchored:
         pose = CameraPose.of(camera, old_config.airport_descriptor(), old_config.airport.runway)
     shapes = [*old_model.cameras, CameraShape(camera.id, camera.intrinsics.width_px, camera.intrinsics.height_px, pose=pose)]
     torch.manual_seed(config.seed)

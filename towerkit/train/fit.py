@@ -49,7 +49,7 @@ class TrainResult:
 def _pose(network: NetworkConfig, camera_id: str, descriptors: tuple[Camera, ...], airport: Airport,
           runway: str) -> CameraPose | None:
     """The camera's pose for a geometry-anchored model (None for the paper's model, which reads no descriptor)."""
-    if network.anchor != "geometric":
+    if not network.anchored:
         return None
     by_id = {c.id: c for c in descriptors}
     if camera_id not in by_id:

@@ -62,7 +62,7 @@ def fit_normalisation(
         # or height error like a metre of along-track error, as the Euclidean error does. Per-component scaling
         # would blow the few-metre cross-track errors up by std_along / std_cross (~100x) and let them dominate.
         model.target_scaler.set(mean.tolist(), [float(std.max())] * n_outputs)
-    if model.config.anchor == "geometric":
+    if model.config.anchored:
         _fit_geometry(model, frames, cameras, noise)
 
 
