@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-SMALL_NETWORK = {"calibration_hidden": (32, 32), "feature_dim": 32, "lstm_hidden": 32, "lstm_layers": 2}
+SMALL_NETWORK = {"calibration_hidden": (32, 32), "feature_dim": 32, "lstm_hidden": 32, "lstm_layers": 2, "anchor": "none"}
 
 
 def make_run(run_dir: Path, registry, camera_ids=("wsss-cam1", "wsss-cam2"), with_height: bool = False,

@@ -17,6 +17,7 @@ from towerkit.export.graphs import PARITY_ATOL, export_model, parity  # noqa: E4
 from towerkit.geo import RunwayFrame, enu_to_enu_rotation  # noqa: E402
 from towerkit.model import CameraShape, NetworkConfig, PositionModel  # noqa: E402
 from towerkit.model.geometry import (  # noqa: E402
+    GEOMETRIC_DIMS,
     CameraPose,
     GeometricFront,
     cartesian_to_runway,
@@ -140,7 +141,7 @@ def test_two_views_fuse_to_far_better_than_one_on_true_boxes(registry, wsss, flo
 
 def _anchored_model(registry, wsss, flown, seed: int, anchor: str = "geometric") -> PositionModel:
     torch.manual_seed(seed)
-    network = NetworkConfig(calibration_hidden=(32, 32), feature_dim=40, lstm_hidden=32, anchor=anchor)
+    network = NetworkConfig(calibration_hidden=(32, 32), feature_dim=32, lstm_hidden=32, anchor=anchor)
     shapes = [CameraShape(c, 1920, 1080, pose=CameraPose.of(registry.camera(c), wsss, "02L")) for c in CAMERAS]
     model = PositionModel(network, shapes)
     model.target_scaler.set([-9000.0, 0.0], [5000.0, 5000.0])
@@ -163,7 +164,7 @@ def test_anchored_model_starts_at_the_geometric_fusion_and_exports_with_parity(r
         b = torch.tensor(boxes[rows], dtype=torch.float32)
         used = torch.ones(int(rows.sum()), 2, dtype=torch.bool)
         estimate = model.estimate_m(b, used).numpy()
-        fused = fuse_views(model.features(b, used)[..., -8:], used).double().numpy()
+        fused = fuse_views(model.features(b, used)[..., -GEOMETRIC_DIMS:], used).double().numpy()
     # a zero correction leaves exactly the fused geometric point (in metres through the target scaler)
     assert np.allclose(estimate, fused[:, :2] * 5000.0 + np.array([-9000.0, 0.0]), atol=0.05)
     model = _anchored_model(registry, wsss, flown, seed=2, anchor=anchor)
@@ -178,7 +179,7 @@ def test_anchored_model_starts_at_the_geometric_fusion_and_exports_with_parity(r
 
 
 def test_paper_model_has_no_geometry(registry, wsss):
-    model = PositionModel(NetworkConfig(calibration_hidden=(8,), feature_dim=8, lstm_hidden=8),
+    model = PositionModel(NetworkConfig(calibration_hidden=(8,), feature_dim=8, lstm_hidden=8, anchor="none"),
                           [CameraShape("wsss-cam1", 1920, 1080)])
     assert model.calibration["wsss-cam1"].geometry is None
     assert not any(name.endswith("pose_correction") for name, _ in model.named_parameters())
@@ -204,8 +205,8 @@ def test_relative_correction_cannot_see_where_the_aircraft_is(registry, wsss, fl
             used = torch.ones(int(rows.sum()), 2, dtype=torch.bool)
             features = model.features(b, used)
             moved = features.clone()
-            moved[..., -8:-5] += shift
-            base = model.estimator(features, used) - fuse_views(features[..., -8:], used)[:, :2]
-            other = model.estimator(moved, used) - fuse_views(moved[..., -8:], used)[:, :2]
+            moved[..., -GEOMETRIC_DIMS:-GEOMETRIC_DIMS + 3] += shift
+            base = model.estimator(features, used) - fuse_views(features[..., -GEOMETRIC_DIMS:], used)[:, :2]
+            other = model.estimator(moved, used) - fuse_views(moved[..., -GEOMETRIC_DIMS:], used)[:, :2]
         gap = float((base - other).abs().max())
         assert (gap < 1e-5) == invariant, (anchor, gap)

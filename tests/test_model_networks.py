@@ -21,7 +21,7 @@ from towerkit.model import (
     with_cameras,
 )
 
-SMALL = NetworkConfig(calibration_hidden=(16, 16), feature_dim=24, lstm_hidden=20, lstm_layers=2)
+SMALL = NetworkConfig(calibration_hidden=(16, 16), feature_dim=24, lstm_hidden=20, lstm_layers=2, anchor="none")
 
 
 def _model(n_cameras: int, config: NetworkConfig = SMALL, seed: int = 0) -> PositionModel:
@@ -38,7 +38,7 @@ def _boxes(batch: int, n_cameras: int, seed: int = 0) -> torch.Tensor:
 
 
 def test_paper_sizes_and_output_shapes():
-    config = NetworkConfig()
+    config = NetworkConfig(anchor="none")  # the paper's network
     calibration = CalibrationNet(config, 1920, 1080)
     linear_sizes = [(m.in_features, m.out_features) for m in calibration.mlp if isinstance(m, torch.nn.Linear)]
     assert linear_sizes == [(4, 128), (128, 128), (128, 256)]
@@ -46,7 +46,7 @@ def test_paper_sizes_and_output_shapes():
     assert [(m.in_features, m.out_features) for m in aux.mlp if isinstance(m, torch.nn.Linear)] == [
         (256, 128), (128, 128), (128, 2)
     ]
-    estimator = CoordinateEstimator(NetworkConfig(with_height=True))
+    estimator = CoordinateEstimator(NetworkConfig(with_height=True, anchor="none"))
     assert (estimator.lstm.input_size, estimator.lstm.hidden_size, estimator.lstm.num_layers) == (256, 256, 2)
     assert estimator.lstm.batch_first and estimator.head.out_features == 3
 

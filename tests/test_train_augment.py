@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from towerkit.model import CameraShape, NetworkConfig, PositionModel
 from towerkit.train.augment import BoxJitter, add_virtual_camera, insert_slot
 
-SMALL = NetworkConfig(calibration_hidden=(8,), feature_dim=6, lstm_hidden=5)
+SMALL = NetworkConfig(calibration_hidden=(8,), feature_dim=6, lstm_hidden=5, anchor="none")
 
 
 @settings(max_examples=50, deadline=None)

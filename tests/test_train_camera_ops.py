@@ -17,6 +17,7 @@ from towerkit.train.camera_ops import with_simulated_camera
 from towerkit.train import AddCameraConfig, PhaseConfig, TorchPositioner, add_camera, load_dataset, load_run, remove_camera, train
 
 NEW_ID = "wsss-cam0"
+PAPER_NET = SMALL_NET.model_copy(update={"anchor": "none"})
 QUICK_ADD = AddCameraConfig(threads=1, batch_size=32, val_scenarios=1, samples_per_epoch=None,
                             phase=PhaseConfig(epochs=4, lr=3e-3, warmup_epochs=0.0, patience=4),
                             calibration=PhaseConfig(epochs=2, lr=3e-3, warmup_epochs=0.0, patience=2))
@@ -38,7 +39,7 @@ def base_run(data_dir: Path, tmp_path_factory, wsss) -> Path:
     """A two-camera model trained on the dataset without the new camera's boxes."""
     two = load_dataset(data_dir).select_cameras(["wsss-cam1", "wsss-cam2"])
     out = tmp_path_factory.mktemp("cams") / "base"
-    train(two, wsss, "02L", out, FAST, SMALL_NET)
+    train(two, wsss, "02L", out, FAST, PAPER_NET)  # the paper's network: its new camera starts untrained
     return out
 
 
@@ -207,3 +208,23 @@ def test_add_camera_progress_covers_all_of_its_time(base_run: Path, data_dir: Pa
                      "score", "write run"]
     inside = sum(end - start for _, start, end in clock.phases)
     assert total - inside < 0.1 * total, (total, clock.phases)
+
+
+def test_relative_model_positions_with_a_new_camera_before_its_network_trains(data_dir: Path, new_camera, wsss,
+                                                                              tmp_path):
+    """The default (relative) model reads a new camera's geometry from its descriptor: alone through the frozen
+    estimator it is already far better than a constant at epoch 0, and add-camera fits its pose correction."""
+    two = load_dataset(data_dir).select_cameras(["wsss-cam1", "wsss-cam2"])
+    train(two, wsss, "02L", tmp_path / "base", FAST, SMALL_NET.model_copy(update={"anchor": "relative"}))
+    result = add_camera(tmp_path / "base", new_camera, data_dir, tmp_path / "added", QUICK_ADD)
+    frames = load_dataset(data_dir).frames
+    config = load_run(tmp_path / "base")[1]
+    test = frames.of_scenarios(config.dataset["split"]["test"]).with_any_detection()
+    mean = frames.of_scenarios(config.dataset["split"]["train"]).runway_m[:, :2].mean(axis=0)
+    constant_error = float(np.linalg.norm(test.runway_m[:, :2] - mean, axis=1).mean())
+    rows = [row for row in result.phase.history if row["head"] == f"estimator:{NEW_ID}"]
+    assert rows[0]["epoch"] == 0 and rows[0]["val_mean_error_m"] < 0.5 * constant_error
+    model, _ = load_run(result.run_dir)
+    assert model.calibration[NEW_ID].geometry.pose_correction.abs().max() > 0.0  # trained by add-camera
+    for camera_id in ("wsss-cam1", "wsss-cam2"):  # the others' corrections stay at zero (frozen)
+        assert model.calibration[camera_id].geometry.pose_correction.abs().max() == 0.0

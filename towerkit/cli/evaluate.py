@@ -147,6 +147,9 @@ def paper(
                                   help="Also train the one-camera model and the two-camera model of the same budget"),
     robustness: bool = typer.Option(True, "--robustness/--no-robustness",
                                     help="The retrained robustness rows (wrong descriptors in training, a bumped camera)"),
+    paper_architecture: bool = typer.Option(
+        True, "--paper-architecture/--no-paper-architecture",
+        help="Also train the paper's own network (--anchor none) on the reference schedule: its Table II row"),
     development_seed: bool = typer.Option(False, "--development-seed",
                                           help="Run on the development seed the defaults were chosen on (not held out)"),
     reuse: bool = typer.Option(False, "--reuse", help="Reuse OUT/data and OUT/runs/* of an earlier run (re-score only)"),
@@ -168,6 +171,8 @@ def paper(
         overrides.update(one_view_cameras=(), same_budget_two_view=False)
     if not robustness:
         overrides["robustness"] = None
+    if not paper_architecture:
+        overrides["paper_architecture"] = False
     if not ood:
         overrides["ood"] = None
     config = BenchmarkConfig.quick_config(**overrides) if quick else BenchmarkConfig.paper(**overrides)

@@ -33,7 +33,7 @@ class Anchor(str, Enum):
 
 #: `--anchor`'s default: NetworkConfig().anchor (written out so this module imports no torch on a tower install;
 #: tests/test_anchored_model.py holds the two equal).
-DEFAULT_ANCHOR = Anchor.none
+DEFAULT_ANCHOR = Anchor.relative
 
 
 def _bins_table(title: str, summary: dict[str, Any]) -> Table:

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from towerkit.model import PositionModel
-from towerkit.model.networks import CalibrationNet, CoordinateEstimator
+from towerkit.model.networks import CalibrationNet, CoordinateEstimator, feature_width
 
 OPSET = 17
 #: The largest |onnxruntime - torch| allowed on the normalised estimator output and on features.
@@ -73,7 +73,7 @@ def export_model(model: PositionModel, opset: int = OPSET) -> ExportedModels:
     try:
         model.eval()
         calibration = {camera_id: export_calibration(model.calibration[camera_id], opset) for camera_id in model.camera_ids}
-        estimator = export_estimator(model.estimator, model.config.feature_dim, opset)
+        estimator = export_estimator(model.estimator, feature_width(model.config), opset)
     finally:
         model.train(was_training)
     return ExportedModels(calibration, estimator)

@@ -30,7 +30,7 @@ class NetworkConfig(BaseModel):
     #: squares and learns a correction to the fused point from everything the cameras' features hold. "relative":
     #: the same fused point, but the correction reads only how the views disagree with it and how far and how
     #: large the aircraft is, never where it is, so it cannot learn the approach path (issue 17).
-    anchor: Literal["none", "geometric", "relative"] = "none"
+    anchor: Literal["none", "geometric", "relative"] = "relative"
 
     @property
     def anchored(self) -> bool:

@@ -10,10 +10,13 @@ says by physics alone:
   into the runway's Cartesian frame (ENU at the threshold turned to the landing course; exact, through ECEF);
 - the range from the box width: r = span / (w / fx), with `span` the camera's effective aircraft width fitted on
   its training boxes (median of true range x angular width: it absorbs the detector's box convention too);
-- the monocular point M = C + r d and its one-sigma spread across the ray (r * centre sigma / fx) and along it
+- the monocular point M = C + r d + o, where o is the camera's fitted offset of the aircraft's reference point from
+  the ray through the box centre (median over training boxes: the silhouette's middle is metres from the body
+  origin, a bias that would otherwise stay in every triangulation), and its one-sigma spread across the ray (r * centre sigma / fx) and along it
   (r * (size sigma + frac * w) / w), from the detector noise model.
 
-`GeometricFront` returns these as 8 numbers per box in the normalised target space (M: 3, d: 3, log sigmas: 2);
+`GeometricFront` returns these as 9 numbers per box in the normalised target space (M: 3, d: 3, log sigmas: 2,
+and the box's log aspect log(h / w), which tells the attitude and so how the span and the box centre sit);
 the anchored estimator fuses the used cameras' points by weighted least squares and learns only a correction.
 A learnable pose correction (three small angles, zero at start) lets `camera add` re-fit a bumped camera's pose
 from recorded boxes without a new descriptor.
@@ -38,7 +41,7 @@ from towerkit.geo import RunwayFrame, enu_to_enu_rotation, geodetic_to_enu
 #: Mean earth radius (m) for the curvature term between the Cartesian and the runway frame.
 EARTH_RADIUS_M = 6_371_008.8
 #: Numbers per box the geometric front appends to a camera's feature vector.
-GEOMETRIC_DIMS = 8
+GEOMETRIC_DIMS = 9
 #: OpenCV's cv2.undistortPoints default iteration count.
 UNDISTORT_ITERATIONS = 5
 
@@ -106,6 +109,17 @@ def fit_effective_span_m(pose: CameraPose, boxes_px: np.ndarray, runway_m: np.nd
     return float(np.median(ranges[ok] * angular[ok]))
 
 
+def fit_centre_offset_m(front: "GeometricFront", boxes_px: np.ndarray, runway_m: np.ndarray) -> np.ndarray:
+    """(3,) median offset (runway frame, m) of the true position from the ray through each training box's centre:
+    where the aircraft's reference point sits relative to what the box centre points at."""
+    with torch.no_grad():
+        rays = front.rays(torch.as_tensor(np.asarray(boxes_px, np.float32))).numpy()
+    relative = runway_to_cartesian(runway_m) - front.position_m.numpy()[None, :]
+    across = relative - (relative * rays).sum(axis=1, keepdims=True) * rays
+    ok = np.isfinite(across).all(axis=1)
+    return np.median(across[ok], axis=0) if ok.any() else np.zeros(3)
+
+
 def _skew(v: torch.Tensor) -> torch.Tensor:
     zero = torch.zeros((), dtype=v.dtype)
     return torch.stack([
@@ -114,7 +128,7 @@ def _skew(v: torch.Tensor) -> torch.Tensor:
 
 
 class GeometricFront(nn.Module):
-    """Pixel boxes (B, 4) -> (B, 8) geometry in the normalised target space (module docstring).
+    """Pixel boxes (B, 4) -> (B, 9) geometry in the normalised target space (module docstring).
 
     Buffers hold the pose, intrinsics, noise model, effective span and the target normalisation, so the exported
     calibration graph carries them; `pose_correction` (3 small angles, rad) is the only parameter."""
@@ -126,9 +140,11 @@ class GeometricFront(nn.Module):
         self.register_buffer("intrinsics", torch.tensor([1000.0, 1000.0, 0.0, 0.0], dtype=torch.float64))  # fx fy cx cy
         self.register_buffer("distortion", torch.zeros(5, dtype=torch.float64))
         self.register_buffer("span_m", torch.tensor(30.0, dtype=torch.float64))
+        self.register_buffer("centre_offset_m", torch.zeros(3, dtype=torch.float64))
         self.register_buffer("noise", torch.tensor([0.5, 0.5, 0.03], dtype=torch.float64))  # centre px, size px, frac
         self.register_buffer("anchor_mean_m", torch.zeros(3, dtype=torch.float64))
-        self.register_buffer("anchor_scale_m", torch.tensor(1.0, dtype=torch.float64))
+        # placeholder until set_fit: a typical along-track scale keeps an unfitted model's features unit-sized
+        self.register_buffer("anchor_scale_m", torch.tensor(5000.0, dtype=torch.float64))
         self.pose_correction = nn.Parameter(torch.zeros(3))
         if pose is not None:
             self.set_pose(pose)
@@ -141,10 +157,13 @@ class GeometricFront(nn.Module):
             self.intrinsics.copy_(torch.tensor([k[0, 0], k[1, 1], k[0, 2], k[1, 2]], dtype=torch.float64))
             self.distortion.copy_(torch.as_tensor(pose.distortion, dtype=torch.float64))
 
-    def set_fit(self, span_m: float, noise: tuple[float, float, float], mean_m: np.ndarray, scale_m: float) -> None:
-        """Install what training fits: the effective span, the noise model and the target normalisation."""
+    def set_fit(self, span_m: float, noise: tuple[float, float, float], mean_m: np.ndarray, scale_m: float,
+                centre_offset_m: np.ndarray | None = None) -> None:
+        """Install what training fits: the effective span, the noise model, the target normalisation and the
+        reference point's offset from the box-centre ray."""
         with torch.no_grad():
             self.span_m.fill_(float(span_m))
+            self.centre_offset_m.copy_(torch.as_tensor(np.zeros(3) if centre_offset_m is None else centre_offset_m))
             self.noise.copy_(torch.tensor(noise, dtype=torch.float64))
             self.anchor_mean_m.copy_(torch.as_tensor(np.asarray(mean_m, np.float64)))
             self.anchor_scale_m.fill_(float(scale_m))
@@ -174,7 +193,7 @@ class GeometricFront(nn.Module):
         d = self.rays(boxes_px)
         width = b[:, 2].clamp_min(0.5)
         range_m = self.span_m * self.intrinsics[0] / width
-        point = self.position_m + range_m.unsqueeze(1) * d
+        point = self.position_m + range_m.unsqueeze(1) * d + self.centre_offset_m
         up = point[:, 2] + (point[:, 0] ** 2 + point[:, 1] ** 2) / (2.0 * EARTH_RADIUS_M)
         point = torch.stack([point[:, 0], point[:, 1], up], dim=1)
         sigma_across = range_m * self.noise[0] / self.intrinsics[0]
@@ -185,6 +204,7 @@ class GeometricFront(nn.Module):
             d,
             torch.log(sigma_across / scale).unsqueeze(1),
             torch.log(sigma_along / scale).unsqueeze(1),
+            torch.log(b[:, 3].clamp_min(0.5) / width).unsqueeze(1),
         ], dim=1)
         return out.to(torch.float32)
 
@@ -212,7 +232,7 @@ _PRIOR_SIGMA = 100.0
 
 
 def fuse_views(geometry: torch.Tensor, used: torch.Tensor) -> torch.Tensor:
-    """The used cameras' monocular points fused by weighted least squares: (B, N, 8), (B, N) -> (B, 3) float32.
+    """The used cameras' monocular points fused by weighted least squares: (B, N, 9), (B, N) -> (B, 3) float32.
 
     Each view is a Gaussian cigar along its ray: information (I - d d^T) / s_across^2 + d d^T / s_along^2. Two
     cameras triangulate across their rays; one camera gives its own point."""

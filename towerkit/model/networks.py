@@ -23,6 +23,11 @@ RELATIVE_DIM = 64
 _ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "silu": nn.SiLU, "gelu": nn.GELU, "tanh": nn.Tanh}
 
 
+def feature_width(config: NetworkConfig) -> int:
+    """Numbers per camera feature vector: F, plus the geometry of an anchored model."""
+    return config.feature_dim + (GEOMETRIC_DIMS if config.anchored else 0)
+
+
 def mlp(sizes: list[int], activation: str) -> nn.Sequential:
     """Linear layers through `sizes` with the activation between them (none after the last)."""
     layers: list[nn.Module] = []
@@ -39,16 +44,14 @@ class CalibrationNet(nn.Module):
     The fixed box map of `towerkit.model.normalize` and the per-camera standardisation are buffers inside the
     module, so callers (and the exported graph) feed raw full-frame pixel boxes. (B, 4) -> (B, F).
 
-    With `config.anchor == "geometric"` the last GEOMETRIC_DIMS numbers of the feature are the box's geometry from
-    the camera's descriptor (`towerkit.model.geometry.GeometricFront`) and the MLP fills the rest.
+    An anchored model (`config.anchored`) appends GEOMETRIC_DIMS numbers to the MLP's F: the box's geometry from the
+    camera's descriptor (`towerkit.model.geometry.GeometricFront`), so its features are (B, F + GEOMETRIC_DIMS).
     """
 
     def __init__(self, config: NetworkConfig, width_px: int, height_px: int, pose: CameraPose | None = None) -> None:
         super().__init__()
-        anchored = config.anchored
-        learned_dim = config.feature_dim - (GEOMETRIC_DIMS if anchored else 0)
-        self.mlp = mlp([4, *config.calibration_hidden, learned_dim], config.activation)
-        self.geometry = GeometricFront(pose) if anchored else None
+        self.mlp = mlp([4, *config.calibration_hidden, config.feature_dim], config.activation)
+        self.geometry = GeometricFront(pose) if config.anchored else None
         self.register_buffer("image_size_px", torch.tensor([float(width_px), float(height_px)]))
         self.register_buffer("feature_mean", torch.zeros(4))
         self.register_buffer("feature_std", torch.ones(4))
@@ -115,10 +118,11 @@ class CoordinateEstimator(nn.Module):
         self.anchor = config.anchor
         self.anchored = config.anchored
         self.n_outputs = config.n_outputs
-        # "relative": each view is described only by its disagreement with the fused point (3), its two spreads
-        # (range and size, 2), through a small per-view MLP; nothing that says where the aircraft is.
-        self.relative = mlp([5, RELATIVE_DIM, RELATIVE_DIM], config.activation) if config.anchor == "relative" else None
-        lstm_input = RELATIVE_DIM if self.relative is not None else config.feature_dim
+        # "relative": each view is described only by its disagreement with the fused point (3, and along its own
+        # ray in its own sigmas, 1), its two spreads (range and size, 2) and the box aspect (1), through a small
+        # per-view MLP; nothing that says where the aircraft is.
+        self.relative = mlp([7, RELATIVE_DIM, RELATIVE_DIM], config.activation) if config.anchor == "relative" else None
+        lstm_input = RELATIVE_DIM if self.relative is not None else feature_width(config)
         self.lstm = nn.LSTM(lstm_input, config.lstm_hidden, config.lstm_layers, batch_first=True)
         head_input = config.lstm_hidden + (3 if config.anchor == "geometric" else 0)
         self.head = nn.Linear(head_input, config.n_outputs)
@@ -141,6 +145,11 @@ class CoordinateEstimator(nn.Module):
             correction = self.head(torch.cat([self._last_hidden(features, used), anchor], dim=1))
         else:
             disagreement = geometry[..., 0:3] - anchor.unsqueeze(1)
-            views = self.relative(torch.cat([disagreement, geometry[..., 6:8]], dim=-1))
-            correction = self.head(self._last_hidden(views, used))
+            along_ray = (disagreement * geometry[..., 3:6]).sum(dim=-1, keepdim=True) * torch.exp(-geometry[..., 7:8])
+            views = self.relative(torch.cat([disagreement, along_ray, geometry[..., 6:9]], dim=-1))
+            # In units of the fused point's along-ray spread: a correction of tens of metres at 10 NM is a few
+            # metres at 2 NM, where the loss (dominated by the far errors) would otherwise leave it noisy.
+            information = (torch.exp(-2.0 * geometry[..., 7]) * used.to(geometry.dtype)).sum(dim=1, keepdim=True)
+            spread = torch.rsqrt(information.clamp_min(1e-12))
+            correction = self.head(self._last_hidden(views, used)) * spread
         return anchor[:, : self.n_outputs] + correction

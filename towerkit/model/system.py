@@ -125,7 +125,8 @@ class PositionModel(nn.Module):
 
     def aux_predictions(self, features: torch.Tensor) -> torch.Tensor:
         """(B, N, F) -> (B, N, O) each camera's aux-head prediction (normalised)."""
-        return torch.stack([self.aux[camera_id](features[:, i]) for i, camera_id in enumerate(self.camera_ids)], dim=1)
+        learned = features[..., : self.config.feature_dim]  # an anchored model's geometry is not the aux head's
+        return torch.stack([self.aux[camera_id](learned[:, i]) for i, camera_id in enumerate(self.camera_ids)], dim=1)
 
     def forward(self, boxes_px: torch.Tensor, detected: torch.Tensor) -> Outputs:
         """Features and aux predictions of every detected view; the estimate from the used ones."""

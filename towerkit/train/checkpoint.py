@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 from safetensors import SafetensorError
 from safetensors.torch import load as load_safetensors_bytes
 from safetensors.torch import save as save_safetensors_bytes
@@ -80,6 +80,14 @@ class RunConfig(BaseModel):
     metrics: dict[str, Any] = {}
     lineage: tuple[str, ...] = ()
     weights_sha256: str = ""
+
+    @field_validator("network", mode="before")
+    @classmethod
+    def _paper_network_before_anchors(cls, value: Any) -> Any:
+        """A config.json written before the anchored estimators has no `anchor`: its model is the paper's."""
+        if isinstance(value, dict) and "anchor" not in value:
+            return {**value, "anchor": "none"}
+        return value
 
     @property
     def camera_ids(self) -> tuple[str, ...]:

@@ -16,8 +16,8 @@ import numpy as np
 import torch
 
 from towerkit.data import Dataset
-from towerkit.descriptors import Airport, Camera
-from towerkit.errors import DataError
+from towerkit.descriptors import Airport, Camera, Registry, descriptor_sha256
+from towerkit.errors import DataError, DescriptorError
 from towerkit.geo import RunwayFrame
 from towerkit.model import CameraShape, NetworkConfig, PositionModel
 from towerkit.model.geometry import CameraPose
@@ -47,14 +47,25 @@ class TrainResult:
 
 
 def _pose(network: NetworkConfig, camera_id: str, descriptors: tuple[Camera, ...], airport: Airport,
-          runway: str) -> CameraPose | None:
+          runway: str, expected_sha256: str = "") -> CameraPose | None:
     """The camera's pose for a geometry-anchored model (None for the paper's model, which reads no descriptor)."""
     if not network.anchored:
         return None
     by_id = {c.id: c for c in descriptors}
-    if camera_id not in by_id:
-        raise DataError(f"camera {camera_id}: a geometry-anchored model needs its descriptor (not found)")
-    return CameraPose.of(by_id[camera_id], airport, runway)
+    camera = by_id.get(camera_id)
+    if camera is None:  # not handed over: the default tree's camera, when it is the one the dataset was made with
+        try:
+            camera = Registry.default().camera(camera_id)
+        except DescriptorError:
+            camera = None
+        if camera is not None and expected_sha256 and descriptor_sha256(camera) != expected_sha256:
+            camera = None
+    if camera is None:
+        raise DataError(
+            f"camera {camera_id}: an anchored model (--anchor {network.anchor}) needs the camera's descriptor; "
+            "pass the descriptor tree the dataset was simulated with (--root), or train with --anchor none"
+        )
+    return CameraPose.of(camera, airport, runway)
 
 
 def _single_camera_detections(data: TensorSet) -> dict[str, torch.Tensor]:
@@ -90,8 +101,11 @@ def train(
     parts = {role: frames.of_scenarios(getattr(split, role)) for role in ("train", "val", "test")}
     if len(parts["train"]) == 0:
         raise DataError(f"{dataset.root}: no frame-set of the training scenarios {list(split.train)} has a detection")
-    cameras = [CameraShape(cid, *dataset.camera_sizes[cid], pose=_pose(network, cid, descriptors, airport, runway))
-               for cid in frames.camera_ids]
+    cameras = [
+        CameraShape(cid, *dataset.camera_sizes[cid],
+                    pose=_pose(network, cid, descriptors, airport, runway, dataset.camera_sha256.get(cid, "")))
+        for cid in frames.camera_ids
+    ]
     model = PositionModel(network, cameras)
     jitter = BoxJitter.from_manifest(dataset.manifest)
     fit_normalisation(model, parts["train"], noise=(jitter.centre_sigma_px, jitter.size_sigma_px, jitter.size_sigma_frac))

@@ -10,7 +10,7 @@ import torch
 from towerkit.data import FrameSets
 from towerkit.errors import DataError
 from towerkit.model import PositionModel, fit_standardisation
-from towerkit.model.geometry import fit_effective_span_m
+from towerkit.model.geometry import fit_centre_offset_m, fit_effective_span_m
 from towerkit.model.normalize import box_features_np
 
 
@@ -93,7 +93,8 @@ def _fit_geometry(
             raise DataError(f"camera {camera_id}: a geometry-anchored model needs the camera's descriptor (pose)")
         rows = frames.detected[:, i]
         span = fit_effective_span_m(pose, frames.boxes_px[rows, i], frames.runway_m[rows])
-        front.set_fit(span, noise, mean, scale)
+        offset = fit_centre_offset_m(front, frames.boxes_px[rows, i], frames.runway_m[rows])
+        front.set_fit(span, noise, mean, scale, offset)
 
 
 @torch.no_grad()

@@ -40,6 +40,9 @@ from towerkit.sim.observation.dataset import DatasetConfig
 from towerkit.train.config import AddCameraConfig, PhaseConfig, TrainConfig
 
 
+#: The row of the paper's own network (no geometric anchor), trained beside the default estimator.
+PAPER_ARCHITECTURE = "learned, paper architecture (--anchor none)"
+
 #: The development seed: every default (training schedules, the virtual-camera augmentation, camera dropout, the
 #: add-camera usable-range rule, the track filter) was chosen on datasets of this seed (docs/TRAINING.md). The quick
 #: smoke benchmark and the tests use it; the benchmark's tables do not.
@@ -93,13 +96,16 @@ class BenchmarkConfig(BaseModel):
     one_view_training: TrainConfig = ONE_VIEW_TRAINING
     #: Also train the two-view model with the one-view model's schedule (one- versus two-view at equal budget).
     same_budget_two_view: bool = True
+    #: Also train the paper's own network (NetworkConfig(anchor="none")) with the reference schedule: the paper's
+    #: method keeps its row beside the default anchored estimator (issue 17), in Table II and out of distribution.
+    paper_architecture: bool = True
     #: Conditions that need retraining or re-simulation (None: skip): descriptor errors seen through the training
     #: data, a camera bumped after deployment and its recovery by `camera add` (towerkit.workflows.robustness).
     robustness: RobustnessConfig | None = RobustnessConfig(
         training=SHORT_TRAINING, add_camera=AddCameraConfig(seed=MASTER_SEED, max_minutes=12.0))
     suite: SuiteOptions = SuiteOptions()
     #: The out-of-distribution stage (None: skip): the test scenarios re-flown under each condition.
-    ood: OodConfig | None = OodConfig()
+    ood: OodConfig | None = OodConfig(runs=(PAPER_ARCHITECTURE,))
     quick: bool = False
     #: Reuse an existing dataset directory / trained run instead of simulating / training (same protocol checks).
     data_dir: Path | None = None
@@ -138,6 +144,7 @@ class BenchmarkConfig(BaseModel):
             "one_view_training": QUICK_TRAINING.model_copy(update={"max_minutes": 1.5}),
             "suite": SuiteOptions(miscalibration_deg=(0.5,)),
             "same_budget_two_view": False,
+            "paper_architecture": False,
             "robustness": None,
             "ood": OodConfig(conditions=QUICK_CONDITIONS),
             "quick": True,
@@ -154,7 +161,7 @@ class BenchmarkOutcome:
 
 
 def _train(data_dir: Path, cameras: tuple[str, ...] | None, out: Path, config: TrainConfig, registry: Registry,
-           reporter: Any) -> Any:
+           reporter: Any, network: Any = None) -> Any:
     from towerkit.data import load_dataset
     from towerkit.train import resolve_airport, train
     from towerkit.train.resolve import dataset_cameras
@@ -163,7 +170,9 @@ def _train(data_dir: Path, cameras: tuple[str, ...] | None, out: Path, config: T
     if cameras is not None:
         dataset = dataset.select_cameras(cameras)
     airport, runway = resolve_airport(dataset, registry)
-    return train(dataset, airport, runway, out, config, reporter=reporter,
+    from towerkit.model import NetworkConfig
+
+    return train(dataset, airport, runway, out, config, network or NetworkConfig(), reporter=reporter,
                  descriptors=dataset_cameras(dataset, registry))
 
 
@@ -182,7 +191,8 @@ def run_paper_benchmark(
     registry = registry or Registry.default()
     out = Path(out_dir)
     seconds: dict[str, float] = {}
-    stages = ["simulate", "train learned"] + [f"train one-view {c}" for c in config.one_view_cameras]
+    stages = ["simulate", "train learned"] + (["train paper architecture"] if config.paper_architecture else [])
+    stages += [f"train one-view {c}" for c in config.one_view_cameras]
     stages += ["train two-view (short schedule)"] if config.same_budget_two_view else []
     stages += [ROBUSTNESS_STAGE] if config.robustness is not None else []
     stages += ["evaluate"]
@@ -223,17 +233,28 @@ def run_paper_benchmark(
         _run_training(data_dir, None, models[REFERENCE], config.training, registry, train_reporter, config.threads)
     notes += run_notes(REFERENCE, models[REFERENCE])
     seconds["train learned"] = time.perf_counter() - started
+    if config.paper_architecture:
+        from towerkit.model import NetworkConfig
+
+        started = begin(stages.index("train paper architecture"))
+        models[PAPER_ARCHITECTURE] = out / "runs" / "paper-architecture"
+        if not (config.reuse and (models[PAPER_ARCHITECTURE] / "config.json").is_file()):
+            _run_training(data_dir, None, models[PAPER_ARCHITECTURE], config.training, registry, train_reporter,
+                          config.threads, NetworkConfig(anchor="none"))
+        notes += run_notes(PAPER_ARCHITECTURE, models[PAPER_ARCHITECTURE])
+        seconds["train paper architecture"] = time.perf_counter() - started
     extra_runs = [(f"learned one-view ({c} only)", f"one-view-{c}", (c,)) for c in config.one_view_cameras]
     if config.same_budget_two_view:
         extra_runs.append((SHORT_TWO_VIEW, "two-view-short", None))
-    for i, (name, folder, cameras) in enumerate(extra_runs, start=2):
-        started = begin(i)
+    for name, folder, cameras in extra_runs:
+        stage_name = f"train one-view {cameras[0]}" if cameras else "train two-view (short schedule)"
+        started = begin(stages.index(stage_name))
         models[name] = out / "runs" / folder
         if not (config.reuse and (models[name] / "config.json").is_file()):
             _run_training(data_dir, cameras, models[name], config.one_view_training, registry, train_reporter,
                           config.threads)
         notes += run_notes(name, models[name])
-        seconds[stages[i]] = time.perf_counter() - started
+        seconds[stage_name] = time.perf_counter() - started
     hook, trained = None, dict(models)
     if config.robustness is not None:
         started = begin(stages.index(ROBUSTNESS_STAGE))
@@ -354,12 +375,12 @@ def _check_reusable(data_dir: Path, config: BenchmarkConfig) -> None:
 
 
 def _run_training(data_dir: Path, cameras: tuple[str, ...] | None, out: Path, config: TrainConfig, registry: Registry,
-                  reporter_factory: Callable[[], Any] | None, threads: int) -> Any:
+                  reporter_factory: Callable[[], Any] | None, threads: int, network: Any = None) -> Any:
     config = config.model_copy(update={"threads": threads})
     if reporter_factory is None:
-        return _train(data_dir, cameras, out, config, registry, None)
+        return _train(data_dir, cameras, out, config, registry, None, network)
     with reporter_factory() as reporter:
-        return _train(data_dir, cameras, out, config, registry, reporter)
+        return _train(data_dir, cameras, out, config, registry, reporter, network)
 
 
 def run_notes(name: str, run_dir: Path) -> list[str]:

@@ -47,6 +47,8 @@ class OodConfig(BaseModel):
     #: Also score the other learned runs (the benchmark's one-view and short-schedule models), not only the reference:
     #: each costs about as much as the geometric baseline per condition (measured: docs/EVALUATION.md).
     all_runs: bool = False
+    #: Further runs scored besides the reference, by name (the benchmark's paper-architecture row).
+    runs: tuple[str, ...] = ()
     #: Also score the reference model through the track filter: a per-frame Python loop, about half of a condition's
     #: time at 30 fps, so off by default.
     track: bool = False
@@ -164,7 +166,8 @@ def run_ood(
     dataset = load_dataset(data_dir)
     geometry = geometry_of(dataset, registry)
     base, specs = source_config(dataset), held_out_specs(dataset)
-    scored_runs = dict(models) if config.all_runs else {reference: models[reference]}
+    scored_runs = dict(models) if config.all_runs else {
+        name: run for name, run in models.items() if name == reference or name in config.runs}
     positioners = {name: load_positioner(Path(run), geometry) for name, run in scored_runs.items()}
     if config.track and options.track and options.tracker.measurement is None:
         options = options.model_copy(update={"tracker": tracker_for_run(Path(models[reference]), options.tracker)[0]})
