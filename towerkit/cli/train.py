@@ -58,8 +58,9 @@ def train(
     with_height: bool = typer.Option(False, "--with-height", help="Also predict ellipsoidal height"),
     anchor: Anchor = typer.Option(
         DEFAULT_ANCHOR, "--anchor",
-        help="geometric: the estimator corrects the cameras' geometric fix (from their descriptors); none: the "
-             "paper's estimator, which learns the geometry from the data (docs/TRAINING.md)",
+        help="relative: the cameras' geometric fix (from their descriptors) plus a learned correction that cannot "
+             "see where the aircraft is; geometric: a correction from all features; none: the paper's network, "
+             "which learns the geometry (and the path) from the data (docs/TRAINING.md, Anchored estimators)",
     ),
     batch_size: int = typer.Option(512, "--batch-size", help="Mini-batch size"),
     max_minutes: float = typer.Option(None, "--max-minutes", help="Wall-clock budget (makes runs non-reproducible)"),
