@@ -90,3 +90,19 @@ def eval_set(seeds: tuple[int, ...] = (1, 2), noise: NoiseConfig | None = NoiseC
 
 def true_attitude(samples: EvalSet) -> Attitude:
     return Attitude(samples.heading_deg, samples.pitch_deg, samples.bank_deg)
+
+
+def train_tiny_run(dataset_dir, out, **settings):
+    """A one-epoch model on a tiny dataset directory (the evaluation tests' run), trained with the real trainer;
+    `settings` override TrainConfig fields (e.g. samples_per_epoch)."""
+    from towerkit.train import PhaseConfig, TrainConfig, load_dataset, resolve_airport, train
+
+    data = load_dataset(dataset_dir)
+    airport, runway = resolve_airport(data, registry())
+    config = TrainConfig(
+        val_scenarios=1, batch_size=256,
+        calibration=PhaseConfig(epochs=1, lr=2e-3), estimator=PhaseConfig(epochs=1, lr=1e-3),
+        finetune=PhaseConfig(epochs=0, lr=1e-4),
+    ).model_copy(update=settings)
+    train(data, airport, runway, out, config)
+    return out

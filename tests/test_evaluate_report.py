@@ -16,7 +16,7 @@ from towerkit.workflows.evaluate_runs import evaluate_runs
 from towerkit.sim.observation.dataset import DatasetConfig, generate_dataset
 from towerkit.sim.flight.trajectory import ApproachConfig
 
-from .evaluate_helpers import CAMERAS, registry
+from .evaluate_helpers import CAMERAS, registry, train_tiny_run
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SMALL_SUITE = SuiteOptions(miscalibration_deg=(0.5,), miscalibration_patterns=("common",))
@@ -34,17 +34,7 @@ def dataset(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def run_dir(dataset, tmp_path_factory) -> Path:
-    from towerkit.train import PhaseConfig, TrainConfig, load_dataset, resolve_airport, train
-
-    data = load_dataset(dataset)
-    airport, runway = resolve_airport(data, registry())
-    config = TrainConfig(
-        val_scenarios=1, batch_size=256, calibration=PhaseConfig(epochs=1, lr=2e-3),
-        estimator=PhaseConfig(epochs=1, lr=1e-3), finetune=PhaseConfig(epochs=0, lr=1e-4),
-    )
-    out = tmp_path_factory.mktemp("evaluate") / "run"
-    train(data, airport, runway, out, config)
-    return out
+    return train_tiny_run(dataset, tmp_path_factory.mktemp("evaluate") / "run")
 
 
 def test_suite_without_a_model_writes_a_complete_report(dataset, tmp_path):

@@ -30,7 +30,7 @@ from towerkit.recorded.altitude import ISA_LAPSE_K_PER_M, ISA_T0_K
 from towerkit.sim.flight.trajectory import ApproachConfig
 from towerkit.sim.observation.dataset import DatasetConfig, generate_dataset
 
-from .evaluate_helpers import CAMERAS, registry
+from .evaluate_helpers import CAMERAS, registry, train_tiny_run
 
 FPS = 2.0
 SURVEILLANCE_HZ = 1.0
@@ -54,17 +54,7 @@ def dataset(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def run_dir(dataset, tmp_path_factory) -> Path:
-    from towerkit.train import PhaseConfig, TrainConfig, resolve_airport, train
-    from towerkit.train import load_dataset as train_dataset
-
-    data = train_dataset(dataset)
-    airport, runway = resolve_airport(data, registry())
-    config = TrainConfig(val_scenarios=1, batch_size=256, samples_per_epoch=4096,
-                         calibration=PhaseConfig(epochs=1, lr=2e-3), estimator=PhaseConfig(epochs=1, lr=1e-3),
-                         finetune=PhaseConfig(epochs=0, lr=1e-4))
-    out = tmp_path_factory.mktemp("recorded") / "run"
-    train(data, airport, runway, out, config)
-    return out
+    return train_tiny_run(dataset, tmp_path_factory.mktemp("recorded") / "run", samples_per_epoch=4096)
 
 
 @pytest.fixture(scope="module")

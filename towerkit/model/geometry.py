@@ -120,13 +120,6 @@ def fit_centre_offset_m(front: "GeometricFront", boxes_px: np.ndarray, runway_m:
     return np.median(across[ok], axis=0) if ok.any() else np.zeros(3)
 
 
-def _skew(v: torch.Tensor) -> torch.Tensor:
-    zero = torch.zeros((), dtype=v.dtype)
-    return torch.stack([
-        torch.stack([zero, -v[2], v[1]]), torch.stack([v[2], zero, -v[0]]), torch.stack([-v[1], v[0], zero]),
-    ])
-
-
 class GeometricFront(nn.Module):
     """Pixel boxes (B, 4) -> (B, 9) geometry in the normalised target space (module docstring).
 

@@ -115,7 +115,6 @@ class CoordinateEstimator(nn.Module):
 
     def __init__(self, config: NetworkConfig) -> None:
         super().__init__()
-        self.anchor = config.anchor
         self.anchored = config.anchored
         self.n_outputs = config.n_outputs
         # "relative": each view is described only by its disagreement with the fused point (3, and along its own

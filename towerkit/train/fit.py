@@ -16,8 +16,8 @@ import numpy as np
 import torch
 
 from towerkit.data import Dataset
-from towerkit.descriptors import Airport, Camera, Registry, descriptor_sha256
-from towerkit.errors import DataError, DescriptorError
+from towerkit.descriptors import Airport, Camera, Registry
+from towerkit.errors import DataError
 from towerkit.geo import RunwayFrame
 from towerkit.model import CameraShape, NetworkConfig, PositionModel
 from towerkit.model.geometry import CameraPose
@@ -29,6 +29,7 @@ from towerkit.train.history import write_history
 from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed
 from towerkit.train.losses import calibration_loss, drop_one_camera, estimator_loss
 from towerkit.train.progress import Reporter, SilentReporter
+from towerkit.train.resolve import dataset_cameras
 from towerkit.train.split import fit_scenario_records, split_scenarios
 from towerkit.train.tensors import TensorSet, fit_normalisation, to_tensors
 
@@ -46,20 +47,12 @@ class TrainResult:
     seconds: float
 
 
-def _pose(network: NetworkConfig, camera_id: str, descriptors: tuple[Camera, ...], airport: Airport,
-          runway: str, expected_sha256: str = "") -> CameraPose | None:
+def _pose(network: NetworkConfig, camera_id: str, descriptors: dict[str, Camera], airport: Airport,
+          runway: str) -> CameraPose | None:
     """The camera's pose for a geometry-anchored model (None for the paper's model, which reads no descriptor)."""
     if not network.anchored:
         return None
-    by_id = {c.id: c for c in descriptors}
-    camera = by_id.get(camera_id)
-    if camera is None:  # not handed over: the default tree's camera, when it is the one the dataset was made with
-        try:
-            camera = Registry.default().camera(camera_id)
-        except DescriptorError:
-            camera = None
-        if camera is not None and expected_sha256 and descriptor_sha256(camera) != expected_sha256:
-            camera = None
+    camera = descriptors.get(camera_id)
     if camera is None:
         raise DataError(
             f"camera {camera_id}: an anchored model (--anchor {network.anchor}) needs the camera's descriptor; "
@@ -101,11 +94,12 @@ def train(
     parts = {role: frames.of_scenarios(getattr(split, role)) for role in ("train", "val", "test")}
     if len(parts["train"]) == 0:
         raise DataError(f"{dataset.root}: no frame-set of the training scenarios {list(split.train)} has a detection")
-    cameras = [
-        CameraShape(cid, *dataset.camera_sizes[cid],
-                    pose=_pose(network, cid, descriptors, airport, runway, dataset.camera_sha256.get(cid, "")))
-        for cid in frames.camera_ids
-    ]
+    known = {c.id: c for c in descriptors}
+    if network.anchored and not set(frames.camera_ids) <= set(known):
+        # not handed over: the default tree's cameras that are the ones the dataset was simulated with
+        known = {**{c.id: c for c in dataset_cameras(dataset, Registry.default())}, **known}
+    cameras = [CameraShape(cid, *dataset.camera_sizes[cid], pose=_pose(network, cid, known, airport, runway))
+               for cid in frames.camera_ids]
     model = PositionModel(network, cameras)
     jitter = BoxJitter.from_manifest(dataset.manifest)
     fit_normalisation(model, parts["train"], noise=(jitter.centre_sigma_px, jitter.size_sigma_px, jitter.size_sigma_frac))
