@@ -25,6 +25,7 @@ from pydantic import BaseModel
 
 from towerkit.bundle.archive import BundleFiles, read_bundle_files
 from towerkit.bundle.detector import parse_detector_spec
+from towerkit.positioning import single_aircraft
 from towerkit.bundle.inference import OnnxPositioner
 from towerkit.bundle.manifest import MANIFEST_FILE, Manifest, parse_manifest, sha256_bytes
 from towerkit.descriptors import Airport, Camera, descriptor_sha256
@@ -72,8 +73,10 @@ class Bundle:
     def positioner(self, threads: int = 1) -> OnnxPositioner:
         """onnxruntime sessions of the bundle's models (`threads` intra-op threads each, no spinning)."""
         calibration, estimator = self.model_bytes()
+        aircraft = self.manifest.training.get("aircraft") or {}
         return OnnxPositioner(self.camera_ids, calibration, estimator, self.manifest.output, threads,
-                              [c.min_box_width_px for c in self.manifest.cameras])
+                              [c.min_box_width_px for c in self.manifest.cameras],
+                              single_aircraft(aircraft.get("trained")), aircraft.get("spans_m"))
 
 
 def check_checksums(files: BundleFiles, manifest: Manifest) -> None:

@@ -155,6 +155,9 @@ def paper(
     reuse: bool = typer.Option(False, "--reuse", help="Reuse OUT/data and OUT/runs/* of an earlier run (re-score only)"),
     ood: bool = typer.Option(True, "--ood/--no-ood",
                              help="The out-of-distribution stage: test scenarios re-flown off the nominal approach"),
+    fleet: bool = typer.Option(True, "--fleet/--no-fleet",
+                               help="The mixed-fleet stage: a model trained on the fleet mix, Table II per type with "
+                                    "and without the type input"),
     root: Path = root_option(),
     threads: int = typer.Option(2, "--threads", min=1, max=64,
                                 help="torch CPU threads (1 trains faster when other jobs share the cores)"),
@@ -175,6 +178,8 @@ def paper(
         overrides["paper_architecture"] = False
     if not ood:
         overrides["ood"] = None
+    if not fleet:
+        overrides["fleet"] = None
     config = BenchmarkConfig.quick_config(**overrides) if quick else BenchmarkConfig.paper(**overrides)
     registry = Registry.discover(root)
 

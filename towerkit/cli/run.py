@@ -75,6 +75,9 @@ def run(
     detector_deadline: float = typer.Option(None, "--detector-deadline",
                                             help="Seconds a detector call may take before it is abandoned "
                                                  "(default 5 frame intervals, at least 1 s)"),
+    aircraft_type: str = typer.Option(None, "--aircraft-type",
+                                      help="ICAO type of the aircraft (from the flight plan, e.g. A359): the model "
+                                           "reads range for that type's size (a model trained on one type only)"),
     start_time: str = typer.Option(None, "--start-time",
                                    help="UTC time of frame 0 of the files, ISO 8601 (2026-12-16T08:30:00Z): "
                                         "time_utc = start + t_s; live feeds use the wall clock without it"),
@@ -104,7 +107,10 @@ def run(
         config = RuntimeConfig(onnx_threads=threads, max_frames=max_frames, stall_timeout_s=stall_timeout,
                                detector_settings=parse_settings(setting), detector=spec, track=track,
                                detector_deadline_s=detector_deadline,
-                               start_utc=parse_start_time(start_time) if start_time is not None else None)
+                               start_utc=parse_start_time(start_time) if start_time is not None else None,
+                               aircraft_type=aircraft_type)
+    if aircraft_type is not None:
+        opened.positioner(1).size_scale(aircraft_type)  # a wrong or unusable type: one line, before any output
     total = None
     if videos:  # check what can be checked before any output file or progress bar exists
         check_cameras(opened, list(videos))

@@ -18,7 +18,11 @@ def simulate(
     scenarios: int = typer.Option(25, min=1, max=10000, help="Number of scenarios (cycled over the 5 times of day)"),
     seed: int = typer.Option(0, min=0, help="Master seed: the same seed gives byte-identical files"),
     out: Path = typer.Option(..., help="Dataset directory to write (manifest.json, scenarios.csv, truth.csv, boxes.csv)"),
-    aircraft: str = typer.Option("B738", help="Aircraft type code (B738, A320, A321, B789, B77W, A359, B744, A388)"),
+    aircraft: str = typer.Option("B738", help="Aircraft type code (A320, A321, A333, A359, A388, B738, B744, B77W, "
+                                              "B789, E190)"),
+    fleet: str = typer.Option(None, "--fleet", help="Draw each scenario's type from a mix instead: 'default' "
+                                                    "(docs/DATASET.md 'Fleet mixes') or TYPE=WEIGHT,... "
+                                                    "(e.g. A320=0.5,A359=0.3,E190=0.2)"),
     max_seconds: float = typer.Option(None, min=0.0, help="Keep only the first S seconds of each approach"),
     render: bool = typer.Option(False, "--render", help="Also render each scenario's video per camera (slow)"),
     recorded_out: Path = typer.Option(None, "--recorded-out", help="Also write the test scenarios as a recording "
@@ -65,8 +69,16 @@ def simulate(
         raise DataError(f"the cameras watching {airport} {runway} run at different frame rates {rates}; one dataset has one rate")
     code = aircraft_type(aircraft).code
     approach = ApproachConfig(aircraft=code, fps=rates[0]) if approach_file is None else load_approach(approach_file, code, rates[0])
+    mix = None
+    if fleet is not None:
+        from towerkit.sim.flight.fleet import parse_fleet
+
+        try:
+            mix = parse_fleet(fleet)
+        except ValueError as exc:
+            raise DataError(f"--fleet: {str(exc).splitlines()[-1].strip()}") from None
     config = DatasetConfig(
-        n_scenarios=scenarios, seed=seed, approach=approach, max_seconds=max_seconds if max_seconds else None,
+        n_scenarios=scenarios, seed=seed, approach=approach, max_seconds=max_seconds if max_seconds else None, fleet=mix,
     )
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, transient=True) as bar:

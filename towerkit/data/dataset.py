@@ -33,6 +33,8 @@ from towerkit.errors import DataError
 from towerkit.files import write_json_atomic, write_text_atomic
 
 Columns = Mapping[str, np.ndarray | Sequence[object]]
+#: The manifest's aircraft_type of a dataset whose scenarios fly a fleet mix (scenarios.csv names each one's type).
+MIXED_FLEET = "mixed"
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,6 +68,25 @@ class Dataset:
     @property
     def fps(self) -> float:
         return float(self.manifest["fps"])
+
+    def aircraft_of(self, scenario_id: str) -> str:
+        """The type code one scenario flies: scenarios.csv's aircraft_type, else the manifest's."""
+        rows = self.scenarios[self.scenarios["scenario_id"].astype(str) == str(scenario_id)]
+        if not rows.empty and "aircraft_type" in rows.columns and str(rows["aircraft_type"].iloc[0]).strip():
+            return str(rows["aircraft_type"].iloc[0]).strip()
+        code = str(self.manifest["aircraft_type"])
+        if code == MIXED_FLEET:
+            raise DataError(f"{self.root / 'scenarios.csv'}: scenario {scenario_id!r} has no aircraft_type and the "
+                            "dataset flies a mixed fleet")
+        return code
+
+    def aircraft_types(self, split: str | None = None) -> dict[str, int]:
+        """Type code -> number of scenarios of `split` (None: all) that fly it."""
+        counts: dict[str, int] = {}
+        for scenario_id in self.scenario_ids(split):
+            code = self.aircraft_of(scenario_id)
+            counts[code] = counts.get(code, 0) + 1
+        return dict(sorted(counts.items()))
 
     def scenario_ids(self, split: str | None = None) -> list[str]:
         """Scenario ids (sorted) of `split` ('train' / 'test'; None: all)."""
@@ -116,6 +137,7 @@ class Dataset:
             "schema_version": self.manifest.get("schema_version"),
             "seed": self.manifest.get("seed"),
             "aircraft_type": self.manifest.get("aircraft_type"),
+            "aircraft_types": self.aircraft_types(),
             "n_scenarios": int(len(self.scenarios)),
             "n_frame_sets": len(self.frames),
             "cameras": list(self.frames.camera_ids),

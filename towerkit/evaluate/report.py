@@ -12,6 +12,7 @@ from collections.abc import Iterable, Sequence
 from towerkit.evaluate.bound import BoundBin
 from towerkit.evaluate.accuracy import GroupMetrics, MethodMetrics
 from towerkit.evaluate.paper import PAPER_TABLE_II
+from towerkit.evaluate.fleet import fleet_section
 from towerkit.evaluate.result import EvaluationReport, PaperCheck
 from towerkit.evaluate.stats import Summary, bin_title
 
@@ -306,6 +307,7 @@ def render_markdown(report: EvaluationReport, figures: Sequence[tuple[str, str]]
     lines += robustness_section(report)
     lines += intervals_section(report)
     lines += ood_section(report)
+    lines += fleet_section(report)
     if ref is not None:
         lines += [f"## Breakdowns ({ref.method})", "", "By time of day:", "", breakdown_table(ref.by_time_of_day, "time"), "",
                   "By number of cameras that detected the aircraft:", "",

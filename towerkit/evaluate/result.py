@@ -18,6 +18,7 @@ from towerkit.evaluate.bootstrap import MethodIntervals
 from towerkit.evaluate.bound import BoundBin
 from towerkit.evaluate.accuracy import MethodMetrics
 from towerkit.evaluate.ood import OodReport
+from towerkit.evaluate.fleet import FleetReport
 from towerkit.evaluate.paper import PAPER_MAPE_PCT, PAPER_TABLE_II, paper_row
 from towerkit.evaluate.stats import BIN_EDGES_NM, bin_labels
 
@@ -101,6 +102,8 @@ class EvaluationReport(_Frozen):
     runs: dict[str, dict[str, Any]] = {}
     #: Out-of-distribution conditions (towerkit.workflows.ood): the test scenarios re-flown off the nominal approach.
     ood: OodReport | None = None
+    #: Mixed fleet (towerkit.workflows.fleet): Table II per aircraft type, with and without the type input.
+    fleet: FleetReport | None = None
     paper_mape_pct: float = PAPER_MAPE_PCT
     timings_s: dict[str, float] = {}
     notes: tuple[str, ...] = ()

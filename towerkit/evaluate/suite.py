@@ -130,7 +130,7 @@ def geometric_result(
     return score(name, geometry.frame, samples, estimate.runway_m, description)
 
 
-def predict_eval_set(positioner: Positioner, samples: EvalSet) -> RunwayPositions:
+def predict_eval_set(positioner: Positioner, samples: EvalSet, size_scale: float | None = None) -> RunwayPositions:
     """The positioner's estimates for the frames of `samples`: its camera slots are taken from the set's (its cameras
     may be a subset; the others are ignored), and frames none of its cameras detected get NaN rows."""
     slots = [samples.camera_ids.index(c) if c in samples.camera_ids else -1 for c in positioner.camera_ids]
@@ -138,11 +138,14 @@ def predict_eval_set(positioner: Positioner, samples: EvalSet) -> RunwayPosition
     if missing:
         raise ModelMismatchError(f"model cameras {missing} are not in the dataset (it has {list(samples.camera_ids)})")
     boxes = np.nan_to_num(np.asarray(samples.boxes_px, np.float32)[:, slots], nan=0.0)
-    return positioner.predict_batch(boxes, np.asarray(samples.detected, bool)[:, slots])
+    return positioner.predict_batch(boxes, np.asarray(samples.detected, bool)[:, slots], size_scale=size_scale)
 
 
-def learned_result(name: str, positioner: Positioner, geometry: Geometry, samples: EvalSet, description: str = "") -> MethodResult:
-    return score(name, geometry.frame, samples, predict_eval_set(positioner, samples).runway_m, description)
+def learned_result(name: str, positioner: Positioner, geometry: Geometry, samples: EvalSet, description: str = "",
+                   size_scale: float | None = None) -> MethodResult:
+    """`size_scale`: the type input (Positioner.size_scale), None without it."""
+    positions = predict_eval_set(positioner, samples, size_scale).runway_m
+    return score(name, geometry.frame, samples, positions, description)
 
 
 def frame_bound(geometry: Geometry, samples: EvalSet) -> FrameBound:

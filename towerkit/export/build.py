@@ -27,6 +27,7 @@ from towerkit.bundle.manifest import (
 from towerkit.descriptors import Airport, Camera, Registry, descriptor_sha256
 from towerkit.detect.spec import DetectorSpec
 from towerkit.errors import BundleError, ModelMismatchError
+from towerkit.positioning import single_aircraft
 
 #: Distances (NM to touchdown) of the smoke batch's nominal-approach boxes.
 SMOKE_DISTANCES_NM = (1.0, 3.0, 5.0, 7.0, 9.5)
@@ -126,8 +127,12 @@ def build_bundle(
     exported = export_model(model)
     target = config.normalisation["target"]
     output = OutputSpec(names=config.network.target_names, mean_m=tuple(target["mean_m"]), std_m=tuple(target["std_m"]))
+    from towerkit.sim.flight.fleet import known_spans_m
+
     positioner = OnnxPositioner(config.camera_ids, exported.calibration, exported.estimator, output, threads=1,
-                                min_box_width_px=[c.min_box_width_px for c in config.cameras])
+                                min_box_width_px=[c.min_box_width_px for c in config.cameras],
+                                trained_aircraft=single_aircraft(config.dataset.get("aircraft_type")),
+                                aircraft_spans_m=known_spans_m())
     boxes, detected = smoke_inputs(cameras, airport, runway)
     gap = parity(model, positioner, boxes, detected)
     if not gap.ok:
@@ -175,7 +180,9 @@ def build_bundle(
             expected_m=tuple(tuple(float(v) for v in row) for row in positioner.to_metres(expected)),
         ),
         training={"dataset": config.dataset, "config": config.training, "network": config.network.model_dump(mode="json"),
-                  "lineage": list(config.lineage)},
+                  "lineage": list(config.lineage),
+                  # the type input's table (towerkit.positioning.Positioner.size_scale): the tower needs no OpenAP
+                  "aircraft": {"trained": positioner.trained_aircraft, "spans_m": dict(positioner.aircraft_spans_m)}},
         metrics=_metrics(config.metrics, run_dir),
         source={"run_dir": str(run_dir.resolve()), "weights_sha256": config.weights_sha256,
                 "run_towerkit_version": config.towerkit_version},

@@ -6,7 +6,7 @@ frame-set. Everything downstream (track filter, scoring, runtime rows) works in 
 once where a position leaves the system (`RunwayFrame.runway_to_geodetic`).
 """
 
-from towerkit.positioning.positioner import Box, Positioner
+from towerkit.positioning.positioner import Box, Positioner, single_aircraft
 from towerkit.positioning.result import RunwayPosition, RunwayPositions
 
-__all__ = ["Box", "Positioner", "RunwayPosition", "RunwayPositions"]
+__all__ = ["Box", "Positioner", "RunwayPosition", "RunwayPositions", "single_aircraft"]

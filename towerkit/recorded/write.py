@@ -21,7 +21,7 @@ import pandas as pd
 import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
-from towerkit.data import load_dataset
+from towerkit.data import MIXED_FLEET, load_dataset
 from towerkit.data.tables import csv_text
 from towerkit.errors import DataError
 from towerkit.files import write_text_atomic
@@ -101,13 +101,14 @@ def write_recording(dataset_dir: Path | str, out_dir: Path | str, config: Record
         surveillance["alt_baro_ft"] = (baro, 1)
     if config.altitude in ("geometric", "both"):
         surveillance["alt_geom_ft"] = (survey["h_ell_m"].to_numpy(np.float64) / METRES_PER_FT, 1)
-    surveillance.update({"aircraft_type": ([str(manifest["aircraft_type"])] * len(survey), "str"),
+    surveillance.update({"aircraft_type": (survey["scenario_id"].astype(str).map(
+                             {s: dataset.aircraft_of(s) for s in keep}).tolist(), "str"),
                          "callsign": (survey["scenario_id"].astype(str).tolist(), "str"),
                          "icao24": (survey["_icao24"].tolist(), "str")})
     meta = RecordingMeta(
         airport=str(manifest["airport"]), runway=str(manifest["runway"]), cameras=dataset.camera_ids,
         qnh_hpa=config.qnh_hpa if config.write_qnh else None, altitude=config.altitude,
-        aircraft_type=str(manifest["aircraft_type"]), fps=fps, utc_offset_hours=config.utc_offset_hours,
+        aircraft_type=None if str(manifest["aircraft_type"]) == MIXED_FLEET else str(manifest["aircraft_type"]), fps=fps, utc_offset_hours=config.utc_offset_hours,
         max_truth_gap_s=config.max_truth_gap_s,
         time_base=(f"written by towerkit.recorded.write_recording from the {config.split or 'whole'} split of "
                    f"{Path(dataset_dir).name}: camera times are start + frame / {fps:g} fps (cameras in sync), "

@@ -84,6 +84,9 @@ class RuntimeConfig(BaseModel):
     track: bool = True
     #: The filter; its sigma table defaults to the bundle manifest's validation metrics per distance bin.
     tracker: TrackerConfig = TrackerConfig()
+    #: The aircraft's type code from the flight plan (`--aircraft-type`): the type input (Positioner.size_scale);
+    #: None: the model reads the size from the boxes as it was trained.
+    aircraft_type: str | None = None
     #: time_utc = start_utc + t_s (a recording's start, `--start-time`); without it live feeds use the wall clock
     #: (`wall_clock`; None: `run_video` turns it on for stream URLs) and files leave time_utc empty.
     start_utc: AwareDatetime | None = None
@@ -191,7 +194,8 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
         deadline = config.detector_deadline_s or default_deadline_s(fps)
         backends = {c: guarded_backend(spec, c, deadline, config.first_frame_timeout_s) for c in sorted(sources)}
         detectors = {c: DetectionStage(backend, spec) for c, backend in backends.items()}
-        builder = RowBuilder(bundle, config.onnx_threads, TrackStage(bundle, config.tracker, notify) if config.track else None)
+        builder = RowBuilder(bundle, config.onnx_threads, TrackStage(bundle, config.tracker, notify) if config.track else None,
+                             config.aircraft_type)
         gate = VolumeGate(config.approach, bundle.runway_frame().threshold_h_ell_m, notify)
         clock = config.clock()
         annotator = None
@@ -343,7 +347,8 @@ def run_detections(bundle: Bundle, path: Path | str | Sequence[Path | str], sink
         require_trusted(bundle, config.onnx_threads)
         rates = [bundle.camera(c).fps for c in bundle.camera_ids]
         replays = [DetectionReplay(p, max(rates), config.replay, notify) for p in paths]
-        builder = RowBuilder(bundle, config.onnx_threads, TrackStage(bundle, config.tracker, notify) if config.track else None)
+        builder = RowBuilder(bundle, config.onnx_threads, TrackStage(bundle, config.tracker, notify) if config.track else None,
+                             config.aircraft_type)
         gate = VolumeGate(config.approach, bundle.runway_frame().threshold_h_ell_m, notify)
         clock = config.clock()
         gate_px = config.detector_spec(bundle).roi.gate_px  # the video run's stage chooses with the same gate

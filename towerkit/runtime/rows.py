@@ -27,8 +27,11 @@ Geodetic = tuple[float, float, float]
 class RowBuilder:
     """The bundle's ONNX positioner and (when on) the track stage, turning each frame-set into a PositionRow."""
 
-    def __init__(self, bundle: Bundle, threads: int = 1, track: TrackStage | None = None) -> None:
+    def __init__(self, bundle: Bundle, threads: int = 1, track: TrackStage | None = None,
+                 aircraft_type: str | None = None) -> None:
         self.positioner = bundle.positioner(threads)
+        #: the type input (1 without a type): ModelMismatchError here, before the first frame, if it cannot be used
+        self.size_scale = self.positioner.size_scale(aircraft_type)
         self.runway_frame = bundle.runway_frame()
         self.with_height = bundle.manifest.output.with_height
         self.geoid_m = bundle.airport.geoid_undulation_m
@@ -39,7 +42,7 @@ class RowBuilder:
         """Row of one frame-set from its chosen boxes (camera id -> (x, y, w, h)); latency_ms counts from `ready_s`
         (the frame-set complete) to the row being ready, filter and conversion included."""
         started = time.perf_counter()
-        position = self.positioner.predict_batch(*self.positioner.slot_boxes(boxes))[0]
+        position = self.positioner.predict_batch(*self.positioner.slot_boxes(boxes), size_scale=self.size_scale)[0]
         estimated = time.perf_counter()
         if boxes:
             times.add("estimate", estimated - started)

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -34,6 +34,7 @@ from towerkit.descriptors import Registry
 from towerkit.evaluate.ood import QUICK_CONDITIONS
 from towerkit.evaluate.suite import Progress, SuiteOptions, SuiteOutput
 from towerkit.workflows.evaluate_runs import REFERENCE, evaluate_runs, write_output
+from towerkit.workflows.fleet import FleetConfig
 from towerkit.workflows.ood import OodConfig
 from towerkit.workflows.robustness import SHORT_TWO_VIEW, RobustnessConfig
 from towerkit.sim.observation.dataset import DatasetConfig
@@ -52,6 +53,7 @@ DEVELOPMENT_SEED = 0
 MASTER_SEED = 20261216
 
 ROBUSTNESS_STAGE = "robustness: simulate and train"
+FLEET_STAGE = "mixed fleet: simulate, train, score"
 
 #: Stage callback: (stage description, stages done, stages in all).
 StageProgress = Callable[[str, int, int], None]
@@ -106,6 +108,9 @@ class BenchmarkConfig(BaseModel):
     suite: SuiteOptions = SuiteOptions()
     #: The out-of-distribution stage (None: skip): the test scenarios re-flown under each condition.
     ood: OodConfig | None = OodConfig(runs=(PAPER_ARCHITECTURE,))
+    #: The mixed-fleet stage (None: skip): a model trained on the fleet mix with the short schedule, and Table II per
+    #: type with and without the type input (towerkit.workflows.fleet).
+    fleet: FleetConfig | None = FleetConfig(training=SHORT_TRAINING)
     quick: bool = False
     #: Reuse an existing dataset directory / trained run instead of simulating / training (same protocol checks).
     data_dir: Path | None = None
@@ -133,6 +138,8 @@ class BenchmarkConfig(BaseModel):
             out["robustness"] = base.robustness.model_copy(update={
                 "training": base.robustness.training.model_copy(update={"seed": seed}),
                 "add_camera": base.robustness.add_camera.model_copy(update={"seed": seed})})
+        if base.fleet is not None:
+            out["fleet"] = base.fleet.model_copy(update={"training": base.fleet.training.model_copy(update={"seed": seed})})
         return out
 
     @classmethod
@@ -147,6 +154,7 @@ class BenchmarkConfig(BaseModel):
             "paper_architecture": False,
             "robustness": None,
             "ood": OodConfig(conditions=QUICK_CONDITIONS),
+            "fleet": None,
             "quick": True,
         }
         settings.update(overrides)
@@ -197,6 +205,7 @@ def run_paper_benchmark(
     stages += [ROBUSTNESS_STAGE] if config.robustness is not None else []
     stages += ["evaluate"]
     stages += ["out of distribution"] if config.ood is not None else []
+    stages += [FLEET_STAGE] if config.fleet is not None else []
     notes: list[str] = [protocol_note(config.dataset.seed)]
 
     def begin(i: int) -> float:
@@ -273,6 +282,23 @@ def run_paper_benchmark(
         ood = config.ood.model_copy(update={"reuse": config.ood.reuse or config.reuse})
         output = with_ood(output, run_ood(models, data_dir, out, output, ood, config.suite, registry, suite_progress))
         seconds["out of distribution"] = time.perf_counter() - started
+    if config.fleet is not None:
+        from towerkit.workflows.fleet import run_fleet, with_fleet
+
+        started = begin(stages.index(FLEET_STAGE))
+        fleet_config = config.fleet.model_copy(update={"reuse": config.fleet.reuse or config.reuse})
+        single = SHORT_TWO_VIEW if SHORT_TWO_VIEW in models and fleet_config.training == config.one_view_training \
+            else REFERENCE
+
+        def fleet_trainer(data: Path, run: Path, training: TrainConfig) -> Any:
+            return _run_training(data, None, run, training, registry, train_reporter, config.threads)
+
+        report = run_fleet({REFERENCE: models[REFERENCE]}, single, data_dir, out, output, fleet_config, fleet_trainer,
+                           config.suite, registry, suite_progress)
+        output = with_fleet(output, report)
+        output = replace(output, report=output.report.model_copy(update={"runs": {
+            **output.report.runs, "learned on the fleet mix": run_budget(Path(report.fleet_run_dir))}}))
+        seconds[FLEET_STAGE] = time.perf_counter() - started
     write_output(out, output, models)
     if stage is not None:
         stage("done", len(stages), len(stages))

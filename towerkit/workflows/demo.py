@@ -234,7 +234,7 @@ def _render_clip(clip_dir: Path, data_dir: Path, airport: Any, cameras: list[Any
     frames = int(round(config.clip_seconds * cameras[0].fps))
     clip = trajectory.slice(start, start + frames)
     models = [CameraModel.from_descriptor(c, airport) for c in cameras]
-    result = render_scenario(clip, models, aircraft_type(str(dataset.manifest["aircraft_type"])), str(row["time_of_day"]),
+    result = render_scenario(clip, models, aircraft_type(dataset.aircraft_of(str(row["scenario_id"]))), str(row["time_of_day"]),
                              clip_dir, seed=int(row["seed"]),
                              progress=None if progress is None else (lambda done, total: progress("render frames", done, total)))
     return clip_dir, dict(result.videos), result.truth_csv

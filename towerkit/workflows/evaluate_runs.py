@@ -9,6 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from towerkit.data import MIXED_FLEET
 from towerkit.descriptors import Registry, descriptor_sha256
 from towerkit.errors import DataError, ModelMismatchError
 from towerkit.evaluate.bootstrap import report_intervals
@@ -53,7 +54,19 @@ def geometry_of(dataset: Any, registry: Registry) -> Geometry:
     frame = RunwayFrame.of(airport, runway)
     approach = ApproachConfig.model_validate(manifest["approach"]) if "approach" in manifest else ApproachConfig()
     profile = vertical_profile(frame, approach.default_intercept_nm, approach.glide_slope_transition_m)
-    return Geometry(airport, frame, tuple(cameras), aircraft_type(str(manifest["aircraft_type"])), noise, profile.up_m)
+    return Geometry(airport, frame, tuple(cameras), aircraft_type(scored_type(dataset)), noise, profile.up_m)
+
+
+def scored_type(dataset: Any) -> str:
+    """The one aircraft type of the test scenarios: the baselines and the bound size the aircraft with it, so a
+    mixed-fleet test split is refused (score each type's own dataset: `towerkit benchmark paper`'s fleet stage)."""
+    if str(dataset.manifest["aircraft_type"]) != MIXED_FLEET:
+        return str(dataset.manifest["aircraft_type"])
+    types = dataset.aircraft_types("test")
+    if len(types) != 1:
+        raise DataError(f"{dataset.root / 'scenarios.csv'}: the test scenarios fly {len(types)} aircraft types "
+                        f"({', '.join(types) or 'none'}); the evaluation sizes one type: evaluate a dataset per type")
+    return next(iter(types))
 
 
 def dataset_info(dataset: Any, samples: EvalSet) -> dict[str, Any]:

@@ -39,6 +39,8 @@ _SUPPLEMENTS: dict[str, tuple[float, float, float]] = {
     "A359": (17.05, 5.5, 2.6),
     "B744": (19.4, 5.5, 2.9),
     "A388": (24.1, 6.0, 3.0),
+    "A333": (16.79, 5.0, 2.4),
+    "E190": (10.57, 5.5, 1.2),
 }
 
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]

@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from towerkit import __version__
 from towerkit.camera import CameraModel
 from towerkit.data import (
+    MIXED_FLEET,
     BOX_COLUMNS,
     BOX_FIELDS,
     SCENARIO_COLUMNS,
@@ -32,6 +33,7 @@ from towerkit.data import (
 from towerkit.descriptors import Airport, Camera, descriptor_sha256
 from towerkit.errors import DataError
 from towerkit.sim.flight.aircraft import KNOTS_PER_MPS, aircraft_type
+from towerkit.sim.flight.fleet import FleetMix
 from towerkit.detect.noise import DetectorNoise, NoiseConfig
 from towerkit.sim.observation.observe import observe_boxes
 from towerkit.sim.flight.scenarios import PAPER_TIMES_OF_DAY, ScenarioSpec, noise_rng, scenario_grid, trajectory_rng, valid_time_of_day
@@ -52,6 +54,14 @@ class DatasetConfig(BaseModel):
     approach: ApproachConfig = ApproachConfig()
     noise: NoiseConfig = NoiseConfig()
     max_seconds: Annotated[float, Field(gt=0.0)] | None = None
+    #: Aircraft types drawn per scenario (None: every scenario flies `approach.aircraft`).
+    fleet: FleetMix | None = None
+
+    def scenario_aircraft(self, scenario_seed: int) -> str:
+        """The type code the scenario with this seed flies."""
+        if self.fleet is None:
+            return aircraft_type(self.approach.aircraft).code
+        return self.fleet.draw(scenario_seed)
 
     @field_validator("times_of_day")
     @classmethod
@@ -95,7 +105,10 @@ def simulate_scenario(
     airport: Airport, runway: str, spec: ScenarioSpec, config: DatasetConfig
 ) -> tuple[Trajectory, ApproachParameters]:
     """The (quantised, possibly truncated) trajectory of one scenario of the grid, and its per-approach draws."""
-    trajectory, parameters = fly_approach(airport, runway, config.approach, trajectory_rng(spec.seed))
+    approach = config.approach
+    if config.fleet is not None:
+        approach = approach.model_copy(update={"aircraft": config.scenario_aircraft(spec.seed)})
+    trajectory, parameters = fly_approach(airport, runway, approach, trajectory_rng(spec.seed))
     if config.max_seconds is not None:
         # The first max_seconds: samples with t_s < max_seconds (as the renderer counts frames), at least one.
         trajectory = trajectory.slice(stop=max(1, int(math.floor(config.max_seconds * config.approach.fps + 1e-9))))
@@ -140,7 +153,9 @@ def _manifest(airport: Airport, runway: str, cameras: Sequence[Camera], config: 
         "towerkit_version": __version__,
         "airport": airport.icao,
         "runway": runway,
-        "aircraft_type": aircraft_type(config.approach.aircraft).code,
+        # one type, or MIXED_FLEET when each scenario draws its own (scenarios.csv aircraft_type says which)
+        "aircraft_type": aircraft_type(config.approach.aircraft).code if config.fleet is None else MIXED_FLEET,
+        "fleet": None if config.fleet is None else config.fleet.types,
         "fps": config.approach.fps,
         "seed": config.seed,
         "n_scenarios": config.n_scenarios,
@@ -192,7 +207,6 @@ def generate_dataset(
     cameras = _check_cameras(airport, runway, cameras)
     models = [CameraModel.from_descriptor(c, airport) for c in cameras]
     noise = DetectorNoise(config.noise)
-    code = aircraft_type(config.approach.aircraft).code
     specs = list(scenarios) if scenarios is not None else scenario_grid(
         config.n_scenarios, config.seed, config.times_of_day, config.test_per_time_of_day)
     out_dir = Path(out_dir)
@@ -204,6 +218,7 @@ def generate_dataset(
         trajectory, parameters = simulate_scenario(airport, runway, spec, config)
         n = len(trajectory)
         truth_parts.append({"scenario_id": np.full(n, spec.scenario_id, dtype=object), "frame": np.arange(n), **trajectory.columns()})
+        code = config.scenario_aircraft(spec.seed)
         rows = _camera_rows(trajectory, models, noise, code, spec.seed)
         rows["scenario_id"] = np.full(n * len(models), spec.scenario_id, dtype=object)
         box_parts.append(rows)
@@ -267,7 +282,8 @@ def observe_new_camera(
     seeds = dataset.scenarios.set_index("scenario_id")["seed"]
     parts = []
     for scenario_id in dataset.scenario_ids():
-        rows = _camera_rows(stored_trajectory(dataset, scenario_id), [model], noise, manifest["aircraft_type"], int(seeds[scenario_id]), seed)
+        rows = _camera_rows(stored_trajectory(dataset, scenario_id), [model], noise, dataset.aircraft_of(scenario_id),
+                            int(seeds[scenario_id]), seed)
         rows["scenario_id"] = np.full(len(rows["frame"]), scenario_id, dtype=object)
         parts.append(rows)
     columns = _concat(parts, list(BOX_COLUMNS))

@@ -53,7 +53,6 @@ def render_dataset_videos(
             f"(got {sorted(given)}; a changed descriptor changes its sha256)"
         )
     models = [CameraModel.from_descriptor(c, airport) for c in sorted(cameras, key=lambda c: c.id)]
-    aircraft = aircraft_type(dataset.manifest["aircraft_type"])
     backgrounds: dict[str, dict] = {}
     videos: dict[str, dict[str, Path]] = {}
     frames: dict[str, int] = {}
@@ -68,7 +67,7 @@ def render_dataset_videos(
                 progress(scenario_id, done, total)
 
         result = render_scenario(
-            stored_trajectory(dataset, scenario_id), models, aircraft, time_of_day, dataset.root / "video" / scenario_id,
+            stored_trajectory(dataset, scenario_id), models, aircraft_type(dataset.aircraft_of(scenario_id)), time_of_day, dataset.root / "video" / scenario_id,
             max_seconds=max_seconds, seed=int(row.seed), progress=report, backgrounds=backgrounds[time_of_day],
         )
         videos[scenario_id] = dict(result.videos)

@@ -1,0 +1,189 @@
+"""Mixed fleets (issue 17 item 4): Table II per aircraft type, with and without the type input.
+
+A tower sees many types, and a box reads range through the aircraft's size. The fleet stage re-flies the test
+scenarios once per type of the mix (same seeds: the same paths, times of day and noise streams; only the airframe
+differs) and scores, per type and distance bin:
+- the single-type reference model with the type input (boxes scaled by span ratio, `Positioner.size_scale`);
+- the same model without it (a wide-body read as the trained type: how wrong a size prior is);
+- a model trained on the mixed fleet without any type input (it must read the size from the views' geometry);
+- the geometric baseline, which sizes each aircraft by its true type (it is told the type).
+The check (issue 17's "done when"): without the type input, no type and no bin worse than `FLEET_RATIO_LIMIT` x the
+single-type figure, the single-type model trained with the same schedule on its own type's nominal test.
+
+Pure: the result models and the checks; towerkit.workflows.fleet simulates, trains and scores.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
+from pydantic import BaseModel, ConfigDict
+
+from towerkit.evaluate.bootstrap import MethodIntervals
+from towerkit.evaluate.stats import BIN_EDGES_NM, bin_labels
+
+#: Without the type input, a type's mean may be at most this many times the single-type figure in a bin.
+FLEET_RATIO_LIMIT = 2.0
+
+if TYPE_CHECKING:
+    from towerkit.evaluate.result import Check
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class FleetBin(_Frozen):
+    """One distance bin of one type: the no-type model's mean, the single-type figure and their ratio."""
+
+    bin_label: str
+    bin_nm: float
+    without_type_m: float | None
+    with_type_m: float | None
+    single_type_m: float | None
+    ratio_to_single_type: float | None
+    within_limit: bool | None
+
+
+class FleetTypeResult(_Frozen):
+    """One type's test flights: every method's per-bin means with approach-bootstrap intervals, and the check."""
+
+    aircraft: str
+    type_class: str
+    span_m: float
+    #: the type input's box factor for the reference model (trained type's span / this type's)
+    size_scale: float
+    data_dir: str
+    methods: tuple[MethodIntervals, ...]
+    bins: tuple[FleetBin, ...]
+    within_limit: bool | None
+    seconds: float = 0.0
+
+    def method(self, name: str) -> MethodIntervals | None:
+        return next((m for m in self.methods if m.method == name), None)
+
+
+class FleetReport(_Frozen):
+    """metrics.json `fleet`: the mix, the runs, the single-type rows and every type's table."""
+
+    mix: dict[str, float]
+    trained_aircraft: str
+    training_data_dir: str
+    fleet_run_dir: str
+    #: method names of the rows
+    with_type_method: str
+    without_type_method: str
+    fleet_method: str
+    geometric_method: str
+    #: the single-type model whose nominal row is the check's reference (same schedule as the fleet model)
+    single_type_method: str
+    ratio_limit: float = FLEET_RATIO_LIMIT
+    single_type: tuple[MethodIntervals, ...]
+    types: tuple[FleetTypeResult, ...]
+    within_limit: bool | None = None
+    seconds: float = 0.0
+
+    def type_result(self, code: str) -> FleetTypeResult | None:
+        return next((t for t in self.types if t.aircraft == code), None)
+
+
+def _mean(row: MethodIntervals | None, label: str) -> float | None:
+    group = None if row is None else next((g for g in row.by_distance if g.label == label), None)
+    return None if group is None else group.mean
+
+
+def _all(values: Sequence[bool | None]) -> bool | None:
+    measured = [v for v in values if v is not None]
+    return all(measured) if measured else None
+
+
+def fleet_bins(without_type: MethodIntervals | None, with_type: MethodIntervals | None,
+               single_type: MethodIntervals | None, limit: float = FLEET_RATIO_LIMIT,
+               edges_nm: Sequence[float] = BIN_EDGES_NM) -> tuple[FleetBin, ...]:
+    """Per bin: the no-type row against the single-type row (None where a mean is undefined)."""
+    out = []
+    for label, edge in zip(bin_labels(edges_nm), edges_nm[1:]):
+        ours, typed, single = _mean(without_type, label), _mean(with_type, label), _mean(single_type, label)
+        ratio = None if ours is None or single is None or single <= 0.0 else ours / single
+        out.append(FleetBin(bin_label=label, bin_nm=float(edge), without_type_m=ours, with_type_m=typed,
+                            single_type_m=single, ratio_to_single_type=ratio,
+                            within_limit=None if ratio is None else ratio <= limit))
+    return tuple(out)
+
+
+def fleet_type_result(aircraft: str, type_class: str, span_m: float, size_scale: float, data_dir: str,
+                      methods: Sequence[MethodIntervals], without_type: str, with_type: str,
+                      single_type: MethodIntervals | None, seconds: float) -> FleetTypeResult:
+    by_name = {m.method: m for m in methods}
+    bins = fleet_bins(by_name.get(without_type), by_name.get(with_type), single_type)
+    return FleetTypeResult(aircraft=aircraft, type_class=type_class, span_m=span_m, size_scale=size_scale,
+                           data_dir=data_dir, methods=tuple(methods), bins=bins,
+                           within_limit=_all([b.within_limit for b in bins]), seconds=round(seconds, 2))
+
+
+def fleet_report(mix: Mapping[str, float], trained_aircraft: str, training_data_dir: str, fleet_run_dir: str,
+                 names: Mapping[str, str], single_type: Sequence[MethodIntervals], types: Sequence[FleetTypeResult],
+                 seconds: float) -> FleetReport:
+    """`names`: with_type, without_type, fleet, geometric, single_type -> method name."""
+    return FleetReport(
+        mix=dict(mix), trained_aircraft=trained_aircraft, training_data_dir=training_data_dir,
+        fleet_run_dir=fleet_run_dir, with_type_method=names["with_type"], without_type_method=names["without_type"],
+        fleet_method=names["fleet"], geometric_method=names["geometric"], single_type_method=names["single_type"],
+        single_type=tuple(single_type), types=tuple(types), within_limit=_all([t.within_limit for t in types]),
+        seconds=round(seconds, 2))
+
+
+def fleet_check(report: FleetReport) -> "Check":
+    """The report check: without the type input, every type and bin within the limit of the single-type figure."""
+    from towerkit.evaluate.result import Check
+
+    failed = [f"{t.aircraft} ({', '.join(f'{b.bin_nm:g} NM x{b.ratio_to_single_type:.2f}' for b in t.bins if b.within_limit is False)})"
+              for t in report.types if t.within_limit is False]
+    return Check(
+        name=f"mixed fleet without the type input within {report.ratio_limit:g}x the single-type figure, every type and bin",
+        passed=report.within_limit,
+        detail=f"{len(report.types)} types; " + (f"fails: {'; '.join(failed)}" if failed else "no failing bin"))
+
+
+FLEET_NOTE = (
+    "Mixed fleet (towerkit.workflows.fleet): the test scenarios re-flown once per type of the mix ({mix}); same "
+    "seeds, so the same paths, times of day and noise streams. '{with_type}' scales each box by the span ratio to "
+    "{trained} (the type from the flight plan); '{without_type}' reads every type as {trained}; '{fleet}' was trained "
+    "on the mix (same schedule as '{single}') and is told nothing; the geometric baseline is told the type. Check: "
+    "'{fleet}' within {limit:g}x of '{single}' on its own type's nominal test, every type and bin."
+)
+
+
+def fleet_section(report: "Any") -> list[str]:
+    """report.md's "Mixed fleet" section (empty without one)."""
+    from towerkit.evaluate.report import _f, _table
+    from towerkit.evaluate.stats import bin_title
+
+    fleet = getattr(report, "fleet", None)
+    if fleet is None:
+        return []
+    mark = {True: "yes", False: "**no**", None: "-"}
+    labels = [b.bin_label for b in fleet.types[0].bins] if fleet.types else []
+    lines = ["## Mixed fleet", "", FLEET_NOTE.format(
+        mix=", ".join(f"{k} {v:g}" for k, v in fleet.mix.items()), with_type=fleet.with_type_method,
+        without_type=fleet.without_type_method, trained=fleet.trained_aircraft, fleet=fleet.fleet_method,
+        single=fleet.single_type_method, limit=fleet.ratio_limit), ""]
+    head = ["type", "method"] + [bin_title(label) for label in labels] + ["all"]
+    rows = [[f"{fleet.trained_aircraft} nominal", m.method] + [_f(g.mean) for g in m.by_distance] + [_f(m.overall.mean)]
+            for m in fleet.single_type]
+    for t in fleet.types:
+        for m in t.methods:
+            rows.append([f"{t.aircraft} ({t.type_class}, {t.span_m:.1f} m)", m.method]
+                        + [_f(g.mean) for g in m.by_distance] + [_f(m.overall.mean)])
+    lines += [_table(head, rows), ""]
+    check_head = ["type"] + [bin_title(label) for label in labels] + [f"<= {fleet.ratio_limit:g}x"]
+    check_rows = [[t.aircraft] + [f"{_f(b.without_type_m)} / {_f(b.single_type_m)} (x{_f(b.ratio_to_single_type, 2)})"
+                                  for b in t.bins] + [mark[t.within_limit]] for t in fleet.types]
+    lines += [f"'{fleet.fleet_method}' / '{fleet.single_type_method}' nominal, mean Euclidean error (m):", "",
+              _table(check_head, check_rows), ""]
+    return lines
+
+
+__all__ = ["FLEET_NOTE", "fleet_section", "FLEET_RATIO_LIMIT", "FleetBin", "FleetReport", "FleetTypeResult", "fleet_bins", "fleet_check",
+           "fleet_report", "fleet_type_result"]
