@@ -196,3 +196,19 @@ def test_evaluate_cli_runs_the_stage_with_the_default_conditions(dataset, run_di
         flyable = not isinstance(condition_approach(ApproachConfig(), wanted), str)
         assert condition.status == ("scored" if flyable else "skipped")
         assert flyable or "has no field" in condition.reason
+
+
+def test_bound_under_each_condition_is_reported_beside_the_checks(dataset, run_dir, tmp_path):  # noqa: F811
+    """The unchanged approach has exactly the nominal bound (ratio 1); a path 900 m off the centreline another one."""
+    suite = SUITE.model_copy(update={"bound": True})
+    models = {REFERENCE: run_dir}
+    nominal = evaluate_runs(models, dataset, None, suite, registry())
+    ood = run_ood(models, dataset, tmp_path / "o", nominal, OodConfig(conditions=(SAME, WIDE)), suite, registry())
+    same, wide = ood.condition("unchanged"), ood.condition("start 900 m right")
+    nominal_bound = {b.label: b.expected_euclidean_m for b in nominal.report.bound}
+    for b in same.bins:
+        assert b.bound_m == pytest.approx(nominal_bound[b.bin_label], rel=1e-9) and b.bound_ratio_to_nominal == pytest.approx(1.0)
+    assert any(abs(b.bound_ratio_to_nominal - 1.0) > 0.01 for b in wide.bins if b.bound_ratio_to_nominal is not None)
+    output = with_ood(nominal, ood)
+    write_output(tmp_path / "r", output, models)
+    assert "; bound x1.00)" in (tmp_path / "r" / "report.md").read_text()

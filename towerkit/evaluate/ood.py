@@ -87,6 +87,10 @@ class OodBin(_Frozen):
     ratio_to_nominal: float | None
     within_1_5x_nominal: bool | None
     at_or_below_geometric: bool | None
+    #: The per-frame Cramer-Rao bound's mean error (an efficient unbiased estimator, no prior) under the condition,
+    #: and its ratio to the nominal bound: where the geometry itself degrades, no estimator keeps its nominal error.
+    bound_m: float | None = None
+    bound_ratio_to_nominal: float | None = None
 
 
 class OodConditionResult(_Frozen):
@@ -139,27 +143,34 @@ def _mean(row: MethodIntervals | None, label: str) -> float | None:
 
 
 def ood_bins(learned: MethodIntervals, nominal: MethodIntervals | None, geometric: MethodIntervals | None,
-             ratio_limit: float = RATIO_LIMIT, edges_nm: Sequence[float] = BIN_EDGES_NM) -> tuple[OodBin, ...]:
-    """The per-bin checks of one condition from the three rows' means."""
+             ratio_limit: float = RATIO_LIMIT, edges_nm: Sequence[float] = BIN_EDGES_NM,
+             bound: Mapping[str, float | None] | None = None,
+             nominal_bound: Mapping[str, float | None] | None = None) -> tuple[OodBin, ...]:
+    """The per-bin checks of one condition from the three rows' means; `bound` / `nominal_bound`: bin label -> the
+    bound's mean error under the condition / nominally (reported beside the checks, not part of them)."""
     out = []
     for label, edge in zip(bin_labels(edges_nm), edges_nm[1:]):
         ours, base, geo = _mean(learned, label), _mean(nominal, label), _mean(geometric, label)
         ratio = None if ours is None or base is None or base <= 0.0 else ours / base
+        crb, crb_nominal = (bound or {}).get(label), (nominal_bound or {}).get(label)
         out.append(OodBin(
             bin_label=label, bin_nm=float(edge), learned_m=ours, nominal_m=base, geometric_m=geo, ratio_to_nominal=ratio,
             within_1_5x_nominal=None if ours is None or base is None else ours <= ratio_limit * base,
             at_or_below_geometric=None if ours is None or geo is None else ours <= geo,
+            bound_m=crb, bound_ratio_to_nominal=None if crb is None or not crb_nominal else crb / crb_nominal,
         ))
     return tuple(out)
 
 
 def scored_condition(condition: OodCondition, methods: Sequence[MethodIntervals], nominal: Mapping[str, MethodIntervals],
                      reference: str, geometric: str, data_dir: str, seconds: float,
-                     ratio_limit: float = RATIO_LIMIT) -> OodConditionResult:
+                     ratio_limit: float = RATIO_LIMIT, bound: Mapping[str, float | None] | None = None,
+                     nominal_bound: Mapping[str, float | None] | None = None) -> OodConditionResult:
     """A scored condition with its checks (the reference row against its nominal row and the geometric row)."""
     by_name = {m.method: m for m in methods}
     bins = () if reference not in by_name else ood_bins(by_name[reference], nominal.get(reference),
-                                                        by_name.get(geometric), ratio_limit)
+                                                        by_name.get(geometric), ratio_limit, bound=bound,
+                                                        nominal_bound=nominal_bound)
     return OodConditionResult(
         condition=condition.name, overrides=condition.overrides, note=condition.note, status="scored",
         data_dir=data_dir, methods=tuple(methods), bins=bins,

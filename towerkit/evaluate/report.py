@@ -197,8 +197,9 @@ OOD_NOTE = (
     "The test scenarios re-flown off the simulator's nominal approach (towerkit.workflows.ood): same scenario seeds, "
     "so the same detector-noise streams and times of day; only the flown path differs. Cells: mean Euclidean error "
     "(m) of {reference} / of the {geometric} baseline under the condition, and ({reference} under the condition) / "
-    "({reference} nominal). Checks per condition: every bin within {limit:g}x nominal, and at or below the geometric "
-    "baseline."
+    "({reference} nominal); 'bound x' is the per-frame Cramer-Rao bound's mean error under the condition over its "
+    "nominal value (where it grows, the geometry itself is worse and no estimator keeps its nominal error). Checks per "
+    "condition: every bin within {limit:g}x nominal, and at or below the geometric baseline."
 )
 
 
@@ -215,7 +216,9 @@ def ood_section(report: EvaluationReport) -> list[str]:
     for c in ood.conditions:
         if c.status != "scored":
             continue
-        cells = [f"{_f(b.learned_m)} / {_f(b.geometric_m)} (x{_f(b.ratio_to_nominal, 2)})" for b in c.bins]
+        cells = [f"{_f(b.learned_m)} / {_f(b.geometric_m)} (x{_f(b.ratio_to_nominal, 2)}"
+                 + (f"; bound x{_f(b.bound_ratio_to_nominal, 2)})" if b.bound_ratio_to_nominal is not None else ")")
+                 for b in c.bins]
         rows.append([c.condition] + cells + [mark[c.within_1_5x_nominal], mark[c.at_or_below_geometric]])
     lines = ["## Out of distribution", "",
              OOD_NOTE.format(reference=ood.reference_method, geometric=ood.geometric_method, limit=ood.ratio_limit), ""]

@@ -29,8 +29,10 @@ from towerkit.evaluate.ood import (
 from towerkit.evaluate.result import Check
 from towerkit.evaluate.samples import EvalSet, load_eval_set
 from towerkit.evaluate.suite import (
-    GEOMETRIC, GEOMETRIC_PRIOR, Geometry, Progress, SuiteOptions, SuiteOutput, geometric_result, learned_result,
+    GEOMETRIC, GEOMETRIC_PRIOR, Geometry, Progress, SuiteOptions, SuiteOutput, frame_bound, geometric_result,
+    learned_result,
 )
+from towerkit.evaluate.bound import summarise_bound
 from towerkit.evaluate.tracking import TRACKED, tracked_result
 from towerkit.sim.flight.scenarios import ScenarioSpec
 from towerkit.sim.flight.trajectory import ApproachConfig
@@ -174,6 +176,7 @@ def run_ood(
     wanted = set(positioners) | {GEOMETRIC, GEOMETRIC_PRIOR} | ({TRACKED} if config.track else set())
     rows = {r.method: r for r in _intervals({k: v for k, v in nominal.nominal.items() if k in wanted},
                                             nominal.samples, "")}
+    nominal_bound = {b.label: b.expected_euclidean_m for b in nominal.report.bound} if options.bound else None
     results = []
     for done, condition in enumerate(config.conditions):
         if progress is not None:
@@ -189,8 +192,12 @@ def run_ood(
         refuse_seen_scenarios(models, flown.scenarios, data)
         samples = samples.with_any_detection()
         scored = score_set(positioners, reference, geometry, samples, options, config.track, condition.name)
+        bound = None
+        if nominal_bound:
+            bound = {b.label: b.expected_euclidean_m for b in summarise_bound(frame_bound(geometry, samples), samples.dtt_nm)}
         results.append(scored_condition(condition, _intervals(scored, samples, condition.name), rows, reference,
-                                        GEOMETRIC, str(data), time.perf_counter() - t0))
+                                        GEOMETRIC, str(data), time.perf_counter() - t0, bound=bound,
+                                        nominal_bound=nominal_bound))
     if progress is not None:
         progress("done", len(config.conditions), len(config.conditions))
     return ood_report(list(rows.values()), results, reference, GEOMETRIC, time.perf_counter() - started)
