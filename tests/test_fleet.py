@@ -12,7 +12,7 @@ import pytest
 
 from towerkit.data import MIXED_FLEET, load_dataset
 from towerkit.errors import DataError, ModelMismatchError
-from towerkit.sim.flight.fleet import DEFAULT_FLEET, FleetMix, parse_fleet, span_ratio
+from towerkit.sim.flight.fleet import DEFAULT_FLEET, FleetMix, parse_fleet, size_ratios
 from towerkit.sim.observation.dataset import DatasetConfig, generate_dataset
 from towerkit.sim.flight.trajectory import ApproachConfig
 
@@ -83,18 +83,19 @@ def test_a_camera_added_to_a_mixed_dataset_sees_each_scenario_s_type(mixed):
     np.testing.assert_allclose(added["true_w_px"].to_numpy(), original["true_w_px"].to_numpy(), atol=1e-4)  # 4 decimals
 
 
-def test_type_input_scales_the_boxes_by_the_span_ratio(run_dir, dataset):  # noqa: F811
+def test_type_input_scales_the_boxes_by_the_span_and_height_ratios(run_dir, dataset):  # noqa: F811
     from towerkit.train import TorchPositioner
 
     positioner = TorchPositioner.load(run_dir)
     assert positioner.trained_aircraft == "B738"
     k = positioner.size_scale("a359")
-    assert k == pytest.approx(span_ratio("B738", "A359")) and 0.5 < k < 0.6
-    assert positioner.size_scale(None) == 1.0
+    assert k == pytest.approx(size_ratios("B738", "A359")) and k == pytest.approx((34.32 / 64.75, 12.55 / 17.05))
+    assert positioner.size_scale(None) == (1.0, 1.0)
     frames = load_dataset(dataset).frames.with_any_detection()
     boxes, detected = np.nan_to_num(frames.boxes_px[:200]), frames.detected[:200]
     scaled = boxes.copy()
-    scaled[..., 2:4] *= k
+    scaled[..., 2] *= k[0]
+    scaled[..., 3] *= k[1]
     typed = positioner.predict_batch(boxes, detected, size_scale=k).runway_m
     np.testing.assert_allclose(typed, positioner.predict_batch(scaled, detected).runway_m, atol=1e-6)
     assert np.nanmean(np.abs(typed[:, 0] - positioner.predict_batch(boxes, detected).runway_m[:, 0])) > 100.0
@@ -112,7 +113,7 @@ def test_bundle_and_runtime_apply_the_type_input_like_torch(run_dir, dataset, tm
 
     bundle = build_bundle(run_dir, tmp_path / "b.tkb").path
     onnx = open_bundle(bundle).positioner()
-    assert onnx.trained_aircraft == "B738" and onnx.aircraft_spans_m["A359"] == pytest.approx(64.75)
+    assert onnx.trained_aircraft == "B738" and onnx.aircraft_sizes_m["A359"] == pytest.approx((64.75, 17.05))
     boxes = load_dataset(dataset).boxes
     rows = boxes[(boxes["detected"] == 1) & (boxes["scenario_id"] == "s05")]
     csv = tmp_path / "boxes.csv"
@@ -171,7 +172,7 @@ def test_fleet_stage_scores_every_type_and_the_type_input_undoes_the_size_error(
     # B738 flown by the fleet stage is the nominal test itself: the reference's row equals its nominal row.
     nominal_mean = nominal.nominal[REFERENCE].errors.euclidean_m
     assert same.method(report.without_type_method).overall.mean == pytest.approx(float(np.nanmean(nominal_mean)), rel=1e-6)
-    assert same.size_scale == 1.0 and wide.size_scale == pytest.approx(span_ratio("B738", "A359"))
+    assert same.size_scale == (1.0, 1.0) and wide.size_scale == pytest.approx(size_ratios("B738", "A359"))
     typed = wide.method(report.with_type_method).overall.mean
     untyped = wide.method(report.without_type_method).overall.mean
     assert typed < 0.5 * untyped, "a wide-body read as a B738 is placed at about half its range; the type input fixes it"

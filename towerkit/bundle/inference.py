@@ -33,12 +33,12 @@ class OnnxPositioner(Positioner):
         threads: int = 1,
         min_box_width_px: Sequence[float] | None = None,
         trained_aircraft: str | None = None,
-        aircraft_spans_m: Mapping[str, float] | None = None,
+        aircraft_sizes_m: Mapping[str, Sequence[float]] | None = None,
     ) -> None:
         self.camera_ids = tuple(camera_ids)
         #: The type input's table (towerkit.positioning.Positioner.size_scale), from the manifest's training block.
         self.trained_aircraft = trained_aircraft
-        self.aircraft_spans_m = dict(aircraft_spans_m or {})
+        self.aircraft_sizes_m = {str(k): tuple(float(x) for x in v) for k, v in (aircraft_sizes_m or {}).items()}
         #: Each camera's usable range (towerkit.camera.usable), from the manifest; zeros = every view used.
         self.min_box_width_px = tuple(min_box_width_px) if min_box_width_px is not None else (0.0,) * len(self.camera_ids)
         self.output = output

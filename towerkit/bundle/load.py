@@ -76,7 +76,7 @@ class Bundle:
         aircraft = self.manifest.training.get("aircraft") or {}
         return OnnxPositioner(self.camera_ids, calibration, estimator, self.manifest.output, threads,
                               [c.min_box_width_px for c in self.manifest.cameras],
-                              single_aircraft(aircraft.get("trained")), aircraft.get("spans_m"))
+                              single_aircraft(aircraft.get("trained")), aircraft.get("sizes_m"))
 
 
 def check_checksums(files: BundleFiles, manifest: Manifest) -> None:

@@ -3,7 +3,8 @@
 A tower sees many types, and a box reads range through the aircraft's size. The fleet stage re-flies the test
 scenarios once per type of the mix (same seeds: the same paths, times of day and noise streams; only the airframe
 differs) and scores, per type and distance bin:
-- the single-type reference model with the type input (boxes scaled by span ratio, `Positioner.size_scale`);
+- the single-type reference model with the type input (box width and height scaled by the span and
+  height ratios, `Positioner.size_scale`);
 - the same model without it (a wide-body read as the trained type: how wrong a size prior is);
 - a model trained on the mixed fleet without any type input (it must read the size from the views' geometry);
 - the geometric baseline, which sizes each aircraft by its true type (it is told the type).
@@ -52,8 +53,9 @@ class FleetTypeResult(_Frozen):
     aircraft: str
     type_class: str
     span_m: float
-    #: the type input's box factor for the reference model (trained type's span / this type's)
-    size_scale: float
+    #: the type input's (width, height) box factors for the reference model (trained type's span and height / this
+    #: type's)
+    size_scale: tuple[float, float]
     data_dir: str
     methods: tuple[MethodIntervals, ...]
     bins: tuple[FleetBin, ...]
@@ -112,7 +114,7 @@ def fleet_bins(without_type: MethodIntervals | None, with_type: MethodIntervals 
     return tuple(out)
 
 
-def fleet_type_result(aircraft: str, type_class: str, span_m: float, size_scale: float, data_dir: str,
+def fleet_type_result(aircraft: str, type_class: str, span_m: float, size_scale: tuple[float, float], data_dir: str,
                       methods: Sequence[MethodIntervals], without_type: str, with_type: str,
                       single_type: MethodIntervals | None, seconds: float) -> FleetTypeResult:
     by_name = {m.method: m for m in methods}
@@ -148,9 +150,10 @@ def fleet_check(report: FleetReport) -> "Check":
 
 FLEET_NOTE = (
     "Mixed fleet (towerkit.workflows.fleet): the test scenarios re-flown once per type of the mix ({mix}); same "
-    "seeds, so the same paths, times of day and noise streams. '{with_type}' scales each box by the span ratio to "
-    "{trained} (the type from the flight plan); '{without_type}' reads every type as {trained}; '{fleet}' was trained "
-    "on the mix (same schedule as '{single}') and is told nothing; the geometric baseline is told the type. Check: "
+    "seeds, so the same paths, times of day and noise streams. '{with_type}' scales each box's width and height by "
+    "the span and height ratios to {trained} (the type from the flight plan); '{without_type}' reads every type as "
+    "{trained}; '{fleet}' was trained on the mix (same schedule as '{single}') and is told nothing; the geometric "
+    "baseline is told the type. Check: "
     "'{fleet}' within {limit:g}x of '{single}' on its own type's nominal test, every type and bin."
 )
 

@@ -130,7 +130,8 @@ def geometric_result(
     return score(name, geometry.frame, samples, estimate.runway_m, description)
 
 
-def predict_eval_set(positioner: Positioner, samples: EvalSet, size_scale: float | None = None) -> RunwayPositions:
+def predict_eval_set(positioner: Positioner, samples: EvalSet,
+                     size_scale: tuple[float, float] | None = None) -> RunwayPositions:
     """The positioner's estimates for the frames of `samples`: its camera slots are taken from the set's (its cameras
     may be a subset; the others are ignored), and frames none of its cameras detected get NaN rows."""
     slots = [samples.camera_ids.index(c) if c in samples.camera_ids else -1 for c in positioner.camera_ids]
@@ -142,7 +143,7 @@ def predict_eval_set(positioner: Positioner, samples: EvalSet, size_scale: float
 
 
 def learned_result(name: str, positioner: Positioner, geometry: Geometry, samples: EvalSet, description: str = "",
-                   size_scale: float | None = None) -> MethodResult:
+                   size_scale: tuple[float, float] | None = None) -> MethodResult:
     """`size_scale`: the type input (Positioner.size_scale), None without it."""
     positions = predict_eval_set(positioner, samples, size_scale).runway_m
     return score(name, geometry.frame, samples, positions, description)

@@ -127,12 +127,12 @@ def build_bundle(
     exported = export_model(model)
     target = config.normalisation["target"]
     output = OutputSpec(names=config.network.target_names, mean_m=tuple(target["mean_m"]), std_m=tuple(target["std_m"]))
-    from towerkit.sim.flight.fleet import known_spans_m
+    from towerkit.sim.flight.fleet import known_sizes_m
 
     positioner = OnnxPositioner(config.camera_ids, exported.calibration, exported.estimator, output, threads=1,
                                 min_box_width_px=[c.min_box_width_px for c in config.cameras],
                                 trained_aircraft=single_aircraft(config.dataset.get("aircraft_type")),
-                                aircraft_spans_m=known_spans_m())
+                                aircraft_sizes_m=known_sizes_m())
     boxes, detected = smoke_inputs(cameras, airport, runway)
     gap = parity(model, positioner, boxes, detected)
     if not gap.ok:
@@ -182,7 +182,7 @@ def build_bundle(
         training={"dataset": config.dataset, "config": config.training, "network": config.network.model_dump(mode="json"),
                   "lineage": list(config.lineage),
                   # the type input's table (towerkit.positioning.Positioner.size_scale): the tower needs no OpenAP
-                  "aircraft": {"trained": positioner.trained_aircraft, "spans_m": dict(positioner.aircraft_spans_m)}},
+                  "aircraft": {"trained": positioner.trained_aircraft, "sizes_m": {k: list(v) for k, v in positioner.aircraft_sizes_m.items()}}},
         metrics=_metrics(config.metrics, run_dir),
         source={"run_dir": str(run_dir.resolve()), "weights_sha256": config.weights_sha256,
                 "run_towerkit_version": config.towerkit_version},

@@ -40,23 +40,26 @@ class Positioner(ABC):
     #: The one aircraft type the model was trained on (None: a mixed fleet, or not recorded): what the type input
     #: scales boxes to (`size_scale`).
     trained_aircraft: str | None = None
-    #: Type code -> wing span (m) of the types the type input knows (a bundle carries the table: no OpenAP needed).
-    aircraft_spans_m: Mapping[str, float] = {}
+    #: Type code -> (wing span, overall height) in m of the types the type input knows (a bundle carries the table).
+    aircraft_sizes_m: Mapping[str, Sequence[float]] = {}
 
-    def size_scale(self, flown: str | None) -> float:
-        """The box-size factor for an aircraft of type `flown` (the type input, from the flight plan): the trained
-        type's span over the flown type's, so its boxes are the size the trained type's would be at the same place
-        (docs/CONVENTIONS.md section 5). None: 1 (type unknown). ModelMismatchError when the model has no one type."""
+    def size_scale(self, flown: str | None) -> tuple[float, float]:
+        """The (width, height) box factors for an aircraft of type `flown` (the type input, from the flight plan):
+        the trained type's span and overall height over the flown type's, so its boxes are the size and shape the
+        trained type's would be at the same place (docs/CONVENTIONS.md section 5). None: (1, 1), type unknown.
+        ModelMismatchError when the model has no one type."""
         if flown is None:
-            return 1.0
+            return 1.0, 1.0
         if self.trained_aircraft is None:
             raise ModelMismatchError(
                 f"the model was trained on a mixed fleet (or records no aircraft type): it reads the aircraft's size "
                 f"from the boxes and cannot take the type {flown!r}; run it without an aircraft type")
         code = str(flown).strip().upper()
-        if code not in self.aircraft_spans_m or self.trained_aircraft not in self.aircraft_spans_m:
-            raise DataError(f"unknown aircraft type {flown!r} (the model knows: {', '.join(sorted(self.aircraft_spans_m))})")
-        return float(self.aircraft_spans_m[self.trained_aircraft]) / float(self.aircraft_spans_m[code])
+        sizes = self.aircraft_sizes_m
+        if code not in sizes or self.trained_aircraft not in sizes:
+            raise DataError(f"unknown aircraft type {flown!r} (the model knows: {', '.join(sorted(sizes))})")
+        trained, seen = sizes[self.trained_aircraft], sizes[code]
+        return float(trained[0]) / float(seen[0]), float(trained[1]) / float(seen[1])
 
     @abstractmethod
     def _estimate_m(self, boxes_px: np.ndarray, used: np.ndarray) -> np.ndarray:
@@ -68,10 +71,10 @@ class Positioner(ABC):
         return usable_views(boxes_px, detected, self.min_box_width_px)
 
     def predict_batch(self, boxes_px: np.ndarray, detected: np.ndarray,
-                      size_scale: float | np.ndarray | None = None) -> RunwayPositions:
+                      size_scale: tuple[float, float] | None = None) -> RunwayPositions:
         """(B, N, 4) pixel boxes in `camera_ids` order and (B, N) detected -> RunwayPositions (NaN rows: none).
 
-        `size_scale` (scalar or (B,)): the type input, `self.size_scale(type)`; box widths and heights are multiplied
+        `size_scale` (width, height): the type input, `self.size_scale(type)`; box widths and heights are multiplied
         by it before the usable-range rule and the networks (the centre stays)."""
         boxes = np.asarray(boxes_px, dtype=np.float32)
         detected = np.array(detected, dtype=bool)  # a copy: `used` may be it, and torch wants writable arrays
@@ -85,8 +88,7 @@ class Positioner(ABC):
         if not np.isfinite(boxes).all():
             raise DataError("detected boxes must be finite")
         if size_scale is not None:
-            scale = np.broadcast_to(np.asarray(size_scale, np.float32).reshape(-1, 1, 1), (len(boxes), 1, 1))
-            boxes[..., 2:4] *= scale
+            boxes[..., 2:4] *= np.asarray(size_scale, np.float32).reshape(2)
         used = self.usable(boxes, detected)
         runway_m = np.array(self._estimate_m(boxes, used), dtype=np.float64)
         runway_m[~used.any(axis=1)] = np.nan

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,7 @@ import numpy as np
 import torch
 
 from towerkit.data import Dataset
+from towerkit.sim.flight.fleet import fleet_size_spread
 from towerkit.descriptors import Airport, Camera, Registry
 from towerkit.errors import DataError
 from towerkit.geo import RunwayFrame
@@ -102,7 +104,11 @@ def train(
                for cid in frames.camera_ids]
     model = PositionModel(network, cameras)
     jitter = BoxJitter.from_manifest(dataset.manifest)
-    fit_normalisation(model, parts["train"], noise=(jitter.centre_sigma_px, jitter.size_sigma_px, jitter.size_sigma_frac))
+    # A fleet's unknown size widens every view's range-from-width spread by the spread of its types' spans, so the
+    # anchor's fusion leans on the triangulation instead (zero for one type: a single-type model is unchanged).
+    spread = fleet_size_spread(Counter(dataset.aircraft_of(s) for s in split.train))
+    fit_normalisation(model, parts["train"],
+                      noise=(jitter.centre_sigma_px, jitter.size_sigma_px, jitter.size_sigma_frac + spread))
     data = {role: to_tensors(part, model) for role, part in parts.items()}
     val = data["val"] if len(data["val"]) else data["train"]
     train_set = data["train"]

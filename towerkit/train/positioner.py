@@ -27,7 +27,7 @@ from towerkit.errors import ModelMismatchError
 from towerkit.geo import RunwayFrame
 from towerkit.model import PositionModel
 from towerkit.positioning import Positioner, RunwayPositions, single_aircraft
-from towerkit.sim.flight.fleet import known_spans_m
+from towerkit.sim.flight.fleet import known_sizes_m
 from towerkit.train.checkpoint import RunConfig, load_run
 
 #: Frame-sets per forward pass (bounds memory on a whole dataset).
@@ -46,7 +46,7 @@ class TorchPositioner(Positioner):
         self.min_box_width_px = tuple(c.min_box_width_px for c in model.cameras)
         self.with_height = config.with_height
         self.trained_aircraft = single_aircraft(config.dataset.get("aircraft_type"))
-        self.aircraft_spans_m = known_spans_m()
+        self.aircraft_sizes_m = known_sizes_m()
 
     @classmethod
     def load(

@@ -13,6 +13,7 @@ OpenAP through `towerkit.sim.flight.aircraft`.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Annotated
 
 import numpy as np
@@ -94,15 +95,31 @@ def parse_fleet(text: str) -> FleetMix:
         raise ValueError(str(first["msg"]).removeprefix("Value error, ")) from None
 
 
-def span_ratio(trained_on: str, flown: str) -> float:
-    """Span of the type a model was trained on over the span of the type flown: the factor that makes the flown
-    type's boxes the size the trained type's would be at the same place (the type input, towerkit.positioning)."""
-    return aircraft_type(trained_on).span_m / aircraft_type(flown).span_m
+def size_ratios(trained_on: str, flown: str) -> tuple[float, float]:
+    """(span, overall height) of the type a model was trained on over those of the type flown: the width and height
+    factors that make the flown type's boxes the size the trained type's would be at the same place (the type
+    input, towerkit.positioning). Both, not one: a wide-body is relatively lower than a narrow-body (A359
+    17.05 / 64.75 m against B738 12.55 / 34.32 m), and the box aspect tells the estimator the attitude."""
+    a, b = aircraft_type(trained_on), aircraft_type(flown)
+    return a.span_m / b.span_m, a.height_m / b.height_m
 
 
-def known_spans_m() -> dict[str, float]:
-    """Type code -> wing span (m) of every known type (OpenAP): the table a bundle carries for the type input."""
-    return {code: aircraft_type(code).span_m for code in known_aircraft_codes()}
+def fleet_size_spread(counts: Mapping[str, int]) -> float:
+    """Standard deviation of log(span) over the types flown (type -> number of approaches): the relative spread of
+    range-from-width when the type is unknown (0 for one type). For the default mix about 0.29."""
+    codes = [c for c, n in counts.items() if n > 0]
+    if len(codes) < 2:
+        return 0.0
+    weights = np.array([counts[c] for c in codes], dtype=np.float64)
+    logs = np.log([aircraft_type(c).span_m for c in codes])
+    mean = float(np.average(logs, weights=weights))
+    return float(np.sqrt(np.average((logs - mean) ** 2, weights=weights)))
 
 
-__all__ = ["known_spans_m", "DEFAULT_FLEET", "FLEET_STREAM", "TYPE_CLASSES", "FleetMix", "parse_fleet", "span_ratio"]
+def known_sizes_m() -> dict[str, tuple[float, float]]:
+    """Type code -> (wing span, overall height) in m of every known type: the table a bundle carries for the type
+    input (a tower install has no OpenAP)."""
+    return {code: (aircraft_type(code).span_m, aircraft_type(code).height_m) for code in known_aircraft_codes()}
+
+
+__all__ = ["DEFAULT_FLEET", "FLEET_STREAM", "TYPE_CLASSES", "FleetMix", "fleet_size_spread", "known_sizes_m", "parse_fleet", "size_ratios"]
