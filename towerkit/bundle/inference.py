@@ -32,10 +32,13 @@ class OnnxPositioner(Positioner):
         output: OutputSpec,
         threads: int = 1,
         min_box_width_px: Sequence[float] | None = None,
+        box_scale: Sequence[Sequence[float]] | None = None,
     ) -> None:
         self.camera_ids = tuple(camera_ids)
         #: Each camera's usable range (towerkit.camera.usable), from the manifest; zeros = every view used.
         self.min_box_width_px = tuple(min_box_width_px) if min_box_width_px is not None else (0.0,) * len(self.camera_ids)
+        #: Each camera's box-scale correction (towerkit.positioning.box_scale), from the manifest; None = none.
+        self.box_scale = None if box_scale is None else tuple((float(w), float(h)) for w, h in box_scale)
         self.output = output
         self.with_height = output.with_height
         self._calibration = [make_session(calibration_models[c], f"calibration model of {c}", threads) for c in self.camera_ids]

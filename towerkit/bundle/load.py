@@ -73,7 +73,8 @@ class Bundle:
         """onnxruntime sessions of the bundle's models (`threads` intra-op threads each, no spinning)."""
         calibration, estimator = self.model_bytes()
         return OnnxPositioner(self.camera_ids, calibration, estimator, self.manifest.output, threads,
-                              [c.min_box_width_px for c in self.manifest.cameras])
+                              [c.min_box_width_px for c in self.manifest.cameras],
+                              [c.box_scale for c in self.manifest.cameras])
 
 
 def check_checksums(files: BundleFiles, manifest: Manifest) -> None:

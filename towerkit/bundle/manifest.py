@@ -17,6 +17,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from towerkit.errors import BundleError, first_validation_problem
+from towerkit.positioning.box_scale import NO_SCALE, BoxScale
 
 SCHEMA_VERSION = 1
 BUNDLE_FORMAT = "towerkit-bundle"
@@ -103,6 +104,9 @@ class CameraEntry(_Frozen):
     #: Usable range (towerkit.camera.usable): the view is left out below this box width when another camera saw
     #: the aircraft (chosen by add-camera); 0 = always used.
     min_box_width_px: Annotated[float, Field(ge=0)] = 0.0
+    #: Box-scale correction (width, height factors) applied to this camera's boxes before the models
+    #: (towerkit.positioning.box_scale, from the run's config.json); (1, 1) = none.
+    box_scale: BoxScale = NO_SCALE
 
 
 class OutputSpec(_Frozen):

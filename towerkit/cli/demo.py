@@ -18,7 +18,9 @@ def demo(
     airport: str = typer.Option("WSSS", help="Airport ICAO of the embedded descriptors"),
     runway: str = typer.Option("02L", help="Runway end the cameras watch"),
     out: Path = typer.Option(Path("out/demo"), help="Where the demo writes its outputs"),
-    train_minutes: float = typer.Option(3.0, "--train-minutes", help="Training budget in minutes"),
+    epochs: int = typer.Option(10, "--epochs", min=1, max=200,
+                               help="Estimator epochs (the schedule is by epochs, not minutes: the same result on a "
+                                    "busy machine)"),
     scenarios: int = typer.Option(25, "--scenarios", help="Scenarios to simulate (5 times of day x starts)"),
     clip_seconds: float = typer.Option(8.0, "--clip-seconds", help="Length of the rendered two-camera clip"),
     seed: int = typer.Option(0, "--seed", help="Seed of the simulation and the training"),
@@ -29,13 +31,13 @@ def demo(
     from rich.markup import escape
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from towerkit.workflows.demo import PAPER_CAMERAS, STEPS, DemoConfig, run_demo, table_ii_rows
+    from towerkit.workflows.demo import PAPER_CAMERAS, STEPS, DemoConfig, gap_line, run_demo, table_ii_rows
     from towerkit.workflows.evaluate_runs import REFERENCE
     from towerkit.train import RichReporter
 
     chosen = tuple(c.strip() for c in cameras.split(",") if c.strip()) if cameras else (
         PAPER_CAMERAS if airport == "WSSS" else None)
-    config = DemoConfig(airport=airport, runway=runway, cameras=chosen, train_minutes=train_minutes,
+    config = DemoConfig(airport=airport, runway=runway, cameras=chosen, estimator_epochs=epochs,
                         scenarios=scenarios, clip_seconds=clip_seconds, seed=seed)
     started = time.perf_counter()
 
@@ -82,11 +84,18 @@ def demo(
     console.print(table)
     console.print(f"bundle (onnxruntime) vs evaluated torch model on every test frame-set: at most "
                   f"{result.bundle_gap_m * 1000:.2f} mm apart")
-    for label, clip in (("contrast detector", result.clip), ("oracle detector (truth + noise model)", result.clip_oracle)):
+    for label, clip in ((f"{config.detector} detector", result.clip), ("oracle detector (truth + noise model)", result.clip_oracle)):
         median = "-" if clip.median_error_m is None else f"{clip.median_error_m:.0f} m"
         p95 = "-" if clip.p95_error_m is None else f"{clip.p95_error_m:.0f} m"
         console.print(f"rendered clip, {label}: {clip.located}/{clip.frames} frame-sets located "
                       f"({clip.two_cameras} by both cameras), error median {median}, p95 {p95}")
+    bins = Table("to touchdown", "frame-sets", f"{config.detector} mean m", f"{config.detector} median m",
+                 "oracle mean m", "oracle median m", title="rendered clip per bin, same frame-sets (track filter output)")
+    for b in result.clip_bins:
+        bins.add_row(b.label, str(b.n), f"{b.detector_mean_m:.1f}", f"{b.detector_median_m:.1f}",
+                     f"{b.oracle_mean_m:.1f}", f"{b.oracle_median_m:.1f}")
+    console.print(bins)
+    console.print(gap_line(result.clip_bins, config.detector), soft_wrap=True)
     where = Table(show_header=False, box=None, title="outputs", title_justify="left")
     for label, path in (("report", result.report_dir / "report.md"), ("metrics", result.report_dir / "metrics.json"),
                         ("bundle", result.bundle), ("annotated video", result.annotated), ("tracks", result.tracks),

@@ -79,6 +79,9 @@ def evaluate(
     ood: bool = typer.Option(False, "--ood", help="Also re-fly the test scenarios off the nominal approach (OUT/ood/, "
                              "minutes) and score the runs against the geometric baselines there"),
     reuse: bool = typer.Option(False, "--reuse", help="With --ood: keep OUT/ood/* datasets whose manifest matches"),
+    box_scale: bool = typer.Option(False, "--box-scale", help="Also score the test boxes scaled by 0.95-1.05 in width "
+                                   "and in height, before and after a per-camera correction fitted on the run's first "
+                                   "validation approach (no training; minutes)"),
     root: Path = root_option(),
 ) -> None:
     """Score a trained model on a dataset's test scenarios (or a recording) against the paper, the baselines and the bound."""
@@ -93,6 +96,8 @@ def evaluate(
         raise DataError("give exactly one of --data DATASET_DIR and --recorded RECORDING_DIR")
     if bundle is not None and recorded is None:
         raise DataError("--bundle scores a recording: pass --recorded RECORDING_DIR (datasets take --model)")
+    if box_scale and (recorded is not None or model is None):
+        raise DataError("--box-scale scores a run on a dataset's test scenarios: pass --model RUN_DIR --data DATASET_DIR")
     if ood and recorded is not None:
         raise DataError("--ood re-flies a simulated dataset's test scenarios: pass --data DATASET_DIR, not --recorded")
     if model is None and bundle is None:
@@ -121,16 +126,24 @@ def evaluate(
 
         output = _run_with_progress(lambda progress: evaluate_recorded(
             recorded, out, models, bundle, options, registry, progress, warn))
-    elif not ood:
+    elif not ood and not box_scale:
         output = _run_with_progress(lambda progress: evaluate_runs(models, data, out, options, registry, progress))
     else:
         from towerkit.workflows.evaluate_runs import write_output
-        from towerkit.workflows.ood import OodConfig, run_ood, with_ood
 
         output = _run_with_progress(lambda progress: evaluate_runs(models, data, None, options, registry, progress))
-        result = _run_with_progress(lambda progress: run_ood(models, data, out, output, OodConfig(reuse=reuse), options,
-                                                             registry, progress))
-        output = with_ood(output, result)
+        if ood:
+            from towerkit.workflows.ood import OodConfig, run_ood, with_ood
+
+            result = _run_with_progress(lambda progress: run_ood(models, data, out, output, OodConfig(reuse=reuse),
+                                                                 options, registry, progress))
+            output = with_ood(output, result)
+        if box_scale:
+            from towerkit.workflows.box_scale import run_box_scale, with_box_scale
+
+            scaled = _run_with_progress(lambda progress: run_box_scale(models, data, output, options=options,
+                                                                       registry=registry, progress=progress))
+            output = with_box_scale(output, scaled)
         write_output(out, output, models)
     console.print(_summary(output))
     _print_checks(output)
@@ -155,6 +168,9 @@ def paper(
     reuse: bool = typer.Option(False, "--reuse", help="Reuse OUT/data and OUT/runs/* of an earlier run (re-score only)"),
     ood: bool = typer.Option(True, "--ood/--no-ood",
                              help="The out-of-distribution stage: test scenarios re-flown off the nominal approach"),
+    box_scale: bool = typer.Option(True, "--box-scale/--no-box-scale",
+                                   help="The box-scale sensitivity stage (test boxes scaled 0.95-1.05, and the fitted "
+                                        "per-camera correction; no training)"),
     root: Path = root_option(),
     threads: int = typer.Option(2, "--threads", min=1, max=64,
                                 help="torch CPU threads (1 trains faster when other jobs share the cores)"),
@@ -175,6 +191,8 @@ def paper(
         overrides["paper_architecture"] = False
     if not ood:
         overrides["ood"] = None
+    if not box_scale:
+        overrides["box_scale"] = None
     config = BenchmarkConfig.quick_config(**overrides) if quick else BenchmarkConfig.paper(**overrides)
     registry = Registry.discover(root)
 

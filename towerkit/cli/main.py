@@ -13,6 +13,7 @@ import typer
 from towerkit import __version__
 from towerkit.cli import airport, camera, demo, detect
 from towerkit.cli import bundle as bundle_cli
+from towerkit.cli import box_scale as box_scale_cli
 from towerkit.cli import bundle_build
 from towerkit.cli import evaluate as evaluate_cli
 from towerkit.cli import render as render_cli
@@ -32,6 +33,7 @@ app.add_typer(camera.app, name="camera")
 camera.app.command("add")(train_side("camera add", train_cli.camera_add))
 camera.app.command("remove")(train_side("camera remove", train_cli.camera_remove))
 camera.app.command("register")(train_side("camera register", train_cli.camera_register))
+camera.app.command("box-scale")(train_side("camera box-scale", box_scale_cli.camera_box_scale))
 app.command("demo")(train_side("demo", demo.demo))
 app.command("detect")(detect.detect)
 app.command("detect-eval")(detect.detect_eval)

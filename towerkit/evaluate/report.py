@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 
 from towerkit.evaluate.bound import BoundBin
+from towerkit.evaluate.box_scale import box_scale_section
 from towerkit.evaluate.accuracy import GroupMetrics, MethodMetrics
 from towerkit.evaluate.paper import PAPER_TABLE_II
 from towerkit.evaluate.result import EvaluationReport, PaperCheck
@@ -306,6 +307,7 @@ def render_markdown(report: EvaluationReport, figures: Sequence[tuple[str, str]]
     lines += robustness_section(report)
     lines += intervals_section(report)
     lines += ood_section(report)
+    lines += box_scale_section(report.box_scale)
     if ref is not None:
         lines += [f"## Breakdowns ({ref.method})", "", "By time of day:", "", breakdown_table(ref.by_time_of_day, "time"), "",
                   "By number of cameras that detected the aircraft:", "",

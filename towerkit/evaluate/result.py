@@ -17,6 +17,7 @@ from towerkit import __version__
 from towerkit.evaluate.bootstrap import MethodIntervals
 from towerkit.evaluate.bound import BoundBin
 from towerkit.evaluate.accuracy import MethodMetrics
+from towerkit.evaluate.box_scale import BoxScaleReport
 from towerkit.evaluate.ood import OodReport
 from towerkit.evaluate.paper import PAPER_MAPE_PCT, PAPER_TABLE_II, paper_row
 from towerkit.evaluate.stats import BIN_EDGES_NM, bin_labels
@@ -101,6 +102,9 @@ class EvaluationReport(_Frozen):
     runs: dict[str, dict[str, Any]] = {}
     #: Out-of-distribution conditions (towerkit.workflows.ood): the test scenarios re-flown off the nominal approach.
     ood: OodReport | None = None
+    #: Box-scale sensitivity (towerkit.workflows.box_scale): test boxes scaled in width / height, before and after
+    #: the fitted per-camera correction.
+    box_scale: BoxScaleReport | None = None
     paper_mape_pct: float = PAPER_MAPE_PCT
     timings_s: dict[str, float] = {}
     notes: tuple[str, ...] = ()

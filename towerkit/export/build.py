@@ -158,7 +158,7 @@ def build_bundle(
             width_px=camera.intrinsics.width_px, height_px=camera.intrinsics.height_px, fps=camera.fps,
             calibration=_model_entry(calibration_file(camera.id), exported.calibration[camera.id],
                                      sessions[f"calibration:{camera.id}"]),
-            min_box_width_px=record.min_box_width_px,
+            min_box_width_px=record.min_box_width_px, box_scale=record.box_scale,
         ))
     manifest = Manifest(
         towerkit_version=__version__,

@@ -15,6 +15,7 @@ Example::
 
 from __future__ import annotations
 
+import copy
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
@@ -23,6 +24,7 @@ import numpy as np
 
 from towerkit.camera.usable import usable_views
 from towerkit.errors import DataError, ModelMismatchError
+from towerkit.positioning.box_scale import NO_SCALE, is_identity, scale_boxes
 from towerkit.positioning.result import RunwayPosition, RunwayPositions
 
 Box = Sequence[float]
@@ -37,6 +39,22 @@ class Positioner(ABC):
     min_box_width_px: tuple[float, ...]
     #: Whether the model regresses height (up_m) besides along and cross.
     with_height: bool
+    #: Each slot's (width, height) box-scale correction (towerkit.positioning.box_scale), applied to the detected
+    #: boxes before the usable range and the estimator; None: no correction.
+    box_scale: tuple[tuple[float, float], ...] | None = None
+
+    def scales(self) -> tuple[tuple[float, float], ...]:
+        """Each slot's (width, height) factor ((1, 1) without a correction)."""
+        return self.box_scale if self.box_scale is not None else (NO_SCALE,) * len(self.camera_ids)
+
+    def with_box_scale(self, factors: Sequence[Sequence[float]] | None) -> "Positioner":
+        """A shallow copy (same networks and sessions) that applies `factors` (one (width, height) pair per slot)
+        instead of its own correction; None: none."""
+        if factors is not None and len(factors) != len(self.camera_ids):
+            raise DataError(f"{len(factors)} box-scale factor pairs for cameras {list(self.camera_ids)}")
+        other = copy.copy(self)
+        other.box_scale = None if factors is None else tuple((float(w), float(h)) for w, h in factors)
+        return other
 
     @abstractmethod
     def _estimate_m(self, boxes_px: np.ndarray, used: np.ndarray) -> np.ndarray:
@@ -60,6 +78,8 @@ class Positioner(ABC):
         boxes = np.where(detected[..., None], boxes, 0.0).astype(np.float32)
         if not np.isfinite(boxes).all():
             raise DataError("detected boxes must be finite")
+        if self.box_scale is not None and not is_identity(self.box_scale):
+            boxes = scale_boxes(boxes, self.box_scale)
         used = self.usable(boxes, detected)
         runway_m = np.array(self._estimate_m(boxes, used), dtype=np.float64)
         runway_m[~used.any(axis=1)] = np.nan

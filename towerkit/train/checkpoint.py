@@ -32,6 +32,7 @@ from towerkit.descriptors.writing import tree_files
 from towerkit.errors import ModelMismatchError, first_validation_problem
 from towerkit.files import write_bytes_atomic, write_json_atomic, write_text_atomic
 from towerkit.model import CameraShape, NetworkConfig, PositionModel
+from towerkit.positioning.box_scale import NO_SCALE, BoxScale
 
 SCHEMA_VERSION = 1
 WEIGHTS_FILE = "model.safetensors"
@@ -50,6 +51,9 @@ class CameraRecord(BaseModel):
     #: Usable range (towerkit.camera.usable): the view is left out below this box width when another camera saw
     #: the aircraft; chosen on validation frames by add-camera, 0 = always used.
     min_box_width_px: Annotated[float, Field(ge=0.0)] = 0.0
+    #: Box-scale correction (width, height factors) applied to this camera's boxes before the estimator
+    #: (towerkit.positioning.box_scale; fitted by `towerkit camera box-scale`); (1, 1) = none.
+    box_scale: BoxScale = NO_SCALE
 
 
 class AirportRecord(BaseModel):

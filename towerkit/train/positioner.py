@@ -44,6 +44,7 @@ class TorchPositioner(Positioner):
         self.camera_ids = model.camera_ids
         self.min_box_width_px = tuple(c.min_box_width_px for c in model.cameras)
         self.with_height = config.with_height
+        self.box_scale = tuple(tuple(c.box_scale) for c in config.cameras)
 
     @classmethod
     def load(

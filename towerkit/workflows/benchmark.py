@@ -12,7 +12,10 @@
    per-frame Cramer-Rao bound, robustness, approach-bootstrap intervals; refuse a reused run that saw a test scenario;
 6. out of distribution (towerkit.workflows.ood): the test scenarios re-flown off the nominal approach (offsets,
    wind, speed, approach family), the trained runs against the geometric baselines;
-7. write the report directory (report.md, metrics.json, PNG figures, predictions.csv).
+7. box-scale sensitivity (towerkit.workflows.box_scale): the test boxes scaled by a few per cent in width and in
+   height, the reference run and the geometric baseline, before and after a per-camera correction fitted through the
+   frozen reference model on one validation approach (no training, so `--reuse` re-scores it);
+8. write the report directory (report.md, metrics.json, PNG figures, predictions.csv).
 
 Layout of OUT: data/ (the dataset), runs/learned/, runs/one-view-<camera>/, runs/two-view-short/ (run directories),
 robustness/ (its datasets and runs), ood/<condition>/ (the re-flown test scenarios), then the report files at the top. Training runs use a fixed number of epochs
@@ -34,6 +37,8 @@ from towerkit.descriptors import Registry
 from towerkit.evaluate.ood import QUICK_CONDITIONS
 from towerkit.evaluate.suite import Progress, SuiteOptions, SuiteOutput
 from towerkit.workflows.evaluate_runs import REFERENCE, evaluate_runs, write_output
+from towerkit.evaluate.box_scale_fit import BoxScaleFitConfig
+from towerkit.workflows.box_scale import BoxScaleConfig
 from towerkit.workflows.ood import OodConfig
 from towerkit.workflows.robustness import SHORT_TWO_VIEW, RobustnessConfig
 from towerkit.sim.observation.dataset import DatasetConfig
@@ -52,6 +57,7 @@ DEVELOPMENT_SEED = 0
 MASTER_SEED = 20261216
 
 ROBUSTNESS_STAGE = "robustness: simulate and train"
+BOX_SCALE_STAGE = "box scale"
 
 #: Stage callback: (stage description, stages done, stages in all).
 StageProgress = Callable[[str, int, int], None]
@@ -106,6 +112,9 @@ class BenchmarkConfig(BaseModel):
     suite: SuiteOptions = SuiteOptions()
     #: The out-of-distribution stage (None: skip): the test scenarios re-flown under each condition.
     ood: OodConfig | None = OodConfig(runs=(PAPER_ARCHITECTURE,))
+    #: The box-scale sensitivity stage (None: skip): test boxes scaled in width / height, and the per-camera
+    #: correction fitted on a validation approach (towerkit.workflows.box_scale); no training.
+    box_scale: BoxScaleConfig | None = BoxScaleConfig()
     quick: bool = False
     #: Reuse an existing dataset directory / trained run instead of simulating / training (same protocol checks).
     data_dir: Path | None = None
@@ -147,6 +156,7 @@ class BenchmarkConfig(BaseModel):
             "paper_architecture": False,
             "robustness": None,
             "ood": OodConfig(conditions=QUICK_CONDITIONS),
+            "box_scale": BoxScaleConfig(factors=(0.95, 1.05), axes=("width",), fit=BoxScaleFitConfig(min_frames=20)),
             "quick": True,
         }
         settings.update(overrides)
@@ -197,6 +207,7 @@ def run_paper_benchmark(
     stages += [ROBUSTNESS_STAGE] if config.robustness is not None else []
     stages += ["evaluate"]
     stages += ["out of distribution"] if config.ood is not None else []
+    stages += [BOX_SCALE_STAGE] if config.box_scale is not None else []
     notes: list[str] = [protocol_note(config.dataset.seed)]
 
     def begin(i: int) -> float:
@@ -273,6 +284,13 @@ def run_paper_benchmark(
         ood = config.ood.model_copy(update={"reuse": config.ood.reuse or config.reuse})
         output = with_ood(output, run_ood(models, data_dir, out, output, ood, config.suite, registry, suite_progress))
         seconds["out of distribution"] = time.perf_counter() - started
+    if config.box_scale is not None:
+        from towerkit.workflows.box_scale import run_box_scale, with_box_scale
+
+        started = begin(stages.index(BOX_SCALE_STAGE))
+        output = with_box_scale(output, run_box_scale(models, data_dir, output, config.box_scale, config.suite,
+                                                      registry, suite_progress))
+        seconds[BOX_SCALE_STAGE] = time.perf_counter() - started
     write_output(out, output, models)
     if stage is not None:
         stage("done", len(stages), len(stages))

@@ -1,15 +1,16 @@
 """`towerkit demo`: the whole chain on the embedded airport (Changi, WSSS 02L), in minutes, from nothing.
 
 1. simulate the scenario grid of docs/CONVENTIONS.md section 6 (both WSSS cameras, B738, 30 fps; box level, fast);
-2. train a model on it with a short schedule (a wall-clock budget, not the paper's hours);
+2. train a model on it with a short schedule of fixed epochs (not the paper's hours; no wall-clock cap acts on a
+   normal machine, so the result does not depend on how loaded the machine is);
 3. evaluate it on the test scenarios (`towerkit.workflows.evaluate_runs`: Table II, baselines, Cramer-Rao bound) and
    write the report directory;
 4. build the airport's bundle (ONNX, checked against torch) and verify it;
 5. check the bundle against the evaluated torch model on every test frame-set (what is deployed is what was scored);
 6. render a short two-camera clip of a test approach and run the bundle on it (the live runtime with the `contrast`
    detector, no torch), writing tracks.csv and the annotated video; run it again with the oracle detector on the
-   clip's truth (the box-level noise model the model learnt from); score both against the clip's truth, which
-   separates the detector's share of the error from the model's.
+   clip's truth (the box-level noise model the model learnt from); score both against the clip's truth per distance
+   bin on the frame-sets both located, which separates the detector's share of the error from the model's.
 
 Layout of OUT: data/, run/, report/ (report.md, metrics.json, figures), <ICAO>-<RWY>.tkb, clip/ (one mp4 per
 camera, truth.csv, tracks.csv, tracks-oracle.csv, annotated.mp4). Every step overwrites its outputs, so a second run starts clean.
@@ -48,7 +49,13 @@ class DemoConfig(BaseModel):
     cameras: tuple[str, ...] | None = PAPER_CAMERAS
     scenarios: Annotated[int, Field(ge=10, le=100)] = 25  # the grid holds test scenarios from 10 on
     seed: Annotated[int, Field(ge=0)] = 0
-    train_minutes: Annotated[float, Field(gt=0.0, le=60.0)] = 3.0
+    #: The schedule by epochs (calibration, estimator, finetune), each with early stopping on validation frames:
+    #: about 2.5 min of training on an idle 2-core machine.
+    calibration_epochs: Annotated[int, Field(ge=1, le=100)] = 4
+    estimator_epochs: Annotated[int, Field(ge=1, le=200)] = 10
+    finetune_epochs: Annotated[int, Field(ge=0, le=50)] = 2
+    #: A safety net only (a run that hits it says so in the run's phases): the epochs, not the clock, end training.
+    max_train_minutes: Annotated[float, Field(gt=0.0, le=600.0)] = 60.0
     samples_per_epoch: Annotated[int, Field(gt=0)] = 30_000
     threads: Annotated[int, Field(ge=1, le=64)] = 2
     #: The clip starts where the test approach is this far from touchdown and lasts clip_seconds.
@@ -84,20 +91,24 @@ class DemoResult:
     bundle_gap_m: float
     clip: ClipScore  # the bundle's detector on the rendered clip
     clip_oracle: ClipScore  # the oracle (truth through the box-level noise model) on the same clip
+    #: Both detectors per distance bin on the frame-sets both located (`clip_bins`).
+    clip_bins: tuple["ClipBin", ...] = ()
     seconds: dict[str, float] = field(default_factory=dict)
     dropped: dict[str, str] = field(default_factory=dict)
 
 
 def demo_training(config: DemoConfig) -> Any:
-    """The short schedule: the benchmark's phases, a time budget and fixed-size epochs (early stopping on)."""
+    """The short schedule: the benchmark's phases with a fixed number of fixed-size epochs (early stopping on);
+    `max_train_minutes` is only a safety net, so two runs on one seed train the same model however loaded the
+    machine is."""
     from towerkit.train.config import PhaseConfig, TrainConfig
 
     return TrainConfig(
         seed=config.seed, threads=config.threads, samples_per_epoch=config.samples_per_epoch, val_scenarios=2,
-        calibration=PhaseConfig(epochs=6, lr=2e-3, patience=3),
-        estimator=PhaseConfig(epochs=16, lr=1e-3, patience=5),
-        finetune=PhaseConfig(epochs=4, lr=2e-4, warmup_epochs=0.0, patience=2),
-        max_minutes=config.train_minutes,
+        calibration=PhaseConfig(epochs=config.calibration_epochs, lr=2e-3, patience=3),
+        estimator=PhaseConfig(epochs=config.estimator_epochs, lr=1e-3, patience=5),
+        finetune=PhaseConfig(epochs=config.finetune_epochs, lr=2e-4, warmup_epochs=0.0, patience=2),
+        max_minutes=config.max_train_minutes,
     )
 
 
@@ -147,7 +158,8 @@ def run_demo(
     options = SuiteOptions(camera_missing=True, miscalibration_deg=(), noise_factor=None)
     output = evaluate_runs({REFERENCE: run_dir}, data_dir, out / "report", options, registry,
                            title="towerkit demo (short training; not the paper's protocol)",
-                           notes=(f"demo: {config.scenarios} scenarios, {config.train_minutes:g} min of training",),
+                           notes=(f"demo: {config.scenarios} scenarios, {config.calibration_epochs} + {config.estimator_epochs} + "
+                                  f"{config.finetune_epochs} epochs x {config.samples_per_epoch} frame-sets",),
                            progress=progress)
     seconds["evaluate"] = time.perf_counter() - started
 
@@ -173,10 +185,10 @@ def run_demo(
 
     started = begin(6)
     tracks, annotated = clip_dir / "tracks.csv", clip_dir / "annotated.mp4"
-    clip, clip_oracle, dropped = _run_clip(bundle_path, videos, truth_csv, tracks, annotated, notify, config.seed)
+    clip, clip_oracle, dropped, bins = _run_clip(bundle_path, videos, truth_csv, tracks, annotated, notify, config.seed)
     seconds["run bundle on clip"] = time.perf_counter() - started
     return DemoResult(out, data_dir, run_dir, out / "report", bundle_path, clip_dir, tracks, annotated, output.report,
-                      gap_m, clip, clip_oracle, seconds, dropped)
+                      gap_m, clip, clip_oracle, bins, seconds, dropped)
 
 
 def _simulate(data_dir: Path, airport: Any, cameras: list[Any], config: DemoConfig) -> Path:
@@ -241,7 +253,7 @@ def _render_clip(clip_dir: Path, data_dir: Path, airport: Any, cameras: list[Any
 
 
 def _run_clip(bundle_path: Path, videos: dict[str, Path], truth_csv: Path, tracks: Path, annotated: Path,
-              notify: Callable[[str], None], seed: int) -> tuple[ClipScore, ClipScore, dict[str, str]]:
+              notify: Callable[[str], None], seed: int) -> tuple[ClipScore, ClipScore, dict[str, str], tuple["ClipBin", ...]]:
     """Run the bundle on the clip twice: with its own detector (writing tracks.csv and the annotated video), and
     with the oracle on the clip's truth (the box-level noise model the model was trained on), so the summary
     separates what the detector costs from what the model does."""
@@ -262,7 +274,67 @@ def _run_clip(bundle_path: Path, videos: dict[str, Path], truth_csv: Path, track
     oracle_rows: list[Any] = []
     oracle_summary = run_video(bundle, videos, [open_sink(tracks.with_name("tracks-oracle.csv"), bundle.manifest.output.with_height)],
                                RuntimeConfig(detector=oracle), notify, None, oracle_rows.append)
-    return _score(rows, truth, summary), _score(oracle_rows, truth, oracle_summary), dict(summary.dropped)
+    dtt = {int(f): float(r.dtt_nm) for f, r in truth_table.iterrows()}
+    return (_score(rows, truth, summary), _score(oracle_rows, truth, oracle_summary), dict(summary.dropped),
+            clip_bins(rows, oracle_rows, truth, dtt))
+
+
+@dataclass(frozen=True)
+class ClipBin:
+    """One distance bin of the clip: the bundle's detector and the oracle on the same frame-sets (both located),
+    horizontal error of the positions `towerkit run` outputs (m)."""
+
+    label: str
+    n: int
+    detector_mean_m: float
+    detector_median_m: float
+    oracle_mean_m: float
+    oracle_median_m: float
+
+
+def _errors(rows: list[Any], truth: dict[int, tuple[float, float, float]]) -> dict[int, float]:
+    from towerkit.geo import geodesic_inverse
+
+    located = [r for r in rows if r.located and r.frame in truth]
+    if not located:
+        return {}
+    _, errors = geodesic_inverse(np.array([truth[r.frame][0] for r in located]),
+                                 np.array([truth[r.frame][1] for r in located]),
+                                 np.array([r.lat_deg for r in located]), np.array([r.lon_deg for r in located]))
+    return {r.frame: float(e) for r, e in zip(located, np.atleast_1d(errors))}
+
+
+def clip_bins(rows: list[Any], oracle_rows: list[Any], truth: dict[int, tuple[float, float, float]],
+              dtt_nm: dict[int, float]) -> tuple[ClipBin, ...]:
+    """Per distance bin (true distance to touchdown), the detector's and the oracle's errors on the frame-sets both
+    located: the same frames, so the difference is what the detector's boxes cost."""
+    from towerkit.geo.bins import BIN_EDGES_NM, bin_labels, bin_title, distance_bin_index
+
+    ours, oracle = _errors(rows, truth), _errors(oracle_rows, truth)
+    frames = sorted(set(ours) & set(oracle))
+    if not frames:
+        return ()
+    index = distance_bin_index(np.array([dtt_nm[f] for f in frames]), BIN_EDGES_NM)
+    a, b = np.array([ours[f] for f in frames]), np.array([oracle[f] for f in frames])
+    out = []
+    for k, label in enumerate(bin_labels(BIN_EDGES_NM)):
+        rows_k = index == k
+        if rows_k.any():
+            out.append(ClipBin(bin_title(label), int(rows_k.sum()), float(a[rows_k].mean()), float(np.median(a[rows_k])),
+                               float(b[rows_k].mean()), float(np.median(b[rows_k]))))
+    return tuple(out)
+
+
+def gap_line(bins: tuple[ClipBin, ...], detector: str) -> str:
+    """One line saying what the gap between the detector and the oracle means, from the clip's bins."""
+    if not bins:
+        return f"no frame-set was located by both the {detector} detector and the oracle: no gap to read"
+    worst = max(bins, key=lambda b: b.detector_mean_m - b.oracle_mean_m)
+    gap = worst.detector_mean_m - worst.oracle_mean_m
+    return (f"gap: same model, same frames; the oracle feeds it the true boxes through the noise model it was trained "
+            f"on, so the {gap:+.0f} m at {worst.label} ({worst.detector_mean_m:.0f} vs {worst.oracle_mean_m:.0f} m) is "
+            f"what the {detector} detector's boxes cost (their size bias reads as range, docs/RENDER.md), not the "
+            f"estimator's own error")
 
 
 def _score(rows: list[Any], truth: dict[int, tuple[float, float, float]], summary: Any) -> ClipScore:
