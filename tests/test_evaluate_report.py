@@ -125,7 +125,7 @@ def test_benchmark_reuses_a_dataset_and_a_run_and_reports_its_stages(dataset, ru
         suite=SuiteOptions(baselines=False, bound=False, camera_missing=False, miscalibration_deg=(), noise_factor=None),
     )
     outcome = run_paper_benchmark(tmp_path / "bench", config, registry(), stage=lambda *a: stages.append(a))
-    assert [s[0] for s in stages] == ["simulate", "train learned", "evaluate", "out of distribution", "done"]
+    assert [s[0] for s in stages] == ["simulate", "train learned", "evaluate", "out of distribution", "box scale", "done"]
     assert not (tmp_path / "bench" / "data").exists() and not (tmp_path / "bench" / "runs").exists()
     report = outcome.output.report
     assert "--quick" in report.title and report.reference_method == "learned"

@@ -4,10 +4,14 @@ are checked against the renderer's truth with a bound that a wrong box conventio
 Real components throughout: a default (anchored) model trained by the real trainer on a tiny dataset, exported to
 an ONNX bundle; a clip rendered by the simulator and written as mp4 by OpenCV; the bundle's own detection stage
 (`contrast`, ROI mode, running mean: what `towerkit run` builds) reading it back. The estimator is scored on the
-detector's boxes with both cameras and with each camera alone (one camera reads range from the box width, so a
-width bias shows there; two cameras triangulate from the centres, so a centre convention error shows there).
-The bounds sit between the correct chain's error and the errors of the two classic mistakes, measured here on the
-same boxes: corner instead of centre (x, y at the top-left corner), and every box 2 px wider.
+detector's boxes with both cameras (they triangulate from the box centres). The bound sits between the correct
+chain's error and the error under a corner-for-centre mistake (x, y at the box's top-left corner) on the same boxes;
+measured (2026-12-19, 2 cores): 39.8 m correct, 94.2 m with corners, bound 60 m.
+
+Not covered here: a 2 px width bias. The anchored two-camera estimate absorbs it at 3 NM (measured 39.8 -> 44.2 m:
+triangulation, not wingspan, gives the range there), and this tiny model's one-camera estimate (where the width is
+the range) is about 2 km off even on correct boxes, so no bound separates the two. The box-scale sensitivity table
+(towerkit.evaluate.box_scale) measures width biases on a fully trained run instead.
 """
 
 from __future__ import annotations
@@ -20,8 +24,8 @@ import pytest
 
 from .evaluate_helpers import CAMERAS, registry, train_tiny_run
 
-#: Mean horizontal error bounds (m) on the clip's frame-sets: both cameras, and each camera alone.
-FUSED_BOUND_M, ALONE_BOUND_M = 60.0, 250.0
+#: Mean horizontal error bound (m) on the clip's frame-sets, both cameras.
+FUSED_BOUND_M = 60.0
 
 
 @pytest.fixture(scope="module")
@@ -74,36 +78,25 @@ def _mean_error_m(positioner, frame, boxes, detected, truth, slots) -> float:
     pred = positioner.predict_batch(boxes[keep], used[keep]).runway_m
     along, cross, _ = frame.geodetic_to_runway(truth["lat_deg"].to_numpy()[keep], truth["lon_deg"].to_numpy()[keep],
                                                 truth["h_ell_m"].to_numpy()[keep])
-    print("DEBUG along bias", slots, float(np.mean(pred[:, 0] - along)), "cross bias", float(np.mean(pred[:, 1] - cross)))
     return float(np.mean(np.hypot(pred[:, 0] - along, pred[:, 1] - cross)))
 
 
-def _errors(chain, boxes) -> dict[str, float]:
+def _error(chain, boxes) -> float:
     positioner, frame, _, detected, truth = chain
-    return {"both": _mean_error_m(positioner, frame, boxes, detected, truth, [0, 1]),
-            **{c: _mean_error_m(positioner, frame, boxes, detected, truth, [k]) for k, c in enumerate(CAMERAS)}}
-
-
-def _check(errors: dict[str, float]) -> bool:
-    return errors["both"] <= FUSED_BOUND_M and all(errors[c] <= ALONE_BOUND_M for c in CAMERAS)
+    return _mean_error_m(positioner, frame, boxes, detected, truth, [0, 1])
 
 
 def test_rendered_clip_through_detector_and_estimator_is_within_the_bound(chain):
     _, _, boxes, detected, _ = chain
     assert detected.all(), "the contrast detector finds the aircraft in every frame at 3 NM, 12:00"
-    errors = _errors(chain, boxes)
-    print("DEBUG correct", errors)
-    assert _check(errors), errors
+    error = _error(chain, boxes)
+    assert error <= FUSED_BOUND_M, error
 
 
-def test_the_bound_breaks_under_a_wrong_box_convention(chain):
-    """The same detector boxes with the two classic mistakes fail the same check."""
+def test_the_bound_breaks_under_a_corner_for_centre_mistake(chain):
+    """The same detector boxes read with x, y at the top-left corner fail the same bound."""
     _, _, boxes, _, _ = chain
     corner = boxes.copy()
-    corner[..., :2] -= corner[..., 2:4] / 2.0  # x, y at the top-left corner instead of the centre
-    wider = boxes.copy()
-    wider[..., 2] += 2.0
-    for name, wrong in (("corner", corner), ("2 px wider", wider)):
-        errors = _errors(chain, wrong)
-        print("DEBUG", name, errors)
-        assert not _check(errors), (name, errors)
+    corner[..., :2] -= corner[..., 2:4] / 2.0
+    error = _error(chain, corner)
+    assert error > FUSED_BOUND_M, error

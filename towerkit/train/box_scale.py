@@ -7,7 +7,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
-from towerkit.errors import DataError, ModelMismatchError
+from pydantic import ValidationError
+
+from towerkit.errors import DataError, ModelMismatchError, first_validation_problem
 from towerkit.train.checkpoint import RunConfig, load_run, run_cameras, save_run
 
 
@@ -24,6 +26,9 @@ def write_box_scale_run(run_dir: Path | str, factors: Mapping[str, tuple[float, 
         raise ModelMismatchError(f"{run_dir}: model has no camera {unknown} (its cameras: {list(config.camera_ids)})")
     cameras = tuple(c.model_copy(update={"box_scale": tuple(factors[c.id])}) if c.id in factors else c
                     for c in config.cameras)
-    cameras = tuple(type(c).model_validate(c.model_dump()) for c in cameras)  # range-checks the factors
+    try:
+        cameras = tuple(type(c).model_validate(c.model_dump()) for c in cameras)  # range-checks the factors
+    except ValidationError as exc:
+        raise DataError(f"box-scale factors {dict(factors)}: {first_validation_problem(exc)}") from None
     updated = config.model_copy(update={"cameras": cameras, "lineage": (*config.lineage, note)})
     return save_run(out, model, updated, run_cameras(run_dir).values())
