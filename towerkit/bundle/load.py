@@ -76,7 +76,8 @@ class Bundle:
         aircraft = self.manifest.training.get("aircraft") or {}
         return OnnxPositioner(self.camera_ids, calibration, estimator, self.manifest.output, threads,
                               [c.min_box_width_px for c in self.manifest.cameras],
-                              single_aircraft(aircraft.get("trained")), aircraft.get("sizes_m"))
+                              single_aircraft(aircraft.get("trained")), aircraft.get("sizes_m"),
+                              [c.box_scale for c in self.manifest.cameras])
 
 
 def check_checksums(files: BundleFiles, manifest: Manifest) -> None:

@@ -17,6 +17,7 @@ from towerkit import __version__
 from towerkit.evaluate.bootstrap import MethodIntervals
 from towerkit.evaluate.bound import BoundBin
 from towerkit.evaluate.accuracy import MethodMetrics
+from towerkit.evaluate.box_scale import BoxScaleReport
 from towerkit.evaluate.ood import OodReport
 from towerkit.evaluate.fleet import FleetReport
 from towerkit.evaluate.paper import PAPER_MAPE_PCT, PAPER_TABLE_II, paper_row
@@ -104,6 +105,9 @@ class EvaluationReport(_Frozen):
     ood: OodReport | None = None
     #: Mixed fleet (towerkit.workflows.fleet): Table II per aircraft type, with and without the type input.
     fleet: FleetReport | None = None
+    #: Box-scale sensitivity (towerkit.workflows.box_scale): test boxes scaled in width / height, before and after
+    #: the fitted per-camera correction.
+    box_scale: BoxScaleReport | None = None
     paper_mape_pct: float = PAPER_MAPE_PCT
     timings_s: dict[str, float] = {}
     notes: tuple[str, ...] = ()

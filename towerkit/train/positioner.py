@@ -47,6 +47,7 @@ class TorchPositioner(Positioner):
         self.with_height = config.with_height
         self.trained_aircraft = single_aircraft(config.dataset.get("aircraft_type"))
         self.aircraft_sizes_m = known_sizes_m()
+        self.box_scale = tuple(tuple(c.box_scale) for c in config.cameras)
 
     @classmethod
     def load(

@@ -12,7 +12,10 @@
    per-frame Cramer-Rao bound, robustness, approach-bootstrap intervals; refuse a reused run that saw a test scenario;
 6. out of distribution (towerkit.workflows.ood): the test scenarios re-flown off the nominal approach (offsets,
    wind, speed, approach family), the trained runs against the geometric baselines;
-7. write the report directory (report.md, metrics.json, PNG figures, predictions.csv).
+7. box-scale sensitivity (towerkit.workflows.box_scale): the test boxes scaled by a few per cent in width and in
+   height, the reference run and the geometric baseline, before and after a per-camera correction fitted through the
+   frozen reference model on one validation approach (no training, so `--reuse` re-scores it);
+8. write the report directory (report.md, metrics.json, PNG figures, predictions.csv).
 
 Layout of OUT: data/ (the dataset), runs/learned/, runs/one-view-<camera>/, runs/two-view-short/ (run directories),
 robustness/ (its datasets and runs), ood/<condition>/ (the re-flown test scenarios), then the report files at the top. Training runs use a fixed number of epochs
@@ -35,6 +38,8 @@ from towerkit.evaluate.ood import QUICK_CONDITIONS
 from towerkit.evaluate.suite import Progress, SuiteOptions, SuiteOutput
 from towerkit.workflows.evaluate_runs import REFERENCE, evaluate_runs, write_output
 from towerkit.workflows.fleet import FleetConfig
+from towerkit.evaluate.box_scale_fit import BoxScaleFitConfig
+from towerkit.workflows.box_scale import BoxScaleConfig
 from towerkit.workflows.ood import OodConfig
 from towerkit.workflows.robustness import SHORT_TWO_VIEW, RobustnessConfig
 from towerkit.sim.observation.dataset import DatasetConfig
@@ -54,6 +59,7 @@ MASTER_SEED = 20261216
 
 ROBUSTNESS_STAGE = "robustness: simulate and train"
 FLEET_STAGE = "mixed fleet: simulate, train, score"
+BOX_SCALE_STAGE = "box scale"
 
 #: Stage callback: (stage description, stages done, stages in all).
 StageProgress = Callable[[str, int, int], None]
@@ -111,6 +117,9 @@ class BenchmarkConfig(BaseModel):
     #: The mixed-fleet stage (None: skip): a model trained on the fleet mix with the short schedule, and Table II per
     #: type with and without the type input (towerkit.workflows.fleet).
     fleet: FleetConfig | None = FleetConfig(training=SHORT_TRAINING)
+    #: The box-scale sensitivity stage (None: skip): test boxes scaled in width / height, and the per-camera
+    #: correction fitted on a validation approach (towerkit.workflows.box_scale); no training.
+    box_scale: BoxScaleConfig | None = BoxScaleConfig()
     quick: bool = False
     #: Reuse an existing dataset directory / trained run instead of simulating / training (same protocol checks).
     data_dir: Path | None = None
@@ -155,6 +164,7 @@ class BenchmarkConfig(BaseModel):
             "robustness": None,
             "ood": OodConfig(conditions=QUICK_CONDITIONS),
             "fleet": None,
+            "box_scale": BoxScaleConfig(factors=(0.95, 1.05), axes=("width",), fit=BoxScaleFitConfig(min_frames=20)),
             "quick": True,
         }
         settings.update(overrides)
@@ -206,6 +216,7 @@ def run_paper_benchmark(
     stages += ["evaluate"]
     stages += ["out of distribution"] if config.ood is not None else []
     stages += [FLEET_STAGE] if config.fleet is not None else []
+    stages += [BOX_SCALE_STAGE] if config.box_scale is not None else []
     notes: list[str] = [protocol_note(config.dataset.seed)]
 
     def begin(i: int) -> float:
@@ -299,6 +310,13 @@ def run_paper_benchmark(
         output = replace(output, report=output.report.model_copy(update={"runs": {
             **output.report.runs, "learned on the fleet mix": run_budget(Path(report.fleet_run_dir))}}))
         seconds[FLEET_STAGE] = time.perf_counter() - started
+    if config.box_scale is not None:
+        from towerkit.workflows.box_scale import run_box_scale, with_box_scale
+
+        started = begin(stages.index(BOX_SCALE_STAGE))
+        output = with_box_scale(output, run_box_scale(models, data_dir, output, config.box_scale, config.suite,
+                                                      registry, suite_progress))
+        seconds[BOX_SCALE_STAGE] = time.perf_counter() - started
     write_output(out, output, models)
     if stage is not None:
         stage("done", len(stages), len(stages))
