@@ -17,6 +17,7 @@ from towerkit.export.graphs import PARITY_ATOL, export_model, parity  # noqa: E4
 from towerkit.geo import RunwayFrame, enu_to_enu_rotation  # noqa: E402
 from towerkit.model import CameraShape, NetworkConfig, PositionModel  # noqa: E402
 from towerkit.model.geometry import (  # noqa: E402
+    fused_spread,
     GEOMETRIC_DIMS,
     CameraPose,
     GeometricFront,
@@ -139,9 +140,29 @@ def test_two_views_fuse_to_far_better_than_one_on_true_boxes(registry, wsss, flo
     assert np.allclose(alone, stacked[:, 0, :3].double().numpy() * 5000.0, atol=1.0)
 
 
-def _anchored_model(registry, wsss, flown, seed: int, anchor: str = "geometric") -> PositionModel:
+def test_fused_spread_is_one_view_s_cigar_or_the_much_tighter_triangulation(registry, wsss, flown):
+    """One view: sqrt(along^2 + 2 across^2) of its own cigar; two views triangulate, so far tighter than along alone."""
+    boxes, visible, _, _ = flown
+    both = visible.all(axis=1)
+    geometry = []
+    for camera_id in CAMERAS:
+        front, _ = _front(registry, wsss, camera_id, flown)
+        with torch.no_grad():
+            geometry.append(front(torch.tensor(boxes[both, CAMERAS.index(camera_id)], dtype=torch.float32)))
+    stacked = torch.stack(geometry, dim=1)
+    one = torch.tensor([[True, False]]).expand(int(both.sum()), 2)
+    across, along = torch.exp(stacked[:, 0, 6].double()), torch.exp(stacked[:, 0, 7].double())
+    expected = torch.sqrt(along**2 + 2.0 * across**2)
+    assert torch.allclose(fused_spread(stacked, one)[:, 0].double(), expected, rtol=1e-3)
+    two = fused_spread(stacked, torch.ones(int(both.sum()), 2, dtype=torch.bool))[:, 0]
+    assert bool((two < 0.5 * along.float()).all())
+
+
+def _anchored_model(registry, wsss, flown, seed: int, anchor: str = "geometric",
+                    correction_scale: str = "along_ray") -> PositionModel:
     torch.manual_seed(seed)
-    network = NetworkConfig(calibration_hidden=(32, 32), feature_dim=32, lstm_hidden=32, anchor=anchor)
+    network = NetworkConfig(calibration_hidden=(32, 32), feature_dim=32, lstm_hidden=32, anchor=anchor,
+                            correction_scale=correction_scale)
     shapes = [CameraShape(c, 1920, 1080, pose=CameraPose.of(registry.camera(c), wsss, "02L")) for c in CAMERAS]
     model = PositionModel(network, shapes)
     model.target_scaler.set([-9000.0, 0.0], [5000.0, 5000.0])
@@ -153,9 +174,9 @@ def _anchored_model(registry, wsss, flown, seed: int, anchor: str = "geometric")
     return model.eval()
 
 
-@pytest.mark.parametrize("anchor", ["geometric", "relative"])
-def test_anchored_model_starts_at_the_geometric_fusion_and_exports_with_parity(registry, wsss, flown, anchor):
-    model = _anchored_model(registry, wsss, flown, seed=1, anchor=anchor)
+@pytest.mark.parametrize("anchor, scale", [("geometric", "along_ray"), ("relative", "along_ray"), ("relative", "fused")])
+def test_anchored_model_starts_at_the_geometric_fusion_and_exports_with_parity(registry, wsss, flown, anchor, scale):
+    model = _anchored_model(registry, wsss, flown, seed=1, anchor=anchor, correction_scale=scale)
     boxes, visible, runway_m, _ = flown
     rows = visible.all(axis=1)
     with torch.no_grad():
@@ -167,7 +188,7 @@ def test_anchored_model_starts_at_the_geometric_fusion_and_exports_with_parity(r
         fused = fuse_views(model.features(b, used)[..., -GEOMETRIC_DIMS:], used).double().numpy()
     # a zero correction leaves exactly the fused geometric point (in metres through the target scaler)
     assert np.allclose(estimate, fused[:, :2] * 5000.0 + np.array([-9000.0, 0.0]), atol=0.05)
-    model = _anchored_model(registry, wsss, flown, seed=2, anchor=anchor)
+    model = _anchored_model(registry, wsss, flown, seed=2, anchor=anchor, correction_scale=scale)
     exported = export_model(model)
     output = OutputSpec(names=("along_m", "cross_m"), mean_m=(-9000.0, 0.0), std_m=(5000.0, 5000.0))
     positioner = OnnxPositioner(model.camera_ids, exported.calibration, exported.estimator, output)

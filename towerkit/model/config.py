@@ -31,6 +31,11 @@ class NetworkConfig(BaseModel):
     #: the same fused point, but the correction reads only how the views disagree with it and how far and how
     #: large the aircraft is, never where it is, so it cannot learn the approach path (issue 17).
     anchor: Literal["none", "geometric", "relative"] = "relative"
+    #: The unit of the "relative" correction: "along_ray", the fused views' spread along their rays from the box
+    #: widths alone (the default); "fused", the fused point's own spread (triangulation included). A fleet-trained
+    #: model needs "fused": its range-from-width spread is widened by the fleet's size spread (towerkit.train.fit),
+    #: which would blow an along-ray unit up ~10x at short range, where the triangulation is metres.
+    correction_scale: Literal["along_ray", "fused"] = "along_ray"
 
     @property
     def anchored(self) -> bool:

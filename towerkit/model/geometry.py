@@ -224,19 +224,40 @@ def _solve3(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 _PRIOR_SIGMA = 100.0
 
 
+def _information(geometry: torch.Tensor, used: torch.Tensor,
+                 unit_rays: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per view information (B, N, 3, 3) of the used views (zero for the others) and their points (B, N, 3), float64.
+
+    `unit_rays` renormalises the float32 rays in float64 first: 1 - |d|^2 of about 1e-7 times an across weight of
+    about 1e8 would otherwise leak a few per cent of across information into the along direction (harmless to the
+    fused point of one view, which is its own point whatever the weights, but not to a spread)."""
+    g = geometry.to(torch.float64)
+    point, d = g[..., 0:3], g[..., 3:6]
+    if unit_rays:
+        d = d / torch.linalg.vector_norm(d, dim=-1, keepdim=True).clamp_min(1e-12)
+    w_across, w_along = torch.exp(-2.0 * g[..., 6]), torch.exp(-2.0 * g[..., 7])
+    outer = d.unsqueeze(-1) * d.unsqueeze(-2)  # (B, N, 3, 3)
+    eye = torch.eye(3, dtype=torch.float64)
+    info = (eye - outer) * w_across[..., None, None] + outer * w_along[..., None, None]
+    return info * used.to(torch.float64)[..., None, None], point
+
+
 def fuse_views(geometry: torch.Tensor, used: torch.Tensor) -> torch.Tensor:
     """The used cameras' monocular points fused by weighted least squares: (B, N, 9), (B, N) -> (B, 3) float32.
 
     Each view is a Gaussian cigar along its ray: information (I - d d^T) / s_across^2 + d d^T / s_along^2. Two
     cameras triangulate across their rays; one camera gives its own point."""
-    g = geometry.to(torch.float64)
-    point, d = g[..., 0:3], g[..., 3:6]
-    w_across, w_along = torch.exp(-2.0 * g[..., 6]), torch.exp(-2.0 * g[..., 7])
-    weight = used.to(torch.float64)
-    outer = d.unsqueeze(-1) * d.unsqueeze(-2)  # (B, N, 3, 3)
-    eye = torch.eye(3, dtype=torch.float64)
-    info = (eye - outer) * w_across[..., None, None] + outer * w_along[..., None, None]
-    info = info * weight[..., None, None]
-    a = info.sum(dim=1) + eye / _PRIOR_SIGMA**2
+    info, point = _information(geometry, used)
+    a = info.sum(dim=1) + torch.eye(3, dtype=torch.float64) / _PRIOR_SIGMA**2
     b = torch.matmul(info, point.unsqueeze(-1)).squeeze(-1).sum(dim=1)
     return _solve3(a, b).to(torch.float32)
+
+
+def fused_spread(geometry: torch.Tensor, used: torch.Tensor) -> torch.Tensor:
+    """(B, 1) RMS spread of the fused point: sqrt(trace of the inverse of the summed information), in the normalised
+    units of the geometry (the triangulation across the rays included)."""
+    info, _ = _information(geometry, used, unit_rays=True)
+    eye = torch.eye(3, dtype=torch.float64)
+    a = info.sum(dim=1) + eye / _PRIOR_SIGMA**2
+    trace = sum(_solve3(a, eye[i].expand(a.shape[0], 3))[:, i] for i in range(3))
+    return torch.sqrt(trace.clamp_min(1e-24)).unsqueeze(1).to(torch.float32)

@@ -14,7 +14,7 @@ import torch
 from torch import nn
 
 from towerkit.model.config import NetworkConfig
-from towerkit.model.geometry import GEOMETRIC_DIMS, CameraPose, GeometricFront, fuse_views
+from towerkit.model.geometry import GEOMETRIC_DIMS, CameraPose, GeometricFront, fuse_views, fused_spread
 from towerkit.model.normalize import MIN_SIDE_PX
 
 #: Width of the per-view description the "relative" anchored estimator feeds its LSTM.
@@ -116,6 +116,7 @@ class CoordinateEstimator(nn.Module):
     def __init__(self, config: NetworkConfig) -> None:
         super().__init__()
         self.anchored = config.anchored
+        self.fused_scale = config.correction_scale == "fused"
         self.n_outputs = config.n_outputs
         # "relative": each view is described only by its disagreement with the fused point (3, and along its own
         # ray in its own sigmas, 1), its two spreads (range and size, 2) and the box aspect (1), through a small
@@ -148,7 +149,10 @@ class CoordinateEstimator(nn.Module):
             views = self.relative(torch.cat([disagreement, along_ray, geometry[..., 6:9]], dim=-1))
             # In units of the fused point's along-ray spread: a correction of tens of metres at 10 NM is a few
             # metres at 2 NM, where the loss (dominated by the far errors) would otherwise leave it noisy.
-            information = (torch.exp(-2.0 * geometry[..., 7]) * used.to(geometry.dtype)).sum(dim=1, keepdim=True)
-            spread = torch.rsqrt(information.clamp_min(1e-12))
+            if self.fused_scale:
+                spread = fused_spread(geometry, used)
+            else:
+                information = (torch.exp(-2.0 * geometry[..., 7]) * used.to(geometry.dtype)).sum(dim=1, keepdim=True)
+                spread = torch.rsqrt(information.clamp_min(1e-12))
             correction = self.head(self._last_hidden(views, used)) * spread
         return anchor[:, : self.n_outputs] + correction

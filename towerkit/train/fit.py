@@ -102,11 +102,14 @@ def train(
         known = {**{c.id: c for c in dataset_cameras(dataset, Registry.default())}, **known}
     cameras = [CameraShape(cid, *dataset.camera_sizes[cid], pose=_pose(network, cid, known, airport, runway))
                for cid in frames.camera_ids]
+    # A fleet's unknown size widens every view's range-from-width spread by the spread of its types' spans, so the
+    # anchor's fusion leans on the triangulation instead, and the relative correction is then measured in the fused
+    # point's spread (NetworkConfig.correction_scale); zero for one type: a single-type model is unchanged.
+    spread = fleet_size_spread(Counter(dataset.aircraft_of(s) for s in split.train))
+    if spread > 0.0 and network.anchor == "relative":
+        network = network.model_copy(update={"correction_scale": "fused"})
     model = PositionModel(network, cameras)
     jitter = BoxJitter.from_manifest(dataset.manifest)
-    # A fleet's unknown size widens every view's range-from-width spread by the spread of its types' spans, so the
-    # anchor's fusion leans on the triangulation instead (zero for one type: a single-type model is unchanged).
-    spread = fleet_size_spread(Counter(dataset.aircraft_of(s) for s in split.train))
     fit_normalisation(model, parts["train"],
                       noise=(jitter.centre_sigma_px, jitter.size_sigma_px, jitter.size_sigma_frac + spread))
     data = {role: to_tensors(part, model) for role, part in parts.items()}
