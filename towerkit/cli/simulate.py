@@ -23,6 +23,8 @@ def simulate(
     fleet: str = typer.Option(None, "--fleet", help="Draw each scenario's type from a mix instead: 'default' "
                                                     "(docs/DATASET.md 'Fleet mixes') or TYPE=WEIGHT,... "
                                                     "(e.g. A320=0.5,A359=0.3,E190=0.2)"),
+    every_type: bool = typer.Option(False, "--every-type", help="With --fleet: fly every scenario once per type "
+                                                                "of the mix (a balanced training set)"),
     max_seconds: float = typer.Option(None, min=0.0, help="Keep only the first S seconds of each approach"),
     render: bool = typer.Option(False, "--render", help="Also render each scenario's video per camera (slow)"),
     recorded_out: Path = typer.Option(None, "--recorded-out", help="Also write the test scenarios as a recording "
@@ -70,6 +72,8 @@ def simulate(
     code = aircraft_type(aircraft).code
     approach = ApproachConfig(aircraft=code, fps=rates[0]) if approach_file is None else load_approach(approach_file, code, rates[0])
     mix = None
+    if every_type and fleet is None:
+        raise DataError("--every-type needs --fleet (the mix whose types each scenario is flown by)")
     if fleet is not None:
         from towerkit.sim.flight.fleet import parse_fleet
 
@@ -79,6 +83,7 @@ def simulate(
             raise DataError(f"--fleet: {str(exc).splitlines()[-1].strip()}") from None
     config = DatasetConfig(
         n_scenarios=scenarios, seed=seed, approach=approach, max_seconds=max_seconds if max_seconds else None, fleet=mix,
+        fleet_every_type=every_type,
     )
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, transient=True) as bar:

@@ -49,6 +49,15 @@ def split_scenarios(scenarios: pd.DataFrame, n_val: int, seed: int) -> ScenarioS
             if pools[i] and len(val) < n_val:
                 val.append(str(pools[i].pop()))
     val_set = set(val)
+    if "seed" in scenarios.columns:
+        # scenarios flown from one seed (a fleet flown once per type) are one trajectory: all of them validate
+        train_table = scenarios.loc[roles == "train"]
+        seeds = dict(zip(train_table["scenario_id"].astype(str), train_table["seed"]))
+        held = {seeds[s] for s in val_set}
+        val_set |= {s for s, seed in seeds.items() if seed in held}
+        val = sorted(val_set)
+        if len(val_set) >= len(train_ids):
+            raise DataError(f"scenarios.csv: holding out {n_val} validation seeds leaves no scenario to train on")
     return ScenarioSplit(
         train=tuple(s for s in train_ids if s not in val_set), val=tuple(sorted(val)), test=tuple(test_ids)
     )

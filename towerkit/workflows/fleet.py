@@ -2,8 +2,9 @@
 and score Table II per type with and without the type input (towerkit.evaluate.fleet says what each row is).
 
 Datasets, under OUT/fleet/:
-- data/: the benchmark's scenario grid (same seed, ids, splits and per-scenario seeds) with each scenario's type
-  drawn from the mix (its own random stream: the paths and noise streams are the nominal ones);
+- data/: the benchmark's scenario grid (same seed, splits and per-scenario seeds) flown once by every type of the
+  mix (ids "<id>-<type>"; the paths and noise streams are the nominal ones): a balanced training set, where 17
+  drawn types would leave some types with one approach or none;
 - test-<type>/: the nominal test scenarios flown by that type (towerkit.workflows.ood.simulate_condition).
 The fleet model trains on data/ (its train split; never a test scenario) with the given schedule; the leakage
 guard runs on every test set as on the nominal one.
@@ -55,7 +56,7 @@ def _fleet_data(base_dir: Path, out: Path, mix: FleetMix, geometry: Any, reuse: 
     if reuse and (out / "manifest.json").is_file():
         return out
     base = source_config(load_dataset(base_dir))
-    config = base.model_copy(update={"fleet": mix})
+    config = base.model_copy(update={"fleet": mix, "fleet_every_type": True})
     generate_dataset(geometry.airport, geometry.frame.runway.designator, list(geometry.cameras), config, out)
     return out
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Annotated
 
@@ -56,12 +56,22 @@ class DatasetConfig(BaseModel):
     max_seconds: Annotated[float, Field(gt=0.0)] | None = None
     #: Aircraft types drawn per scenario (None: every scenario flies `approach.aircraft`).
     fleet: FleetMix | None = None
+    #: With a fleet: fly every scenario once per type of the mix instead of drawing one (a balanced training set:
+    #: 17 training approaches drawn from six types leave some types with one or none). Ids become "<id>-<type>".
+    fleet_every_type: bool = False
 
     def scenario_aircraft(self, scenario_seed: int) -> str:
-        """The type code the scenario with this seed flies."""
+        """The type code the scenario with this seed flies (drawn from the fleet, or the approach's)."""
         if self.fleet is None:
             return aircraft_type(self.approach.aircraft).code
         return self.fleet.draw(scenario_seed)
+
+    def flights(self, specs: Sequence[ScenarioSpec]) -> list[tuple[ScenarioSpec, str]]:
+        """(scenario, type code) of every approach to fly: one per scenario, or one per scenario and type."""
+        if self.fleet is None or not self.fleet_every_type:
+            return [(spec, self.scenario_aircraft(spec.seed)) for spec in specs]
+        return [(replace(spec, scenario_id=f"{spec.scenario_id}-{code.lower()}"), code)
+                for spec in specs for code in self.fleet.codes]
 
     @field_validator("times_of_day")
     @classmethod
@@ -102,12 +112,13 @@ def quantise(trajectory: Trajectory) -> Trajectory:
 
 
 def simulate_scenario(
-    airport: Airport, runway: str, spec: ScenarioSpec, config: DatasetConfig
+    airport: Airport, runway: str, spec: ScenarioSpec, config: DatasetConfig, aircraft: str | None = None
 ) -> tuple[Trajectory, ApproachParameters]:
-    """The (quantised, possibly truncated) trajectory of one scenario of the grid, and its per-approach draws."""
+    """The (quantised, possibly truncated) trajectory of one scenario of the grid, and its per-approach draws;
+    `aircraft`: the type flown (default: the config's for this scenario)."""
     approach = config.approach
-    if config.fleet is not None:
-        approach = approach.model_copy(update={"aircraft": config.scenario_aircraft(spec.seed)})
+    if config.fleet is not None or aircraft is not None:
+        approach = approach.model_copy(update={"aircraft": aircraft or config.scenario_aircraft(spec.seed)})
     trajectory, parameters = fly_approach(airport, runway, approach, trajectory_rng(spec.seed))
     if config.max_seconds is not None:
         # The first max_seconds: samples with t_s < max_seconds (as the renderer counts frames), at least one.
@@ -214,11 +225,11 @@ def generate_dataset(
     scenario_rows: list[dict[str, object]] = []
     truth_parts: list[dict[str, np.ndarray]] = []
     box_parts: list[dict[str, np.ndarray]] = []
-    for done, spec in enumerate(specs, start=1):
-        trajectory, parameters = simulate_scenario(airport, runway, spec, config)
+    flights = config.flights(specs)
+    for done, (spec, code) in enumerate(flights, start=1):
+        trajectory, parameters = simulate_scenario(airport, runway, spec, config, code)
         n = len(trajectory)
         truth_parts.append({"scenario_id": np.full(n, spec.scenario_id, dtype=object), "frame": np.arange(n), **trajectory.columns()})
-        code = config.scenario_aircraft(spec.seed)
         rows = _camera_rows(trajectory, models, noise, code, spec.seed)
         rows["scenario_id"] = np.full(n * len(models), spec.scenario_id, dtype=object)
         box_parts.append(rows)
@@ -228,13 +239,13 @@ def generate_dataset(
             "start_speed_kt": float(trajectory.gs_mps[0] * KNOTS_PER_MPS), **parameters.record(), "n_samples": n,
         })
         if progress is not None:
-            progress(done, len(specs), spec.scenario_id)
+            progress(done, len(flights), spec.scenario_id)
 
     truth = _concat(truth_parts, list(TRUTH_COLUMNS))
     boxes = _concat(box_parts, list(BOX_COLUMNS))
     table = {name: np.array([row[name] for row in scenario_rows], dtype=object) for name in SCENARIO_COLUMNS}
     manifest = _manifest(airport, runway, cameras, config)
-    manifest["n_scenarios"] = len(specs)
+    manifest["n_scenarios"] = len(flights)
     counts = write_dataset(out_dir, manifest, table, truth, boxes)
     ids = np.asarray(boxes["camera_id"], dtype=object)
     return DatasetSummary(
