@@ -52,11 +52,11 @@ def test_bundles_with_the_unread_max_jump_px_still_load():
 
 
 def test_runtime_feeds_the_backend_the_running_mean():
-    backend = Recorder(temporal_frames=3)  # alpha = 2 / (3 + 1) = 0.5
+    backend = Recorder(temporal_frames=3)
     camera = DetectionStage(backend, DetectorSpec(backend="recorder", mode="direct"))
     frame = np.zeros((4, 4, 3), np.uint8)
     for value in (10, 20, 30):
         frame[:] = value
         camera(frame)
-    assert [int(f[0, 0, 0]) for f in backend.seen] == [10, 15, 22]  # 10, 15, 22.5 (rounded to even)
+    assert [int(f[0, 0, 0]) for f in backend.seen] == [10, 15, 20]  # the mean of the last (at most) 3 frames
     assert int(frame[0, 0, 0]) == 30  # the caller's frame is untouched

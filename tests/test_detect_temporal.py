@@ -25,14 +25,15 @@ class Recorder:
         return Detections.empty()
 
 
-def test_running_mean_weights_recent_frames_and_rounds():
+def test_running_mean_is_the_mean_of_the_last_frames_rounded():
     recorder = Recorder()
-    mean = DetectionStage(recorder, DetectorSpec(mode="direct", temporal_frames=3))  # alpha = 2 / (3 + 1) = 0.5
+    mean = DetectionStage(recorder, DetectorSpec(mode="direct", temporal_frames=3))
     buffer = np.zeros((2, 3, 3), np.uint8)
-    for value in (10, 20, 31, 100):
+    for value in (10, 21, 31, 100, 0):
         buffer[:] = value  # the same buffer refilled, as a video reader may do
         mean(buffer)
-    assert [int(f[0, 0, 0]) for f in recorder.seen] == [10, 15, 23, 62]  # 10, 15, 23, 61.5 (rounded to even)
+    # 10, 15.5, 20.67, 50.67, 43.67: the last 3 frames (fewer at the start), halves rounded up
+    assert [int(f[0, 0, 0]) for f in recorder.seen] == [10, 16, 21, 51, 44]
     mean(np.full((4, 4, 3), 7, np.uint8))  # a new frame size starts over
     assert int(recorder.seen[-1][0, 0, 0]) == 7
     assert mean.description == "direct, mean of 3 frames"

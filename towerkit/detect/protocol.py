@@ -31,6 +31,10 @@ class DetectorInfo(BaseModel):
     wants_tiling: bool = False  # True when the backend should see 640-px tiles, not whole frames
     temporal_frames: int = Field(1, ge=1, le=64)  # the running mean (frames) the backend is tuned on: the CLI,
     # the bundle and the runtime feed it that mean unless told otherwise (`towerkit.detect.temporal`); 1 = none
+    #: The backend reads grey (it converts BGR to grey first): it may be handed H x W uint8 grey images, and then
+    #: the stage averages grey frames and the video readers decode to grey (`towerkit.detect.decode`), which saves
+    #: the decoder's colour conversion and all full-frame work in tracking mode.
+    accepts_grey: bool = False
 
 
 @runtime_checkable
@@ -53,11 +57,15 @@ class DetectorFactory(Protocol):
     def __call__(self, **settings: Any) -> Detector: ...
 
 
-def check_image(image: Any) -> np.ndarray:
-    """Return `image` unchanged if it is an H x W x 3 uint8 array, else raise DetectorError saying what it was."""
-    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+def check_image(image: Any, grey: bool = False) -> np.ndarray:
+    """Return `image` unchanged if it is an H x W x 3 uint8 array (or, with `grey`, also an H x W uint8 one), else
+    raise DetectorError saying what it was."""
+    colour = isinstance(image, np.ndarray) and image.ndim == 3 and image.shape[2] == 3
+    ok = colour or (grey and isinstance(image, np.ndarray) and image.ndim == 2)
+    if not ok or image.dtype != np.uint8:
         got = f"{type(image).__name__} {getattr(image, 'dtype', '')} {getattr(image, 'shape', '')}".strip()
-        raise DetectorError(f"an image must be an H x W x 3 uint8 BGR numpy array; received {got}")
+        wanted = "an H x W x 3 uint8 BGR or H x W uint8 grey" if grey else "an H x W x 3 uint8 BGR"
+        raise DetectorError(f"an image must be {wanted} numpy array; received {got}")
     if image.shape[0] == 0 or image.shape[1] == 0:
         raise DetectorError(f"an image must not be empty; received shape {image.shape}")
     return image

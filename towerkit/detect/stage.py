@@ -3,7 +3,9 @@
 One stage, built from a `DetectorSpec`, serves `towerkit detect`, the detector benchmark and the runtime, so a clip
 detected on the command line and the same clip run through a bundle give the same boxes. Per frame it
 1. folds the frame into the running mean the spec (or the backend's info) asks for (`RunningMean`; 6 frames for
-   `contrast`): a distant aircraft keeps its contrast while the sensor noise averages down;
+   `contrast`): a distant aircraft keeps its contrast while the sensor noise averages down; the mean is evaluated
+   only over the windows the backend reads (an ROI pass: one 256-px window), of grey frames when the backend
+   reads grey (`DetectorInfo.accepts_grey`; frames may then be H x W grey, as `towerkit.detect.decode` reads them);
 2. detects as the mode says: `direct` (whole frame), `tiled` (the paper's six tiles plus second pass) or `roi`
    (tiles to acquire, then one small tile around the aircraft's predicted box, a full pass in the same call on a
    miss, `roi.full_every_n_frames` for periodic full passes); `auto` is resolved here, once;
@@ -27,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from towerkit.detect.detections import Detections
-from towerkit.detect.protocol import Detector
+from towerkit.detect.protocol import Detector, check_image
 from towerkit.detect.roi import BoxSelector
 from towerkit.detect.spec import DetectorSpec
 from towerkit.detect.temporal import RunningMean
@@ -77,7 +79,9 @@ class DetectionStage:
         self.mode = resolve_mode(backend, spec.mode)
         self.tiled = TiledDetector(backend, spec.tiling) if self.mode in ("tiled", "roi") else None
         frames = temporal_frames_for(backend, spec.temporal_frames)
-        self.temporal = RunningMean(frames) if frames > 1 else None
+        #: The backend reads grey: the readers may decode to grey, and the running mean is of grey frames.
+        self.accepts_grey = bool(getattr(getattr(backend, "info", None), "accepts_grey", False))
+        self.temporal = RunningMean(frames, grey=self.accepts_grey) if frames > 1 else None
         self.selector = BoxSelector(spec.roi.gate_px)
         self.last_pass = "none"  # "direct", "full" or "roi": what the latest frame ran
         self._frames = 0
@@ -95,15 +99,16 @@ class DetectionStage:
         self._frames = 0
 
     def __call__(self, image: np.ndarray) -> StageResult:
-        if self.temporal is not None:
-            image = self.temporal(image)
+        check_image(image, grey=self.accepts_grey)
+        frame = image if self.temporal is None else self.temporal.push(image)
         if self.tiled is None:
-            found, self.last_pass = self.backend(image), "direct"
+            found = self.backend(frame if isinstance(frame, np.ndarray) else frame.full())
+            self.last_pass = "direct"
         else:
             hint = self.selector.predict() if self.mode == "roi" else None
             every = self.spec.roi.full_every_n_frames
             periodic = every > 0 and self._frames % every == 0
-            found = self.tiled.detect(image, hints=None if hint is None or periodic else [tuple(hint)])
+            found = self.tiled.detect(frame, hints=None if hint is None or periodic else [tuple(hint)])
             self.last_pass = self.tiled.last_pass
         self._frames += 1
         return StageResult(found, self.selector.choose(found.xywh, found.score))

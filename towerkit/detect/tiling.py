@@ -20,7 +20,9 @@ the positions predicted from the previous frame and falls back to full tiling wh
 the detection stage (`towerkit.detect.stage`) makes the prediction (`towerkit.detect.roi.BoxSelector`).
 
 The geometry helpers are pure numpy functions; `TiledDetector` is the one wrapper, around any callable
-`image -> Detections`. Neither ever writes to the caller's image.
+`image -> Detections`. Neither ever writes to the caller's image. Images are H x W x 3 BGR or H x W grey (for
+backends that read grey), or a lazily evaluated frame (`towerkit.detect.temporal.MeanFrame`: `shape`,
+`window(x0, y0, side)`, `full()`), of which an ROI pass computes only the windows it reads.
 """
 
 from __future__ import annotations
@@ -190,7 +192,8 @@ class TiledDetector:
 
     def detect(self, image: np.ndarray, hints: Sequence[Sequence[float]] | None = None) -> Detections:
         """Boxes in frame pixels. `hints`: predicted (x, y) or (x, y, w, h) of aircraft; ROI mode when given."""
-        check_image(image)
+        if isinstance(image, np.ndarray):
+            check_image(image, grey=True)
         if hints:
             found, misses = self._windows(image, np.asarray([_as_box(h) for h in hints]),
                                           self.config.roi_tile_px, refine=False)
@@ -198,7 +201,7 @@ class TiledDetector:
                 self.last_pass = "roi"
                 return self._merge(found)
         self.last_pass = "full"
-        return self._full(image)
+        return self._full(image if isinstance(image, np.ndarray) else image.full())
 
     def _full(self, image: np.ndarray) -> Detections:
         cfg, (h, w) = self.config, image.shape[:2]
@@ -284,7 +287,9 @@ class TiledDetector:
         centre = box[:2]
         while True:
             x0, y0 = centred_origin(centre[0], centre[1], window_side, w, h)
-            local = self.detector(downsample(crop_window(image, x0, y0, window_side), scale))
+            crop = crop_window(image, x0, y0, window_side) if isinstance(image, np.ndarray) else \
+                image.window(x0, y0, window_side)
+            local = self.detector(downsample(crop, scale))
             if scale != 1:  # downsampled pixel u covers frame pixels scale*u .. scale*u + scale - 1
                 local = local.scaled(scale).shifted((scale - 1) / 2, (scale - 1) / 2)
             local = local.shifted(x0, y0)

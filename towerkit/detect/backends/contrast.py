@@ -1,7 +1,7 @@
 """`contrast`: a classical small-target detector for aircraft against the sky (no model, no training).
 
 Pipeline per image (a whole frame or a 640-px tile):
-1. grey; local contrast |pixel - background|, the background a (2 kernel + 1) x kernel box mean (or, with
+1. grey (a grey image as given: its info says `accepts_grey`); local contrast |pixel - background|, the background a (2 kernel + 1) x kernel box mean (or, with
    `background="morphology"`, black-hat / top-hat with a kernel square); both polarities at once, since a
    sunlit airliner is part bright, part dark;
 2. the contrast averaged over short box filters, the max kept: a 5 x 1 line (a distant airliner seen head-on is
@@ -90,7 +90,7 @@ class ContrastDetector:
 
         self.settings = settings
         self.info = DetectorInfo(name="contrast", version=VERSION, input_size_px=None, wants_tiling=True,
-                                 temporal_frames=settings.temporal_frames)
+                                 temporal_frames=settings.temporal_frames, accepts_grey=True)
         self._kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (settings.kernel_px, settings.kernel_px))
         # box filters as separable kernels: sepFilter2D (uint8 -> float32) is the fastest OpenCV path for them
         self._smoothing = [(np.full(w, 1.0 / w, np.float32), np.full(h, 1.0 / h, np.float32))
@@ -102,8 +102,8 @@ class ContrastDetector:
         import cv2
 
         s = self.settings
-        check_image(image)
-        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        check_image(image, grey=True)
+        gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         h, w = gray.shape
         sky_end = self._sky_rows(gray)  # first ground row per band
         if sky_end.max() <= 0:
