@@ -5,6 +5,7 @@ The frame loop is here, not in the CLI, so scripts get the same behaviour: frame
 `DetectorSpec`, exactly as the runtime runs a bundle's: the running mean the backend asks for (6 frames for
 `contrast`; `temporal_frames` overrides it), the mode ("auto": tiled for backends that want 640-px tiles, else
 direct; "roi": tiles to acquire, then a small tile around the aircraft), and the choice of the aircraft's box.
+Frames are decoded to grey when the backend reads grey (`towerkit.detect.decode`), as the runtime decodes them.
 Every detection goes into the CSV; the chosen boxes (what the runtime positions) optionally into a second one.
 """
 
@@ -15,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from towerkit.detect.decode import grey_source
 from towerkit.detect.detections import Detections
 from towerkit.detect.io import detections_frame, write_csv_atomic
 from towerkit.detect.spec import DetectorSpec
@@ -64,6 +66,8 @@ def detect_video(video: Path, camera_id: str, spec: DetectorSpec, out: Path, max
         capture.release()
         raise DataError(f"{video}: the video states no frame rate; re-encode it with one")
     total = int(capture.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+    if stage.accepts_grey:  # the same decode as the runtime's: luma for a backend that reads grey
+        capture = grey_source(capture)
     if max_frames is not None:
         total = min(total, max_frames) if total else max_frames
     rows: list[tuple[int, float, str, Detections]] = []

@@ -88,6 +88,8 @@ class Annotator:
             if image is None:
                 cv2.putText(canvas, f"{camera_id}: no feed", (x0 + 20, y0 + 40), cv2.FONT_HERSHEY_SIMPLEX, 0.8, WHITE, 2)
                 continue
+            if image.ndim == 2:  # decoded to grey for the detector (towerkit.detect.decode)
+                image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
             cell = cv2.resize(image, self.cell, interpolation=cv2.INTER_AREA) if self.scale != 1.0 else image.copy()
             dets = detections.get(camera_id)
             if dets is not None:

@@ -221,7 +221,9 @@ class FeedSet:
 
 
 def _shape_problem(image: Any, size: tuple[int, int]) -> str | None:
-    if not isinstance(image, np.ndarray) or image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+    colour = isinstance(image, np.ndarray) and image.ndim == 3 and image.shape[2] == 3
+    grey = isinstance(image, np.ndarray) and image.ndim == 2  # decoded to grey (towerkit.detect.decode)
+    if not (colour or grey) or image.dtype != np.uint8:
         return f"frames must be H x W x 3 uint8 (got {getattr(image, 'shape', type(image).__name__)})"
     width, height = size
     if image.shape[:2] != (height, width):

@@ -34,6 +34,7 @@ from pydantic import AwareDatetime, BaseModel, ConfigDict, Field
 
 from towerkit.bundle.load import Bundle
 from towerkit.bundle.verify import require_trusted
+from towerkit.detect.decode import grey_source
 from towerkit.detect.detections import Detections
 from towerkit.detect.roi import BoxSelector
 from towerkit.detect.spec import DetectorSpec
@@ -191,6 +192,8 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
         deadline = config.detector_deadline_s or default_deadline_s(fps)
         backends = {c: guarded_backend(spec, c, deadline, config.first_frame_timeout_s) for c in sorted(sources)}
         detectors = {c: DetectionStage(backend, spec) for c, backend in backends.items()}
+        # a grey-reading backend gets the decoder's luma: no colour conversion of whole frames (detect.decode)
+        sources = {c: grey_source(s) if detectors[c].accepts_grey else s for c, s in sources.items()}
         builder = RowBuilder(bundle, config.onnx_threads, TrackStage(bundle, config.tracker, notify) if config.track else None)
         gate = VolumeGate(config.approach, bundle.runway_frame().threshold_h_ell_m, notify)
         clock = config.clock()
