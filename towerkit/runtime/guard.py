@@ -3,8 +3,9 @@
 Why: a backend is third-party code (an entry-point plugin) running on live video for hours. One exception, one
 NaN box or one call that never returns must cost that camera a frame, not the run. Two parts:
 
-- `GuardedBackend` wraps any backend callable before it goes into the detection stage (tiling, ROI). Each call
-  runs on the guard's own daemon worker thread under a deadline; a call that overruns it is abandoned (the worker
+- `GuardedBackend` wraps any backend callable before it goes into the detection stage (tiling, ROI; a backend's
+  `detect_batch` stays available, so an ONNX backend still gets all tiles of a frame in one call). Each call runs
+  on the guard's own daemon worker thread under a deadline; a call that overruns it is abandoned (the worker
   is left behind, a fresh one serves the next call) and raised as `BackendStalled`. What comes back is checked:
   it must be a `Detections`; boxes that are not finite, not inside the image, not of positive size or not numeric
   are discarded and counted (`rejected_boxes`), the rest are used.
@@ -44,7 +45,8 @@ class BackendStalled(BackendFault):
 
 @dataclass
 class _Call:
-    frame: np.ndarray
+    fn: Callable[[Any], Any]
+    frame: Any  # one image, or a list of them for `detect_batch`
     done: threading.Event
     result: Any = None
     error: BaseException | None = None
@@ -65,7 +67,7 @@ class _Worker:
             if call is None:
                 return
             try:
-                call.result = self.backend(call.frame)
+                call.result = call.fn(call.frame)
             except BaseException as exc:  # noqa: BLE001 - SystemExit/KeyboardInterrupt of a plugin too
                 call.error = exc
             call.done.set()
@@ -114,11 +116,33 @@ class GuardedBackend:
         self._calls = 0
         self._closed = threading.Event()
         self._worker = _Worker(backend, f"detector-{name}")
+        batch = getattr(backend, "detect_batch", None)
+        if callable(batch):  # tiling hands a batching backend all tiles of a frame in one call: keep that
+            self._batch = batch
+            self.detect_batch = self._detect_batch
 
     def __call__(self, frame: np.ndarray) -> Detections:
+        found, rejected = valid_boxes(self._run(self.backend, frame), *_size(frame))
+        self.rejected_boxes += rejected
+        return found
+
+    def _detect_batch(self, frames: list[np.ndarray]) -> list[Detections]:
+        """The backend's `detect_batch` under the same deadline and checks (each image's result on its own)."""
+        results = self._run(self._batch, list(frames))
+        if not isinstance(results, (list, tuple)) or len(results) != len(frames):
+            raise BackendFault(f"backend's detect_batch returned {type(results).__name__} for {len(frames)} images, "
+                               "not one Detections per image")
+        out = []
+        for frame, result in zip(frames, results):
+            found, rejected = valid_boxes(result, *_size(frame))
+            self.rejected_boxes += rejected
+            out.append(found)
+        return out
+
+    def _run(self, fn: Callable[[Any], Any], frame: Any) -> Any:
         deadline = self.first_deadline_s if self._calls == 0 else self.deadline_s
         self._calls += 1
-        call = _Call(frame, threading.Event())
+        call = _Call(fn, frame, threading.Event())
         self._worker.calls.put(call)
         ends = time.monotonic() + deadline
         while not call.done.wait(max(0.0, min(_POLL_S, ends - time.monotonic()))):  # in slices: `close` frees
@@ -133,15 +157,17 @@ class GuardedBackend:
         if call.error is not None:
             error = call.error
             raise BackendFault(f"backend raised {type(error).__name__}: {_short(error)}") from error
-        height, width = frame.shape[:2]
-        found, rejected = valid_boxes(call.result, width, height)
-        self.rejected_boxes += rejected
-        return found
+        return call.result
 
     def close(self) -> None:
         """Stop the worker and free any caller still waiting on it (the run is ending)."""
         self._closed.set()
         self._worker.stop()
+
+
+def _size(frame: np.ndarray) -> tuple[int, int]:
+    height, width = frame.shape[:2]
+    return width, height
 
 
 def _short(error: BaseException, limit: int = 200) -> str:
