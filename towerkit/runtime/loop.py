@@ -1,6 +1,7 @@
 """The live runtime: frame-sets in, one WGS84 position per frame-set out. onnxruntime + OpenCV; never torch.
 
-    feeds (threads, in step) -> detection stage per camera (threads; towerkit.detect.stage) -> one box per camera
+    feeds (a reader thread per camera, in step; decoded to grey for a grey-reading backend, towerkit.detect.decode)
+        -> detection stage per camera (a thread per camera; towerkit.detect.stage) -> one box per camera
         -> OnnxPositioner (calibration graphs + estimator; runway-frame metres) -> track filter (towerkit.track,
         runway metres; on by default, the per-frame position kept in raw_*) -> WGS84, once per frame-set (pyproj)
         -> sinks (+ annotation)
@@ -214,7 +215,10 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
     passes: dict[str, int] = {}
     faults = DetectorFaults(sorted(sources), notify, config.max_detector_failures, config.retry_backoff_s,
                             config.max_retry_backoff_s)
-    workers = ThreadPoolExecutor(max_workers=len(sources)) if config.parallel_detection and len(sources) > 1 else None
+    # one detection thread per camera: its stage (stateful: running mean, track) sees its frames in order on one
+    # thread, beside its own reader thread; OpenCV and numpy release the GIL, so cameras detect in parallel
+    workers = {c: ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"detect-{c}") for c in sorted(sources)} \
+        if config.parallel_detection and len(sources) > 1 else None
 
     def detect(camera_id: str, image: np.ndarray) -> tuple[StageResult, float]:
         started = time.perf_counter()
@@ -227,7 +231,7 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
             times.add("wait_for_frames", frameset.wait_s)
             images = faults.runnable(frameset.images, frameset.t_s)
             if workers is not None:
-                futures = {c: workers.submit(detect, c, image) for c, image in images.items()}
+                futures = {c: workers[c].submit(detect, c, image) for c, image in images.items()}
                 outcomes = {c: _outcome(f.result) for c, f in futures.items()}
             else:
                 outcomes = {c: _outcome(lambda c=c, image=image: detect(c, image)) for c, image in images.items()}
@@ -276,11 +280,12 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
     return summary
 
 
-def _finish(feeds: FeedSet, workers: ThreadPoolExecutor | None, backends: Any = (), wait: bool = True) -> None:
+def _finish(feeds: FeedSet, workers: Mapping[str, ThreadPoolExecutor] | None, backends: Any = (),
+            wait: bool = True) -> None:
     """Stop the feeds, the detection threads and the guards' workers (without waiting when interrupted)."""
     feeds.close()
-    if workers is not None:
-        workers.shutdown(wait=wait, cancel_futures=True)
+    for worker in (workers or {}).values():
+        worker.shutdown(wait=wait, cancel_futures=True)
     for backend in backends:
         backend.close()
 
