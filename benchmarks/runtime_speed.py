@@ -11,7 +11,8 @@
    detection stage in `tiled` mode on the clip's decoded frames, as the runtime decodes them. Target <= 50 ms.
 3. Cameras: the same run over 1, 2 and 4 feeds of a 4-camera bundle (wsss-cam1..3 and a copy of wsss-cam3
    moved 1 km east, `wsss-cam4`, in a descriptor root under --work): frame-sets/s and camera-frames/s per count.
-4. Estimator alone: `OnnxPositioner.estimate_normalised` on batches of 256 two-camera frame-sets (both
+4. Decode: ms per frame reading one clip to BGR and to grey (what the runtime reads for `contrast`).
+5. Estimator alone: `OnnxPositioner.estimate_normalised` on batches of 256 two-camera frame-sets (both
    calibration graphs + the estimator graph), 1 and 2 onnxruntime threads. Target >= 5,000 frame-sets/s.
 
 Every figure also comes as a ratio to a fixed reference workload timed in the same process at the start, between
@@ -146,6 +147,33 @@ def acquisition(videos: dict[str, Path], clock: ReferenceClock, frames: int = 20
     return out
 
 
+def decode(videos: dict[str, Path], clock: ReferenceClock, frames: int = 90) -> dict:
+    """Median ms per frame of reading one clip with OpenCV: BGR frames (the decoder's colour conversion) and grey
+    (`towerkit.detect.decode`: the luma plane, what the runtime reads for a grey-reading backend)."""
+    import cv2
+
+    from towerkit.detect.decode import grey_source
+
+    path = sorted(videos.values())[0]
+    out = {}
+    for label, grey in (("bgr", False), ("grey", True)):
+        capture = cv2.VideoCapture(str(path))
+        source = grey_source(capture) if grey else capture
+        times = []
+        for _ in range(frames):
+            started = time.perf_counter()
+            ok, _ = source.read()
+            if not ok:
+                break
+            times.append(time.perf_counter() - started)
+        source.release()
+        ms = float(np.median(times) * 1000.0)
+        out[f"{label}_ms_per_frame_median"] = round(ms, 3)
+        out[f"{label}_ref"] = clock.ratio(ms)
+    clock.sample()
+    return out
+
+
 def camera_scaling(work: Path, frames: int, rounds: int, clock: ReferenceClock) -> list[dict]:
     """Frame-sets/s over 1, 2 and 4 feeds of one 4-camera bundle (the estimator masks the missing cameras)."""
     registry = four_camera_registry(work)
@@ -214,6 +242,7 @@ def main() -> None:
         "bundle": str(bundle), "videos": {k: str(v) for k, v in videos.items()},
         "end_to_end_two_1080p_feeds_contrast_roi": run_rounds(bundle, videos, args.rounds, args.work, clock),
         "acquisition_full_tiled_pass": acquisition(videos, clock),
+        "decode_1080p": decode(videos, clock),
     }
     if not args.no_scaling:
         results["cameras_1_2_4"] = camera_scaling(args.work, args.frames, args.rounds, clock)

@@ -48,7 +48,7 @@ class MeanFrame:
         total = np.zeros(frames[0].shape, np.uint16)
         for frame in frames:
             np.add(total, frame, out=total, casting="unsafe")
-        total += self._count // 2
+        total += self._count // 2  # round(sum / count), halves up: integer arithmetic, exact
         total //= self._count
         if out is None:
             return total.astype(np.uint8)
