@@ -56,6 +56,7 @@ are JPEG blocks in the high-gain noise), centre 1.41 / 1.22 px at 06:00, widths 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -64,6 +65,10 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # `benchmarks.*` when run as a script
+
+from benchmarks.reference import reference_workload_ms  # noqa: E402
 
 CAMERAS = ("wsss-cam1", "wsss-cam2")
 
@@ -237,9 +242,9 @@ def score_clips(clip_dir: Path, detector: str = "contrast", settings: dict[str, 
 def time_passes(frame: np.ndarray, detector: str = "contrast", settings: dict[str, Any] | None = None,
                 rounds: int = 3, repeats: int = 20) -> dict[str, float]:
     """Median ms per frame of the full tiled pass, the ROI pass (after acquisition), the whole-frame pass and
-    the running mean of frames the backend asks for (`temporal_ms`, 0 when none; the runtime adds it to every
-    pass), each the median over `rounds` of the mean of `repeats` calls, after a warm-up. The ROI pass is the
-    detection stage's (mode roi, without its running mean, which `temporal_ms` times on its own)."""
+    the running mean of frames the backend asks for over the whole frame (`temporal_ms`, 0 when none: what a full
+    pass adds; an ROI pass averages only its window), each the median over `rounds` of the mean of `repeats` calls,
+    after a warm-up. The ROI pass is the detection stage's (mode roi, without its running mean)."""
     from towerkit.detect.registry import create_detector
     from towerkit.detect.spec import DetectorSpec
     from towerkit.detect.stage import DetectionStage, temporal_frames_for
@@ -248,7 +253,7 @@ def time_passes(frame: np.ndarray, detector: str = "contrast", settings: dict[st
 
     backend = create_detector(detector, **(settings or {}))
     frames = temporal_frames_for(backend, None)
-    mean = RunningMean(frames) if frames > 1 else None
+    mean = RunningMean(frames, grey=backend.info.accepts_grey) if frames > 1 else None  # the whole frame's mean
     tiled = TiledDetector(backend)
     tracker = DetectionStage(backend, DetectorSpec(backend=detector, mode="roi", temporal_frames=1))
     tracker(frame)
@@ -311,7 +316,10 @@ def _main(argv: Sequence[str] | None = None) -> None:
         for stream in benchmark_streams(args.times, every=100):
             frames = [burst[-1] for burst in stream.frames()]
             timing = time_passes(frames[len(frames) // 2], args.detector, parse_settings(args.setting))
-            print(stream.time_of_day, stream.camera_id, {k: round(v, 2) for k, v in timing.items()}, flush=True)
+            reference = reference_workload_ms()  # the machine is shared: each time also in reference units
+            timing.update({f"{k}_ref": v / reference for k, v in timing.items() if k.endswith("_ms")})
+            print(stream.time_of_day, stream.camera_id, {k: round(v, 2) for k, v in timing.items()},
+                  f"(reference {reference:.1f} ms, benchmarks/reference.py)", flush=True)
 
 
 if __name__ == "__main__":
