@@ -189,3 +189,25 @@ def test_fleet_stage_scores_every_type_and_the_type_input_undoes_the_size_error(
     again = run_fleet(models, REFERENCE, dataset, out, nominal, config.model_copy(update={"reuse": True}), trainer,
                       suite, reg)
     assert trained == [out / "runs" / "fleet"] and [t.methods for t in again.types] == [t.methods for t in report.types]
+
+
+def test_every_type_flies_each_scenario_once_per_type_and_validation_holds_out_whole_seeds(tmp_path, monkeypatch,
+                                                                                           capsys):
+    from towerkit.train.split import split_scenarios
+
+    data = load_dataset(_generate(tmp_path / "every", fleet=TWO_TYPES, fleet_every_type=True, n_scenarios=10))
+    ids = data.scenario_ids()
+    assert len(ids) == 20 and ids[:2] == ["s00-a359", "s00-b738"]
+    assert {data.aircraft_of(s) for s in ids if s.endswith("-a359")} == {"A359"}
+    table = data.scenarios.set_index("scenario_id")
+    assert table.loc["s03-a359", "seed"] == table.loc["s03-b738", "seed"]
+    single = load_dataset(_generate(tmp_path / "b738", n_scenarios=10))
+    a, b = data.truth[data.truth["scenario_id"] == "s03-b738"], single.truth[single.truth["scenario_id"] == "s03"]
+    np.testing.assert_array_equal(a["along_m"].to_numpy(), b["along_m"].to_numpy())
+    split = split_scenarios(data.scenarios, 2, seed=0)
+    seeds = table["seed"]
+    held = {int(seeds[s]) for s in split.val}
+    assert len(held) == 2 and len(split.val) == 4, "both types of each held-out trajectory validate"
+    assert not held & {int(seeds[s]) for s in split.train}
+    code, _, err = towerkit(monkeypatch, capsys, "simulate", "--out", str(tmp_path / "x"), "--every-type")
+    assert code == 2 and "--every-type needs --fleet" in err and not (tmp_path / "x").exists()

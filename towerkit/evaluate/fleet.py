@@ -19,10 +19,13 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from pydantic import BaseModel, ConfigDict
 
 from towerkit.evaluate.bootstrap import MethodIntervals
 from towerkit.evaluate.stats import BIN_EDGES_NM, bin_labels
+from towerkit.geo.bins import distance_bin_index
 
 #: Without the type input, a type's mean may be at most this many times the single-type figure in a bin.
 FLEET_RATIO_LIMIT = 2.0
@@ -45,6 +48,13 @@ class FleetBin(_Frozen):
     single_type_m: float | None
     ratio_to_single_type: float | None
     within_limit: bool | None
+    #: The same two rows on the frames both cameras detected (triangulated): where the type is unknown and one
+    #: camera alone sees the aircraft, its range rests on a size the model cannot know (the measured cause of a miss).
+    without_type_two_cameras_m: float | None = None
+    single_type_two_cameras_m: float | None = None
+    ratio_two_cameras: float | None = None
+    #: Share of this type's frames (in the bin) that only one camera detected.
+    one_camera_share: float | None = None
 
 
 class FleetTypeResult(_Frozen):
@@ -102,23 +112,45 @@ def _all(values: Sequence[bool | None]) -> bool | None:
 
 def fleet_bins(without_type: MethodIntervals | None, with_type: MethodIntervals | None,
                single_type: MethodIntervals | None, limit: float = FLEET_RATIO_LIMIT,
-               edges_nm: Sequence[float] = BIN_EDGES_NM) -> tuple[FleetBin, ...]:
-    """Per bin: the no-type row against the single-type row (None where a mean is undefined)."""
+               edges_nm: Sequence[float] = BIN_EDGES_NM,
+               two_cameras: Mapping[str, tuple[float | None, float | None, float | None]] | None = None,
+               ) -> tuple[FleetBin, ...]:
+    """Per bin: the no-type row against the single-type row (None where a mean is undefined); `two_cameras`: bin
+    label -> (no-type mean on two-camera frames, single-type mean on its two-camera frames, one-camera share)."""
     out = []
     for label, edge in zip(bin_labels(edges_nm), edges_nm[1:]):
         ours, typed, single = _mean(without_type, label), _mean(with_type, label), _mean(single_type, label)
         ratio = None if ours is None or single is None or single <= 0.0 else ours / single
+        ours2, single2, share = (two_cameras or {}).get(label, (None, None, None))
         out.append(FleetBin(bin_label=label, bin_nm=float(edge), without_type_m=ours, with_type_m=typed,
                             single_type_m=single, ratio_to_single_type=ratio,
-                            within_limit=None if ratio is None else ratio <= limit))
+                            within_limit=None if ratio is None else ratio <= limit,
+                            without_type_two_cameras_m=ours2, single_type_two_cameras_m=single2,
+                            ratio_two_cameras=None if ours2 is None or not single2 else ours2 / single2,
+                            one_camera_share=share))
     return tuple(out)
+
+
+def two_camera_means(errors_m: np.ndarray, n_cameras: np.ndarray, dtt_nm: np.ndarray,
+                     edges_nm: Sequence[float] = BIN_EDGES_NM) -> dict[str, tuple[float | None, float]]:
+    """Bin label -> (mean error on the frames both cameras detected, share of frames one camera detected)."""
+    index = distance_bin_index(dtt_nm, edges_nm)
+    out: dict[str, tuple[float | None, float]] = {}
+    for k, label in enumerate(bin_labels(edges_nm)):
+        rows = index == k
+        both = rows & (n_cameras >= 2) & np.isfinite(errors_m)
+        out[label] = (float(errors_m[both].mean()) if both.any() else None,
+                      float((rows & (n_cameras == 1)).sum() / max(int(rows.sum()), 1)))
+    return out
 
 
 def fleet_type_result(aircraft: str, type_class: str, span_m: float, size_scale: tuple[float, float], data_dir: str,
                       methods: Sequence[MethodIntervals], without_type: str, with_type: str,
-                      single_type: MethodIntervals | None, seconds: float) -> FleetTypeResult:
+                      single_type: MethodIntervals | None, seconds: float,
+                      two_cameras: Mapping[str, tuple[float | None, float | None, float | None]] | None = None,
+                      ) -> FleetTypeResult:
     by_name = {m.method: m for m in methods}
-    bins = fleet_bins(by_name.get(without_type), by_name.get(with_type), single_type)
+    bins = fleet_bins(by_name.get(without_type), by_name.get(with_type), single_type, two_cameras=two_cameras)
     return FleetTypeResult(aircraft=aircraft, type_class=type_class, span_m=span_m, size_scale=size_scale,
                            data_dir=data_dir, methods=tuple(methods), bins=bins,
                            within_limit=_all([b.within_limit for b in bins]), seconds=round(seconds, 2))
@@ -185,6 +217,16 @@ def fleet_section(report: "Any") -> list[str]:
                                   for b in t.bins] + [mark[t.within_limit]] for t in fleet.types]
     lines += [f"'{fleet.fleet_method}' / '{fleet.single_type_method}' nominal, mean Euclidean error (m):", "",
               _table(check_head, check_rows), ""]
+    two_head = ["type"] + [bin_title(label) for label in labels]
+    def two(b: FleetBin) -> str:
+        share = None if b.one_camera_share is None else 100.0 * b.one_camera_share
+        return (f"{_f(b.without_type_two_cameras_m)} / {_f(b.single_type_two_cameras_m)} "
+                f"(x{_f(b.ratio_two_cameras, 2)}; {_f(share, 0)} % one camera)")
+
+    two_rows = [[t.aircraft] + [two(b) for b in t.bins] for t in fleet.types]
+    lines += ["The same on the frames both cameras detected (the two rays triangulate the range; a frame one camera "
+              "alone saw reads range from a size the model is not told), and the share of one-camera frames:", "",
+              _table(two_head, two_rows), ""]
     return lines
 
 

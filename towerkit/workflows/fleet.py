@@ -21,7 +21,7 @@ from pydantic import BaseModel, ConfigDict
 
 from towerkit.descriptors import Registry
 from towerkit.evaluate.bootstrap import MethodIntervals, method_intervals
-from towerkit.evaluate.fleet import FleetReport, fleet_report, fleet_type_result
+from towerkit.evaluate.fleet import FleetReport, fleet_report, fleet_type_result, two_camera_means
 from towerkit.evaluate.samples import load_eval_set
 from towerkit.evaluate.suite import GEOMETRIC, Progress, SuiteOptions, SuiteOutput, geometric_result, learned_result
 from towerkit.sim.flight.fleet import DEFAULT_FLEET, TYPE_CLASSES, FleetMix
@@ -99,6 +99,8 @@ def run_fleet(
     nominal_rows = [method_intervals(name, nominal.nominal[name].errors.euclidean_m, nominal.samples.scenario_id,
                                      nominal.samples.dtt_nm) for name in (reference, single_type) if name in nominal.nominal]
     single_row = next((r for r in nominal_rows if r.method == single_type), None)
+    single_two = (two_camera_means(nominal.nominal[single_type].errors.euclidean_m, nominal.samples.n_cameras,
+                                   nominal.samples.dtt_nm) if single_type in nominal.nominal else {})
     results = []
     for done, code in enumerate(config.mix.codes, start=1):
         if progress is not None:
@@ -121,9 +123,11 @@ def run_fleet(
         }
         rows: list[MethodIntervals] = [method_intervals(name, r.errors.euclidean_m, samples.scenario_id, samples.dtt_nm, code)
                                        for name, r in scored.items()]
+        fleet_two = two_camera_means(scored[names["fleet"]].errors.euclidean_m, samples.n_cameras, samples.dtt_nm)
+        two = {label: (mean, single_two.get(label, (None, None))[0], share) for label, (mean, share) in fleet_two.items()}
         results.append(fleet_type_result(code, TYPE_CLASSES.get(code, ""), typed_geometry.aircraft.span_m, scale,
                                          str(data), rows, names["fleet"], names["with_type"], single_row,
-                                         time.perf_counter() - t0))
+                                         time.perf_counter() - t0, two))
     if progress is not None:
         progress("done", len(config.mix.codes) + 1, len(config.mix.codes) + 1)
     return fleet_report(config.mix.types, trained, str(fleet_data), str(fleet_run), names, nominal_rows, results,
