@@ -81,4 +81,15 @@ def grey_source(source: Any) -> Any:
             return source
     except cv2.error:
         return source
+    _quiet_raw_format_warning()
     return GreySource(source, _fourcc(source.get(cv2.CAP_PROP_FOURCC)) in _FULL_RANGE_CODECS, (width, height))
+
+
+def _quiet_raw_format_warning() -> None:
+    """OpenCV's FFmpeg backend warns once per process on the first raw (unconverted) frame that it "will be treated
+    as 8UC1": that is exactly the Y plane asked for, so its log level drops to errors (process-wide: OpenCV's log
+    level has no per-capture setting) rather than print a misleading warning into every `towerkit run`."""
+    import cv2
+
+    if cv2.utils.logging.getLogLevel() > cv2.utils.logging.LOG_LEVEL_ERROR:
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
