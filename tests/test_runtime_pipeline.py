@@ -222,7 +222,8 @@ def test_runtime_keeps_runway_metres_until_one_wgs84_conversion_per_frame_set(se
     pd.DataFrame(lines).to_csv(tmp_path / "boxes.csv", index=False)
     estimates, measurements, conversions = [], [], []
     predict_batch, step, convert = OnnxPositioner.predict_batch, Tracker.step, RunwayFrame.runway_to_geodetic
-    monkeypatch.setattr(OnnxPositioner, "predict_batch", lambda self, *a: estimates.append(predict_batch(self, *a)) or estimates[-1])
+    monkeypatch.setattr(OnnxPositioner, "predict_batch",
+                        lambda self, *a, **k: estimates.append(predict_batch(self, *a, **k)) or estimates[-1])
     monkeypatch.setattr(Tracker, "step", lambda self, t, z: measurements.append(z) or step(self, t, z))
     monkeypatch.setattr(RunwayFrame, "runway_to_geodetic",
                         lambda self, *a: conversions.append(np.size(a[0])) or convert(self, *a))

@@ -95,6 +95,8 @@ def test_a_feed_that_disappears_reconnects_and_the_others_go_on(setup, tmp_path:
         if len(rows) == 40:
             assert "wsss-cam2=reconnecting" in row.camera_status
             hidden.rename(cam2)  # back: the next attempt reconnects
+            time.sleep(0.5)  # longer than the backoff's 0.2 s cap: the retry lands before the 60th frame-set however
+            # fast the run is (the feeds are files, read as fast as the detectors go)
 
     started = datetime.now(timezone.utc)
     summary = run_site(bundle, loaded, [open_sink(tmp_path / "t.csv", False)], RuntimeConfig(max_frames=60),
