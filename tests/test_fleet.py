@@ -189,6 +189,12 @@ def test_fleet_stage_scores_every_type_and_the_type_input_undoes_the_size_error(
     again = run_fleet(models, REFERENCE, dataset, out, nominal, config.model_copy(update={"reuse": True}), trainer,
                       suite, reg)
     assert trained == [out / "runs" / "fleet"] and [t.methods for t in again.types] == [t.methods for t in report.types]
+    # another mix: the reused directory no longer matches, so it is flown and trained again
+    other = FleetMix(types={"B738": 1.0, "E190": 1.0})
+    third = run_fleet(models, REFERENCE, dataset, out, nominal, FleetConfig(mix=other, training=tiny, reuse=True),
+                      trainer, suite, reg)
+    assert len(trained) == 2 and [t.aircraft for t in third.types] == ["B738", "E190"]
+    assert load_dataset(out / "fleet" / "data").manifest["fleet"] == other.types
 
 
 def test_every_type_flies_each_scenario_once_per_type_and_validation_holds_out_whole_seeds(tmp_path, monkeypatch,

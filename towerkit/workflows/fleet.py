@@ -47,18 +47,25 @@ def method_names(reference: str) -> dict[str, str]:
             "fleet": "learned on the fleet mix, no type input", "geometric": f"{GEOMETRIC} (type known)"}
 
 
-def _fleet_data(base_dir: Path, out: Path, mix: FleetMix, geometry: Any, reuse: bool) -> Path:
-    """OUT/fleet/data: the nominal dataset's grid flown by the mix (kept when `reuse` and complete)."""
+def _fleet_data(base_dir: Path, out: Path, mix: FleetMix, geometry: Any, reuse: bool) -> tuple[Path, bool]:
+    """OUT/fleet/data: the nominal dataset's grid flown by every type of the mix; (directory, reused). Kept when
+    `reuse` and it is complete and was flown from the same seed, approach, noise and mix."""
+    import json
+
     from towerkit.data import load_dataset
     from towerkit.sim.observation.dataset import generate_dataset
     from towerkit.workflows.ood import source_config
 
-    if reuse and (out / "manifest.json").is_file():
-        return out
     base = source_config(load_dataset(base_dir))
     config = base.model_copy(update={"fleet": mix, "fleet_every_type": True})
+    if reuse and (out / "manifest.json").is_file():
+        manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
+        if (manifest.get("fleet") == mix.types and manifest.get("seed") == config.seed
+                and manifest.get("approach") == config.approach.model_dump(mode="json")
+                and manifest.get("noise_model", {}).get("config") == config.noise.model_dump(mode="json")):
+            return out, True
     generate_dataset(geometry.airport, geometry.frame.runway.designator, list(geometry.cameras), config, out)
-    return out
+    return out, False
 
 
 def run_fleet(
@@ -89,9 +96,9 @@ def run_fleet(
     names = {**method_names(reference), "single_type": single_type}
     if progress is not None:
         progress("fleet: simulate and train", 0, len(config.mix.codes) + 1)
-    fleet_data = _fleet_data(Path(data_dir), root / "data", config.mix, geometry, config.reuse)
+    fleet_data, data_reused = _fleet_data(Path(data_dir), root / "data", config.mix, geometry, config.reuse)
     fleet_run = Path(out_dir) / "runs" / "fleet"
-    if not (config.reuse and (fleet_run / "config.json").is_file()):
+    if not (data_reused and (fleet_run / "config.json").is_file()):  # new data: the run is trained again
         trainer(fleet_data, fleet_run, config.training)
     positioner = load_positioner(Path(models[reference]), geometry)
     fleet_positioner = load_positioner(fleet_run, geometry)
