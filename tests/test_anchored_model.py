@@ -117,16 +117,22 @@ def test_monocular_point_lies_on_the_ray_at_the_range_the_width_gives(registry, 
     assert np.allclose(sigma_across, predicted_range * 0.5 / pose.camera_matrix[0, 0], rtol=1e-5)
 
 
-def test_two_views_fuse_to_far_better_than_one_on_true_boxes(registry, wsss, flown):
-    """Triangulation across the two rays: the fused point beats either camera's own point (bearings vs width)."""
-    boxes, visible, runway_m, dtt = flown
+def _stacked_geometry(registry, wsss, flown) -> tuple[torch.Tensor, np.ndarray]:
+    """Both cameras' geometric features (S, 2, 9) of the frames both saw, and that frame mask."""
+    boxes, visible, _, _ = flown
     both = visible.all(axis=1)
     geometry = []
     for camera_id in CAMERAS:
         front, _ = _front(registry, wsss, camera_id, flown)
         with torch.no_grad():
             geometry.append(front(torch.tensor(boxes[both, CAMERAS.index(camera_id)], dtype=torch.float32)))
-    stacked = torch.stack(geometry, dim=1)
+    return torch.stack(geometry, dim=1), both
+
+
+def test_two_views_fuse_to_far_better_than_one_on_true_boxes(registry, wsss, flown):
+    """Triangulation across the two rays: the fused point beats either camera's own point (bearings vs width)."""
+    _, _, runway_m, dtt = flown
+    stacked, both = _stacked_geometry(registry, wsss, flown)
     used = torch.ones(int(both.sum()), 2, dtype=torch.bool)
     fused = fuse_views(stacked, used).double().numpy() * 5000.0
     alone = fuse_views(stacked, torch.tensor([[True, False]]).expand(int(both.sum()), 2)).double().numpy() * 5000.0
@@ -142,14 +148,7 @@ def test_two_views_fuse_to_far_better_than_one_on_true_boxes(registry, wsss, flo
 
 def test_fused_spread_is_one_view_s_cigar_or_the_much_tighter_triangulation(registry, wsss, flown):
     """One view: sqrt(along^2 + 2 across^2) of its own cigar; two views triangulate, so far tighter than along alone."""
-    boxes, visible, _, _ = flown
-    both = visible.all(axis=1)
-    geometry = []
-    for camera_id in CAMERAS:
-        front, _ = _front(registry, wsss, camera_id, flown)
-        with torch.no_grad():
-            geometry.append(front(torch.tensor(boxes[both, CAMERAS.index(camera_id)], dtype=torch.float32)))
-    stacked = torch.stack(geometry, dim=1)
+    stacked, both = _stacked_geometry(registry, wsss, flown)
     one = torch.tensor([[True, False]]).expand(int(both.sum()), 2)
     across, along = torch.exp(stacked[:, 0, 6].double()), torch.exp(stacked[:, 0, 7].double())
     expected = torch.sqrt(along**2 + 2.0 * across**2)

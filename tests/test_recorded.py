@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +30,7 @@ from towerkit.sim.flight.trajectory import ApproachConfig
 from towerkit.sim.observation.dataset import DatasetConfig, generate_dataset
 
 from .evaluate_helpers import CAMERAS, registry, train_tiny_run
+from .test_evaluate_report import towerkit  # noqa: F401  (the in-process CLI runner)
 
 FPS = 2.0
 SURVEILLANCE_HZ = 1.0
@@ -63,16 +63,6 @@ def recording(dataset, tmp_path_factory) -> Path:
     write_recording(dataset, out, RecordingWriteConfig(qnh_hpa=1021.0, utc_offset_hours=8.0,
                                                        surveillance_hz=SURVEILLANCE_HZ))
     return out
-
-
-def towerkit(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
-    from towerkit.cli.main import main
-
-    monkeypatch.setattr(sys, "argv", ["towerkit", *args])
-    with pytest.raises(SystemExit) as exit_info:
-        main()
-    out, err = capsys.readouterr()
-    return int(exit_info.value.code or 0), out, err
 
 
 def frame_of() -> RunwayFrame:

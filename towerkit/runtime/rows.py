@@ -30,8 +30,8 @@ class RowBuilder:
     def __init__(self, bundle: Bundle, threads: int = 1, track: TrackStage | None = None,
                  aircraft_type: str | None = None) -> None:
         self.positioner = bundle.positioner(threads)
-        #: the type input (1 without a type): ModelMismatchError here, before the first frame, if it cannot be used
-        self.size_scale = self.positioner.size_scale(aircraft_type)
+        #: the type input (None without a type): ModelMismatchError here, before the first frame, if it cannot be used
+        self.size_scale = None if aircraft_type is None else self.positioner.size_scale(aircraft_type)
         self.runway_frame = bundle.runway_frame()
         self.with_height = bundle.manifest.output.with_height
         self.geoid_m = bundle.airport.geoid_undulation_m

@@ -47,27 +47,6 @@ def method_names(reference: str) -> dict[str, str]:
             "fleet": "learned on the fleet mix, no type input", "geometric": f"{GEOMETRIC} (type known)"}
 
 
-def _fleet_data(base_dir: Path, out: Path, mix: FleetMix, geometry: Any, reuse: bool) -> tuple[Path, bool]:
-    """OUT/fleet/data: the nominal dataset's grid flown by every type of the mix; (directory, reused). Kept when
-    `reuse` and it is complete and was flown from the same seed, approach, noise and mix."""
-    import json
-
-    from towerkit.data import load_dataset
-    from towerkit.sim.observation.dataset import generate_dataset
-    from towerkit.workflows.ood import source_config
-
-    base = source_config(load_dataset(base_dir))
-    config = base.model_copy(update={"fleet": mix, "fleet_every_type": True})
-    if reuse and (out / "manifest.json").is_file():
-        manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
-        if (manifest.get("fleet") == mix.types and manifest.get("seed") == config.seed
-                and manifest.get("approach") == config.approach.model_dump(mode="json")
-                and manifest.get("noise_model", {}).get("config") == config.noise.model_dump(mode="json")):
-            return out, True
-    generate_dataset(geometry.airport, geometry.frame.runway.designator, list(geometry.cameras), config, out)
-    return out, False
-
-
 def run_fleet(
     models: Mapping[str, Path],
     single_type: str,
@@ -82,21 +61,21 @@ def run_fleet(
 ) -> FleetReport:
     """`models`: name -> RUN_DIR, the first the reference (single-type) model; `single_type`: the name of the
     single-type run trained with `config.training` (its nominal row is the check's reference)."""
-    from towerkit.data import load_dataset
     from towerkit.workflows.evaluate_runs import geometry_of, load_positioner, refuse_seen_scenarios
-    from towerkit.workflows.ood import held_out_specs, simulate_condition, source_config
+    from towerkit.workflows.ood import held_out_specs, refly_source, simulate_condition
 
     started = time.perf_counter()
     registry = registry or Registry.default()
     reference = next(iter(models))
-    dataset = load_dataset(data_dir)
-    geometry = geometry_of(dataset, registry)
-    base, specs = source_config(dataset), held_out_specs(dataset)
+    dataset, geometry, base, specs = refly_source(data_dir, registry)
     root = Path(out_dir) / "fleet"
     names = {**method_names(reference), "single_type": single_type}
     if progress is not None:
         progress("fleet: simulate and train", 0, len(config.mix.codes) + 1)
-    fleet_data, data_reused = _fleet_data(Path(data_dir), root / "data", config.mix, geometry, config.reuse)
+    # the whole grid (recorded ids, splits, seeds) flown by every type; kept when `reuse` and it matches
+    fleet_data, data_reused = simulate_condition(
+        geometry, base.model_copy(update={"fleet": config.mix, "fleet_every_type": True}),
+        held_out_specs(dataset, split=None), root / "data", config.reuse)
     fleet_run = Path(out_dir) / "runs" / "fleet"
     if not (data_reused and (fleet_run / "config.json").is_file()):  # new data: the run is trained again
         trainer(fleet_data, fleet_run, config.training)

@@ -81,18 +81,33 @@ def source_config(dataset: Any) -> DatasetConfig:
         raise DataError(f"{path}: cannot rebuild the simulation config ({str(exc).splitlines()[0]})") from None
 
 
-def held_out_specs(dataset: Any) -> list[ScenarioSpec]:
-    """The dataset's test scenarios as the simulator's specs (recorded id, time of day and seed)."""
-    table = dataset.scenarios[dataset.scenarios["split"].astype(str) == "test"].sort_values("scenario_id")
+def held_out_specs(dataset: Any, split: str | None = "test") -> list[ScenarioSpec]:
+    """The dataset's scenarios of `split` (None: all) as the simulator's specs (recorded id, split, time of day and
+    seed): what re-flies them exactly."""
+    table = dataset.scenarios
+    if split is not None:
+        table = table[table["split"].astype(str) == split]
+    table = table.sort_values("scenario_id")
     if table.empty:
-        raise DataError(f"{dataset.root / 'scenarios.csv'}: no test scenario to fly out of distribution")
-    return [ScenarioSpec(str(r.scenario_id), k, str(r.time_of_day), "test", int(r.seed))
+        what = f"{split} scenario" if split is not None else "scenario"
+        raise DataError(f"{dataset.root / 'scenarios.csv'}: no {what} to fly again")
+    return [ScenarioSpec(str(r.scenario_id), k, str(r.time_of_day), str(r.split), int(r.seed))
             for k, r in enumerate(table.itertuples())]
 
 
+def refly_source(data_dir: Path, registry: Registry) -> tuple[Any, Geometry, DatasetConfig, list[ScenarioSpec]]:
+    """What re-flying a dataset's test scenarios starts from: the dataset, its geometry, the config it was
+    simulated with and its test scenarios as specs (the OOD and the fleet stages)."""
+    from towerkit.data import load_dataset
+    from towerkit.workflows.evaluate_runs import geometry_of
+
+    dataset = load_dataset(data_dir)
+    return dataset, geometry_of(dataset, registry), source_config(dataset), held_out_specs(dataset)
+
+
 def _matches(out: Path, config: DatasetConfig, specs: list[ScenarioSpec], geometry: Geometry) -> bool:
-    """The dataset at `out` is complete (manifest written last) and was flown with exactly this config, these
-    scenarios and these camera descriptors."""
+    """The dataset at `out` is complete (manifest written last) and was flown with exactly this config (fleet mix
+    included), these scenarios (as `config.flights` names them) and these camera descriptors."""
     import pandas as pd
 
     path = out / "manifest.json"
@@ -107,9 +122,10 @@ def _matches(out: Path, config: DatasetConfig, specs: list[ScenarioSpec], geomet
     return (manifest.get("approach") == config.approach.model_dump(mode="json")
             and manifest.get("noise_model", {}).get("config") == config.noise.model_dump(mode="json")
             and manifest.get("max_seconds") == config.max_seconds
+            and manifest.get("fleet") == (None if config.fleet is None else config.fleet.types)
             and sorted((c.get("id"), c.get("sha256")) for c in manifest.get("cameras", [])) == expected_cameras
             and list(zip(scenarios["scenario_id"], scenarios["seed"].astype(int)))
-            == [(s.scenario_id, s.seed) for s in specs])
+            == [(s.scenario_id, s.seed) for s, _ in config.flights(specs)])
 
 
 def simulate_condition(geometry: Geometry, config: DatasetConfig, specs: list[ScenarioSpec], out: Path,
@@ -159,15 +175,12 @@ def run_ood(
     """Fly every condition of `config` into `out_dir`/ood/<condition>/ and score the reference run (the first of
     `models`, name -> RUN_DIR; all of them with `config.all_runs`) and the geometric baselines on it; `nominal` is the suite's output on the nominal test split
     (its per-frame results give the nominal rows). Conditions this towerkit cannot fly are skipped with the reason."""
-    from towerkit.data import load_dataset
-    from towerkit.workflows.evaluate_runs import geometry_of, load_positioner, refuse_seen_scenarios, tracker_for_run
+    from towerkit.workflows.evaluate_runs import load_positioner, refuse_seen_scenarios, tracker_for_run
 
     started = time.perf_counter()
     registry = registry or Registry.default()
     reference = next(iter(models))
-    dataset = load_dataset(data_dir)
-    geometry = geometry_of(dataset, registry)
-    base, specs = source_config(dataset), held_out_specs(dataset)
+    _, geometry, base, specs = refly_source(data_dir, registry)
     scored_runs = dict(models) if config.all_runs else {
         name: run for name, run in models.items() if name == reference or name in config.runs}
     positioners = {name: load_positioner(Path(run), geometry) for name, run in scored_runs.items()}
@@ -234,4 +247,4 @@ def with_ood(output: SuiteOutput, ood: OodReport) -> SuiteOutput:
 
 
 __all__ = ["RATIO_LIMIT", "OodConfig", "folder_name", "ood_checks", "run_ood", "simulate_condition", "source_config",
-           "held_out_specs", "with_ood"]
+           "held_out_specs", "refly_source", "with_ood"]
