@@ -84,6 +84,9 @@ class FrameBound:
     covariance_m2: np.ndarray
     covariance_profile_m2: np.ndarray
     along_var_path_m2: np.ndarray
+    #: The Fisher information F (S, 3, 3) 1/m^2 itself (zero without detections): what a filter over time adds up
+    #: (towerkit.evaluate.posterior_bound); None for bounds not built from per-frame information.
+    information_m2inv: np.ndarray | None = None
 
     @property
     def along_sigma_m(self) -> np.ndarray:
@@ -107,7 +110,8 @@ class FrameBound:
         return np.sqrt(self.horizontal_var_m2)
 
     def take(self, index: np.ndarray) -> "FrameBound":
-        return FrameBound(self.covariance_m2[index], self.covariance_profile_m2[index], self.along_var_path_m2[index])
+        info = None if self.information_m2inv is None else self.information_m2inv[index]
+        return FrameBound(self.covariance_m2[index], self.covariance_profile_m2[index], self.along_var_path_m2[index], info)
 
     def expected_euclidean_m(self, on_profile: bool = False) -> np.ndarray:
         """Mean horizontal error of an efficient estimator (E|e| of the horizontal block), per frame."""
@@ -137,7 +141,7 @@ def cramer_rao_bound(
     on_path = fisher_information(along_on_profile[..., None], sigmas, detected)[:, 0, 0]
     with np.errstate(divide="ignore"):
         path_var = np.where(on_path > 0.0, 1.0 / on_path, np.nan)
-    return FrameBound(_inverse(fisher), _padded(_inverse(constrained)), path_var)
+    return FrameBound(_inverse(fisher), _padded(_inverse(constrained)), path_var, fisher)
 
 
 def _padded(cov2: np.ndarray) -> np.ndarray:

@@ -152,6 +152,36 @@ def bound_table(bins: Sequence[BoundBin]) -> str:
     )
 
 
+def posterior_bound_section(report: EvaluationReport) -> list[str]:
+    """The tracked row beside the bound over time (per motion model) and the per-frame bound, mean error per bin."""
+    if not report.posterior_bound:
+        return []
+    tracked = report.method(report.tracked_method) if report.tracked_method else None
+    ref = report.method(report.reference_method) if report.reference_method else None
+    labels = [b.label for b in next(iter(report.posterior_bound.values()))]
+    rows = []
+    if tracked is not None:
+        rows.append([tracked.method] + [_f(g.euclidean_m.mean) for g in tracked.by_distance])
+    if ref is not None:
+        rows.append([f"{ref.method} (per frame)"] + [_f(g.euclidean_m.mean) for g in ref.by_distance])
+    for name, bins in report.posterior_bound.items():
+        q = report.posterior_bound_psd.get(name)
+        psd = "" if q is None else " (q " + " / ".join(f"{v:.3g}" for v in q) + " m^2/s^3)"
+        rows.append([f"posterior bound, {name} motion{psd}"] + [_f(b.expected_euclidean_m) for b in bins])
+    if report.bound:
+        rows.append(["per-frame bound (no prior)"] + [_f(b.expected_euclidean_m) for b in report.bound])
+    return ["## Bound over time (posterior Cramér-Rao bound)", "", POSTERIOR_NOTE, "",
+            _table(["mean Euclidean m"] + [bin_title(label) for label in labels], rows), ""]
+
+
+POSTERIOR_NOTE = (
+    "Mean horizontal error an efficient estimator would make (E|e|), per bin, beside the methods' mean Euclidean "
+    "error. The posterior bound adds up every earlier frame of the approach under a constant-velocity motion model "
+    "with white acceleration q (along / cross / up); 'trajectories' measures q from the test approaches' own "
+    "velocity changes over 1 s (the limit for an estimator that knew how smoothly they fly), 'track filter' is the "
+    "filter's own q (it follows the per-frame estimator's drifting bias, so it assumes far more manoeuvring).")
+
+
 def _group_rows(groups: Sequence[GroupMetrics]) -> list[list[str]]:
     return [[g.label, str(g.n), _mps(g.euclidean_m), _f(g.euclidean_m.median), _f(g.euclidean_m.p95),
              _mps(g.along_abs_m), _mps(g.cross_abs_m)] for g in groups]
@@ -308,6 +338,7 @@ def render_markdown(report: EvaluationReport, figures: Sequence[tuple[str, str]]
                   bound_table(report.bound), ""]
         for label, bins in report.bound_by_camera_count.items():
             lines += [f"Frames detected by {label}:", "", bound_table(bins), ""]
+    lines += posterior_bound_section(report)
     lines += robustness_section(report)
     lines += intervals_section(report)
     lines += ood_section(report)

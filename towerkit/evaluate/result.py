@@ -87,6 +87,10 @@ class EvaluationReport(_Frozen):
     nominal: tuple[MethodMetrics, ...]
     bound: tuple[BoundBin, ...] = ()
     bound_by_camera_count: dict[str, tuple[BoundBin, ...]] = {}
+    #: The posterior Cramer-Rao bound over time (towerkit.evaluate.posterior_bound) per motion model ("trajectories":
+    #: spectral density measured from the test approaches; "track filter": the filter's own), and those densities.
+    posterior_bound: dict[str, tuple[BoundBin, ...]] = {}
+    posterior_bound_psd: dict[str, tuple[float, float, float]] = {}
     robustness: tuple[ConditionResult, ...] = ()
     paper_checks: tuple[PaperCheck, ...] = ()
     #: The reference model through the causal track filter (not the paper's per-frame method) and its Table II rows.

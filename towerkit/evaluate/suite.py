@@ -20,6 +20,7 @@ from towerkit.descriptors import Airport, Camera
 from towerkit.evaluate.baselines import LeastSquaresConfig, ProfilePrior, assumed_attitude, least_squares_position
 from towerkit.evaluate.bound import BoundBin, FrameBound, cramer_rao_bound, summarise_bound
 from towerkit.evaluate.accuracy import MethodMetrics, MethodResult, score
+from towerkit.evaluate.posterior_bound import motion_psd_from_trajectories, posterior_bound_bins
 from towerkit.evaluate.projection import Attitude, BoxProjector
 from towerkit.evaluate.result import ConditionResult, EvaluationReport, acceptance_checks, paper_checks
 from towerkit.evaluate.robustness import PATTERNS, miscalibrated, miscalibration_offsets, redraw_detections
@@ -158,6 +159,20 @@ def frame_bound(geometry: Geometry, samples: EvalSet) -> FrameBound:
     )
 
 
+POSTERIOR_BOUND = "posterior Cramer-Rao bound"
+
+
+def posterior_bounds(bound: FrameBound, samples: EvalSet, tracker: TrackerConfig
+                     ) -> tuple[dict[str, tuple[BoundBin, ...]], dict[str, tuple[float, float, float]]]:
+    """The bound over time for the test approaches' own motion and for the track filter's motion model."""
+    assert samples.t_s is not None
+    psds = {"trajectories": motion_psd_from_trajectories(samples.t_s, samples.runway_m, samples.scenario_id),
+            "track filter": tuple(float(q) for q in tracker.process_psd)}
+    tables = {name: posterior_bound_bins(bound, samples.t_s, samples.scenario_id, samples.dtt_nm, psd,
+                                         tracker.initial_velocity_sigma_mps) for name, psd in psds.items()}
+    return tables, psds  # type: ignore[return-value]
+
+
 def bound_tables(bound: FrameBound, samples: EvalSet) -> dict[str, tuple[BoundBin, ...]]:
     """Bound per distance bin over all frames and per number of detecting cameras."""
     tables = {"all frames": summarise_bound(bound, samples.dtt_nm)}
@@ -178,6 +193,8 @@ def _steps(options: SuiteOptions, positioners: Mapping[str, Positioner], samples
             steps.append(GEOMETRIC_PRIOR)
     if options.bound:
         steps.append("Cramer-Rao bound")
+        if tracked:
+            steps.append(POSTERIOR_BOUND)
     if options.camera_missing and len(samples.camera_ids) > 1:
         steps += [f"without {c}" for c in samples.camera_ids]
     steps += [f"miscalibration {d:g} deg {p}" for d in options.miscalibration_deg for p in options.miscalibration_patterns]
@@ -246,9 +263,13 @@ def run_suite(
                 GEOMETRIC_PRIOR, geometry, samples, ls, prior_sigma_m=sigma,
                 description=f"multi-view least squares + up = profile(along) +- {sigma:g} m"))
     bound = bounds = None
+    posterior: dict[str, tuple[BoundBin, ...]] = {}
+    psds: dict[str, tuple[float, float, float]] = {}
     if options.bound:
         bound = timed("Cramer-Rao bound", lambda: frame_bound(geometry, samples))
         bounds = bound_tables(bound, samples)
+        if track and samples.t_s is not None:
+            posterior, psds = timed(POSTERIOR_BOUND, lambda: posterior_bounds(bound, samples, options.tracker))
     extra["conditions"] = {}
     conditions = _robustness(geometry, samples, positioners, reference, options, scenario_seeds, timed,
                              extra["conditions"])
@@ -267,6 +288,8 @@ def run_suite(
         nominal=tuple(r.metrics for r in nominal.values()),
         bound=() if bounds is None else bounds["all frames"],
         bound_by_camera_count={} if bounds is None else {k: v for k, v in bounds.items() if k != "all frames"},
+        posterior_bound=posterior,
+        posterior_bound_psd=psds,
         robustness=tuple(conditions),
         paper_checks=comparison,
         tracked_method=TRACKED if tracked_metrics is not None else None,

@@ -52,6 +52,21 @@ class TrackEstimate:
 
 
 @dataclass(frozen=True)
+class StepRecord:
+    """What one `Tracker.step` did to the state, for a smoother running backwards over the steps (towerkit.track.
+    smoother): the prior (the previous step's state predicted to this time; None when this step started a new
+    track: init or restart) and the posterior (None when "lost")."""
+
+    t_s: float
+    x: np.ndarray | None
+    p: np.ndarray | None
+    prior_x: np.ndarray | None
+    prior_p: np.ndarray | None
+    status: "TrackStatus"
+    provisional: bool
+
+
+@dataclass(frozen=True)
 class _State:
     x: np.ndarray
     p: np.ndarray
@@ -79,10 +94,17 @@ class Tracker:
         self._psd = config.process_psd[:dims]
         self._state: _State | None = None
         self._rejected: list[tuple[float, np.ndarray]] = []
+        #: The latest step's state change (for smoothers); None before the first step.
+        self.last_record: StepRecord | None = None
 
     def reset(self) -> None:
         self._state = None
         self._rejected = []
+        self.last_record = None
+
+    def transition(self, dt_s: float) -> np.ndarray:
+        """The state transition matrix of a step of `dt_s` seconds (the motion model the filter predicts with)."""
+        return motion_model(dt_s, self.order, self._psd)[0]
 
     def _r(self, along_m: float) -> np.ndarray:
         dtt = abs(self.touchdown_along_m - along_m) / METRES_PER_NM
@@ -148,10 +170,12 @@ class Tracker:
             state = self._predicted(state, t_s)
             if t_s - state.accepted_t_s > self.config.max_coast_s:
                 state, self._rejected = None, []
+        prior = state
         status: TrackStatus
         if state is None:
             if measured is None:
                 self._state = None
+                self.last_record = StepRecord(t_s, None, None, None, None, "lost", False)
                 return self._estimate(t_s, None, "lost")
             state, status = self._start(t_s, measured), "init"
         elif measured is None:
@@ -168,6 +192,9 @@ class Tracker:
                 if restarted:
                     status = "restart"
         self._state = state
+        continued = prior is not None and status not in ("init", "restart")
+        self.last_record = StepRecord(t_s, state.x, state.p, prior.x if continued and prior is not None else None,
+                                      prior.p if continued and prior is not None else None, status, not state.confirmed)
         return self._estimate(t_s, state, status)
 
     def _restart(self, state: _State) -> tuple[_State, bool]:
