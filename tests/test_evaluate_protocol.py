@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from towerkit.track.config import WHITE_FRACTION
 from towerkit.errors import DataError
 from towerkit.evaluate.bootstrap import method_intervals
 from towerkit.evaluate.leakage import seen_scenarios
@@ -85,7 +86,7 @@ def test_the_sigma_table_never_comes_from_the_test_split(run_dir, dataset, tmp_p
     assert "bins" in config["metrics"]["test"] and "val" in config["metrics"]
     assert measurement_noise_from_metrics({"test": config["metrics"]["test"]}) is None
     output = evaluate_runs({REFERENCE: run_dir}, dataset, None, NO_EXTRAS.model_copy(update={"track": True}), registry())
-    assert output.report.tracker_sigma_source == "metrics.val (rms x0.5)"
+    assert output.report.tracker_sigma_source == f"metrics.val (rms x{WHITE_FRACTION:g})"
     no_val = tmp_path / "run-without-validation"  # as `train --val-scenarios 0` writes it: test metrics only
     shutil.copytree(run_dir, no_val)
     config["metrics"].pop("val")

@@ -7,7 +7,8 @@ import pytest
 
 from towerkit.evaluate.accuracy import score
 from towerkit.evaluate.suite import SuiteOptions, run_suite
-from towerkit.evaluate.tracking import TRACKED, tracked_result
+from towerkit.evaluate.report import render_markdown
+from towerkit.evaluate.tracking import TRACKED, smoothed_name, tracked_result
 from towerkit.positioning import Positioner
 from towerkit.track import MeasurementNoise, TrackerConfig, track_positions
 
@@ -95,11 +96,20 @@ def test_suite_reports_the_tracked_method_beside_the_reference():
 
     predictor = NoisyTruth(noisy_predictions(samples.with_any_detection()))
 
-    options = SuiteOptions(baselines=False, bound=False, camera_missing=False, miscalibration_deg=(), noise_factor=None,
+    options = SuiteOptions(baselines=False, bound=True, camera_missing=False, miscalibration_deg=(), noise_factor=None,
                            tracker=TrackerConfig(measurement=NOISE, process_psd=(1.0, 0.1, 0.1)))
     output = run_suite(geometry, samples, {"learned": predictor}, options)
     report = output.report
-    assert [m.method for m in report.nominal] == ["learned", TRACKED]
+    smoothed = smoothed_name(3.0)
+    assert [m.method for m in report.nominal] == ["learned", TRACKED, smoothed]
+    errors = {m.method: m.overall.euclidean_m.mean for m in report.nominal}
+    assert errors[smoothed] < errors[TRACKED] < errors["learned"]  # white noise: both sides of a frame help
+    # the bound over time: below the per-frame bound in every bin, and looser for the filter's larger q
+    assert set(report.posterior_bound) == {"trajectories", "track filter"}
+    for over_time, per_frame in zip(report.posterior_bound["trajectories"], report.bound):
+        if per_frame.expected_euclidean_m is not None:
+            assert over_time.expected_euclidean_m < per_frame.expected_euclidean_m
+    assert "## Bound over time" in render_markdown(report)
     assert report.tracked_method == TRACKED and len(report.tracked_paper_checks) == 5
     assert [c.name for c in report.checks][1:3] == [
         "learned at or below the paper's Table II (Euclidean mean) in every bin",
@@ -107,6 +117,7 @@ def test_suite_reports_the_tracked_method_beside_the_reference():
     assert output.extra["track_status"].shape == (len(output.samples),)
     untracked = run_suite(geometry, samples, {"learned": predictor}, options.model_copy(update={"track": False}))
     assert [m.method for m in untracked.report.nominal] == ["learned"] and untracked.report.tracked_method is None
+    assert untracked.report.posterior_bound == {}
 
 
 def test_tracked_method_needs_frame_times():

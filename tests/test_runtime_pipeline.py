@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from towerkit.track.config import WHITE_FRACTION
 from benchmarks.untrained_bundle import approach_boxes, make_run, write_clip
 from .conftest import REPO
 
@@ -117,7 +118,7 @@ def test_detections_csv_gives_the_same_output_and_matches_torch(setup, tmp_path)
     from towerkit.runtime.tracking import bundle_tracker_config
 
     tracker, warning = bundle_tracker_config(bundle)  # the sigma table travels in the manifest's metrics
-    assert warning is None and tracker.measurement.source == "metrics.val (rms x0.5)"
+    assert warning is None and tracker.measurement.source == f"metrics.val (rms x{WHITE_FRACTION:g})"
     assert tracker.measurement.up_sigma_m is not None  # a height model: up sigma from the Euclidean error
     lines = (tmp_path / "replay.jsonl").read_text().splitlines()
     assert len(lines) == len(csv_rows) and json.loads(lines[0])["cameras"] == "wsss-cam1;wsss-cam2"

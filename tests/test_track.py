@@ -15,6 +15,7 @@ from towerkit.track import (
     measurement_noise_from_metrics,
     track_positions,
 )
+from towerkit.track.config import WHITE_FRACTION
 from towerkit.track.kalman import chi2_quantile, motion_model
 
 FPS = 30.0
@@ -131,8 +132,8 @@ def test_sigma_table_from_training_metrics_interpolates_between_bin_centres():
     assert noise.along_sigma_m[2] in (noise.along_sigma_m[1], noise.along_sigma_m[3])
     assert noise.sigma_m(0.0, 2)[0] == pytest.approx(10.0)  # held below the first centre
     assert noise.sigma_m(2.0, 2)[0] == pytest.approx(15.0)  # half-way between the 1 NM and 3 NM centres
-    half = measurement_noise_from_metrics({"val": {"bins": bins}})
-    assert half is not None and half.along_sigma_m[0] == pytest.approx(5.0)  # default: the white half
+    white = measurement_noise_from_metrics({"val": {"bins": bins}})
+    assert white is not None and white.along_sigma_m[0] == pytest.approx(10.0 * WHITE_FRACTION)  # the white part
     assert measurement_noise_from_metrics({"test": {"euclidean_m_mean": 1.0}}) is None
     assert DEFAULT_MEASUREMENT.sigma_m(9.0, 3).shape == (3,)
 

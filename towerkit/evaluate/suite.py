@@ -25,7 +25,7 @@ from towerkit.evaluate.projection import Attitude, BoxProjector
 from towerkit.evaluate.result import ConditionResult, EvaluationReport, acceptance_checks, paper_checks
 from towerkit.evaluate.robustness import PATTERNS, miscalibrated, miscalibration_offsets, redraw_detections
 from towerkit.evaluate.samples import EvalSet
-from towerkit.evaluate.tracking import TRACKED, tracked_result
+from towerkit.evaluate.tracking import TRACKED, smoothed_name, tracked_result
 from towerkit.errors import ModelMismatchError
 from towerkit.geo import RunwayFrame
 from towerkit.positioning import Positioner, RunwayPositions
@@ -62,6 +62,10 @@ class SuiteOptions(BaseModel):
     #: when `tracker.measurement` is set (towerkit.workflows.evaluate_runs fills it from the model's validation metrics).
     track: bool = True
     tracker: TrackerConfig = TrackerConfig()
+    #: Also score the fixed-lag smoother over that filter with this delay (s; None: no smoother row). Not a live
+    #: method: replay and analysis (`towerkit run --smooth-s`). 3 s chosen on the development seed (1 s: 1.6 / 2.6 /
+    #: 5.7 / 9.4 / 37.1 m, 3 s: 1.4 / 2.0 / 5.0 / 7.4 / 35.3 m against the filter's 2.0 / 3.3 / 6.5 / 10.8 / 38.9 m).
+    smooth_lag_s: Annotated[float, Field(gt=0.0, le=60.0)] | None = 3.0
 
     def tracks(self) -> bool:
         return self.track and self.tracker.measurement is not None
@@ -187,6 +191,8 @@ def bound_tables(bound: FrameBound, samples: EvalSet) -> dict[str, tuple[BoundBi
 def _steps(options: SuiteOptions, positioners: Mapping[str, Positioner], samples: EvalSet, with_prior: bool,
            tracked: bool = False) -> list[str]:
     steps = [f"learned: {name}" for name in positioners] + ([TRACKED] if tracked else [])
+    if tracked and options.smooth_lag_s is not None:
+        steps.append(smoothed_name(options.smooth_lag_s))
     if options.baselines:
         steps += [GEOMETRIC] + [f"monocular {c}" for c in samples.camera_ids]
         if with_prior:
@@ -249,6 +255,11 @@ def run_suite(
     if track and reference is not None:
         nominal[TRACKED], extra["track_status"] = timed(
             TRACKED, lambda: tracked_result(geometry.frame, samples, nominal[reference], options.tracker))
+        lag = options.smooth_lag_s
+        if lag is not None:
+            smoothed = smoothed_name(lag)
+            nominal[smoothed] = timed(smoothed, lambda: tracked_result(
+                geometry.frame, samples, nominal[reference], options.tracker, smoothed, lag)[0])
     ls = options.least_squares
     if options.baselines:
         nominal[GEOMETRIC] = timed(GEOMETRIC, lambda: geometric_result(
@@ -279,7 +290,8 @@ def run_suite(
     comparison = paper_checks(ref_metrics, verdict_bound)
     tracked_metrics = nominal[TRACKED].metrics if TRACKED in nominal else None
     tracked_comparison = paper_checks(tracked_metrics, verdict_bound) if tracked_metrics is not None else ()
-    baselines = tuple(r.metrics for name, r in nominal.items() if name not in positioners and name != TRACKED)
+    temporal = {TRACKED} | ({smoothed_name(options.smooth_lag_s)} if options.smooth_lag_s is not None else set())
+    baselines = tuple(r.metrics for name, r in nominal.items() if name not in positioners and name not in temporal)
     report = EvaluationReport(
         dataset=dict(dataset_info or {}),
         model=dict(model_info or {}),

@@ -76,12 +76,14 @@ class TrackerConfig(BaseModel):
     motion: Literal["constant_velocity", "constant_acceleration"] = "constant_velocity"
     #: Spectral density of the white noise driving the highest state derivative, per axis (along, cross, up):
     #: acceleration in m^2/s^3 for constant velocity, jerk in m^2/s^5 for constant acceleration. Larger follows
-    #: faster, smaller smooths more. The along value is far above what an aircraft does: the learned estimator's
-    #: error is mostly a bias that drifts over seconds to tens of seconds (WSSS validation: frame-to-frame part
-    #: 3/9/22/75/41 m RMS of 8/18/31/114/131 m at 2..10 NM), and a filter that smooths through that drift lags
-    #: it; this value follows it within ~1-2 s and averages the white part (measured: 0.05 made 10 NM worse than
-    #: raw, 250 gave the best validation errors; above that the gain is flat).
-    process_psd: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (250.0, 2.0, 1.0)
+    #: faster, smaller smooths more. Still far above what an aircraft does (the master-seed test approaches measure
+    #: about 0.03 / 0.01 / 0.04, towerkit.evaluate.posterior_bound): part of the estimator's error is a bias that
+    #: drifts over seconds, and a filter that smooths through that drift lags it. Chosen on the development seed
+    #: (val + test scenarios of its short-schedule run, geometry-anchored estimator, 2026-12-19) together with
+    #: WHITE_FRACTION: (250, 2) with R x0.5 (the choice for the earlier estimator, whose error drifted much more)
+    #: gave 2.8 / 5.3 / 11.8 / 18.9 / 47.3 m at 2..10 NM, (2, 0.2) with R x0.35 2.0 / 3.3 / 6.5 / 10.8 / 38.9 m;
+    #: 0.1 along made 6 NM worse (17 m: the gate rejects a drift it cannot follow).
+    process_psd: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (2.0, 0.2, 1.0)
     #: Per-frame measurement sigma table; None: take it from the model's metrics (`measurement_noise_from_metrics`).
     measurement: MeasurementNoise | None = None
     #: Chi-square gate on the innovation (probability mass kept): measurements outside are rejected as outliers.
@@ -127,9 +129,10 @@ def _bin_sigma(row: Mapping[str, Any], name: str, statistic: SigmaStatistic) -> 
     return mean * MEAN_ABS_TO_SIGMA
 
 
-#: R is the frame-to-frame (white) part of the estimator's error, about half of its per-frame RMS (see
-#: `TrackerConfig.process_psd`); the drifting rest is followed by the process noise, not averaged.
-WHITE_FRACTION = 0.5
+#: R is the frame-to-frame (white) part of the estimator's error, about a third of its per-frame RMS (see
+#: `TrackerConfig.process_psd`, chosen with it on the development seed); the drifting rest is followed by the
+#: process noise, not averaged.
+WHITE_FRACTION = 0.35
 
 
 def measurement_noise_from_metrics(
