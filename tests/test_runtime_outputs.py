@@ -34,7 +34,8 @@ def test_csv_partial_is_readable_after_every_row_and_renamed_at_close(tmp_path):
     table = pd.read_csv(out, keep_default_na=True)
     assert list(table.columns) == ["frame", "t_s", "time_utc", "lat_deg", "lon_deg", "along_m", "cross_m", "dtt_nm",
                                    "n_cameras", "cameras", "camera_status", "latency_ms", "raw_lat_deg", "raw_lon_deg",
-                                   "track", "provisional", "track_id"]
+                                   "track", "provisional", "track_id", "along_sigma_m", "cross_sigma_m", "gs_kt",
+                                   "gs_sigma_kt", "tt_threshold_s", "tt_threshold_sigma_s", "smooth_lag_s"]
     assert np.isnan(table.loc[1, "lat_deg"]) and table.loc[1, "n_cameras"] == 0
     assert table.loc[2, "cameras"] == "cam-a;cam-b" and table.loc[2, "lat_deg"] == pytest.approx(1.30002)
     assert not (tmp_path / "tracks.csv.partial").exists()

@@ -75,7 +75,7 @@ def test_the_lag_is_fixed_frames_more_than_the_lag_later_change_nothing():
     given: dict[int, np.ndarray] = {}
     for ti, zi in zip(t[:cut], z[:cut]):
         smoother.step(ti, zi)
-        given.update({i: e.position_m for i, e in smoother.ready()})
+        given.update({i: e.position_m for i, e, _ in smoother.ready()})
     assert given and max(given) == np.flatnonzero(t <= t[cut - 1] - lag)[-1]
     for i, position in given.items():
         np.testing.assert_array_equal(position, whole.position_m[i])

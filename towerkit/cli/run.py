@@ -70,6 +70,9 @@ def run(
     mode: str = typer.Option(None, "--mode", help="Override the detection mode: roi, tiled, direct or auto"),
     track: bool = typer.Option(True, "--track/--no-track",
                                help="Filter positions over time (lat/lon = track; raw_* = per-frame estimate)"),
+    smooth: float = typer.Option(None, "--smooth-s",
+                                 help="Replay / analysis: write each row S seconds late with the fixed-lag "
+                                      "smoother's position (smooth_lag_s says how much later data it used)"),
     latency: bool = typer.Option(True, "--latency/--no-latency",
                                  help="Write latency_ms; --no-latency: two runs of the same input are byte-identical"),
     detector_deadline: float = typer.Option(None, "--detector-deadline",
@@ -108,7 +111,9 @@ def run(
                                detector_settings=parse_settings(setting), detector=spec, track=track,
                                detector_deadline_s=detector_deadline,
                                start_utc=parse_start_time(start_time) if start_time is not None else None,
-                               aircraft_type=aircraft_type)
+                               aircraft_type=aircraft_type, smooth_lag_s=smooth)
+        if smooth is not None and not track:
+            raise DataError("--smooth-s smooths the track filter's positions: it cannot run with --no-track")
     if aircraft_type is not None:
         opened.positioner(1).size_scale(aircraft_type)  # a wrong or unusable type: one line, before any output
     total = None
@@ -204,7 +209,8 @@ def stop_on_sigterm() -> Iterator[None]:
 
 
 _OPTIONS = {"onnx_threads": "--threads", "max_frames": "--max-frames", "stall_timeout_s": "--stall-timeout",
-            "detector_deadline_s": "--detector-deadline", "mode": "--mode", "backend": "--detector"}
+            "detector_deadline_s": "--detector-deadline", "mode": "--mode", "backend": "--detector",
+            "smooth_lag_s": "--smooth-s"}
 
 
 @contextmanager

@@ -49,6 +49,7 @@ from towerkit.runtime.replay import DetectionReplay, ReplayFrame, ReplayLimits
 from towerkit.runtime.rows import RowBuilder
 from towerkit.runtime.time_utc import UtcClock
 from towerkit.runtime.timing import StageTimes
+from towerkit.runtime.smoothing import SmoothingSink
 from towerkit.runtime.tracking import TrackStage
 from towerkit.runtime.volume import ApproachVolume, VolumeGate
 from towerkit.track import TrackerConfig
@@ -86,6 +87,9 @@ class RuntimeConfig(BaseModel):
     track: bool = True
     #: The filter; its sigma table defaults to the bundle manifest's validation metrics per distance bin.
     tracker: TrackerConfig = TrackerConfig()
+    #: Replay and analysis (`--smooth-s S`): the outputs get each row S seconds late with the fixed-lag smoother's
+    #: position (towerkit.runtime.smoothing; `smooth_lag_s` in every row); None: live rows, the causal filter.
+    smooth_lag_s: Annotated[float, Field(gt=0.0, le=60.0)] | None = None
     #: The aircraft's type code from the flight plan (`--aircraft-type`): the type input (Positioner.size_scale);
     #: None: the model reads the size from the boxes as it was trained.
     aircraft_type: str | None = None
@@ -198,9 +202,7 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
         detectors = {c: DetectionStage(backend, spec) for c, backend in backends.items()}
         # a grey-reading backend gets the decoder's luma: no colour conversion of whole frames (detect.decode)
         sources = {c: grey_source(s) if detectors[c].accepts_grey else s for c, s in sources.items()}
-        builder = RowBuilder(bundle, config.onnx_threads, TrackStage(bundle, config.tracker, notify) if config.track else None,
-                             config.aircraft_type)
-        gate = VolumeGate(config.approach, bundle.runway_frame().threshold_h_ell_m, notify)
+        builder, gate, sinks = _row_stages(bundle, config, notify, sinks)
         clock = config.clock()
         annotator = None
         if annotate is not None:
@@ -284,6 +286,20 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
     return summary
 
 
+def _row_stages(bundle: Bundle, config: RuntimeConfig, notify: Notify, sinks: Sequence[Sink]
+                ) -> tuple[RowBuilder, VolumeGate, Sequence[Sink]]:
+    """The row builder (positioner + track stage), the approach-volume gate, and the sinks (behind the smoothing
+    sink with `smooth_lag_s`)."""
+    if config.smooth_lag_s is not None and not config.track:
+        raise DataError("--smooth-s smooths the track filter's positions: it cannot run with --no-track")
+    track = TrackStage(bundle, config.tracker, notify, config.smooth_lag_s) if config.track else None
+    builder = RowBuilder(bundle, config.onnx_threads, track, config.aircraft_type)
+    gate = VolumeGate(config.approach, bundle.runway_frame().threshold_h_ell_m, notify)
+    if track is not None and track.smoother is not None:
+        sinks = [SmoothingSink(sinks, builder, track, gate)]
+    return builder, gate, sinks
+
+
 def _finish(feeds: FeedSet, workers: Mapping[str, ThreadPoolExecutor] | None, backends: Any = (),
             wait: bool = True) -> None:
     """Stop the feeds, the detection threads and the guards' workers (without waiting when interrupted)."""
@@ -305,6 +321,10 @@ def _stop_outputs(sinks: Sequence[Sink], annotator: Any, summary: RunSummary, er
         return
     kept = []
     for sink in sinks:
+        several = getattr(sink, "interrupt_paths", None)
+        if several is not None:
+            kept.extend(str(p) for p in several())
+            continue
         interrupt = getattr(sink, "interrupt", None)
         partial = interrupt() if interrupt is not None else None
         if partial is not None:
@@ -355,9 +375,7 @@ def run_detections(bundle: Bundle, path: Path | str | Sequence[Path | str], sink
         require_trusted(bundle, config.onnx_threads)
         rates = [bundle.camera(c).fps for c in bundle.camera_ids]
         replays = [DetectionReplay(p, max(rates), config.replay, notify) for p in paths]
-        builder = RowBuilder(bundle, config.onnx_threads, TrackStage(bundle, config.tracker, notify) if config.track else None,
-                             config.aircraft_type)
-        gate = VolumeGate(config.approach, bundle.runway_frame().threshold_h_ell_m, notify)
+        builder, gate, sinks = _row_stages(bundle, config, notify, sinks)
         clock = config.clock()
         gate_px = config.detector_spec(bundle).roi.gate_px  # the video run's stage chooses with the same gate
         frames = merge_by_time(replays, paths, max(rates))

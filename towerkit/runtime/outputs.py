@@ -62,22 +62,47 @@ class PositionRow:
     track_id: int | None = None
     #: `id=connected|reconnecting|stalled;...` of the cameras being read (video runs; towerkit.runtime.reconnect).
     camera_status: str | None = None
+    #: With the track filter: the position's one-sigma and the derived quantities (towerkit.track.derived; the
+    #: vertical ones only for models that regress height), each with its one-sigma.
+    along_sigma_m: float | None = None
+    cross_sigma_m: float | None = None
+    gs_kt: float | None = None
+    gs_sigma_kt: float | None = None
+    tt_threshold_s: float | None = None
+    tt_threshold_sigma_s: float | None = None
+    vs_fpm: float | None = None
+    vs_sigma_fpm: float | None = None
+    gp_dev_ft: float | None = None
+    gp_dev_sigma_ft: float | None = None
+    gp_dev_dots: float | None = None
+    gp_dev_sigma_dots: float | None = None
+    #: How many seconds of later frames the position used: 0 live (the causal filter), S with `--smooth-s S`
+    #: (the row was written S seconds after its frame, or at the end of the stream with what there was).
+    smooth_lag_s: float | None = None
 
     @property
     def located(self) -> bool:
         return self.lat_deg is not None
 
 
+#: The derived columns of a tracked row (towerkit.track.derived), the vertical ones only with height.
+DERIVED_COLUMNS = ("along_sigma_m", "cross_sigma_m", "gs_kt", "gs_sigma_kt", "tt_threshold_s", "tt_threshold_sigma_s")
+VERTICAL_COLUMNS = ("vs_fpm", "vs_sigma_fpm", "gp_dev_ft", "gp_dev_sigma_ft", "gp_dev_dots", "gp_dev_sigma_dots")
+
+
 def _columns(with_height: bool, with_track: bool = True, with_latency: bool = True) -> list[str]:
     height = ["h_ell_m", "h_msl_m"] if with_height else []
     track = (["raw_lat_deg", "raw_lon_deg", *(["raw_h_ell_m"] if with_height else []), "track", "provisional",
-              "track_id"] if with_track else [])
+              "track_id", *DERIVED_COLUMNS, *(VERTICAL_COLUMNS if with_height else ()), "smooth_lag_s"]
+             if with_track else [])
     return ["frame", "t_s", "time_utc", "lat_deg", "lon_deg", *height, "along_m", "cross_m", "dtt_nm", "n_cameras",
             "cameras", "camera_status", *(["latency_ms"] if with_latency else []), *track]
 
 
 _DIGITS = {"t_s": 4, "lat_deg": 8, "lon_deg": 8, "h_ell_m": 2, "h_msl_m": 2, "along_m": 2, "cross_m": 2, "dtt_nm": 4,
-           "latency_ms": 3, "raw_lat_deg": 8, "raw_lon_deg": 8, "raw_h_ell_m": 2}
+           "latency_ms": 3, "raw_lat_deg": 8, "raw_lon_deg": 8, "raw_h_ell_m": 2, "along_sigma_m": 2, "cross_sigma_m": 2,
+           "gs_kt": 2, "gs_sigma_kt": 2, "tt_threshold_s": 2, "tt_threshold_sigma_s": 2, "vs_fpm": 1, "vs_sigma_fpm": 1,
+           "gp_dev_ft": 1, "gp_dev_sigma_ft": 1, "gp_dev_dots": 3, "gp_dev_sigma_dots": 3, "smooth_lag_s": 3}
 
 
 def row_values(row: PositionRow, with_height: bool, with_track: bool = True,

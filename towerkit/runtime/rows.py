@@ -20,6 +20,7 @@ from towerkit.runtime.outputs import PositionRow
 from towerkit.runtime.timing import StageTimes
 from towerkit.runtime.tracking import TrackStage
 from towerkit.track import TrackEstimate
+from towerkit.track.derived import DerivedQuantities
 
 Geodetic = tuple[float, float, float]
 
@@ -36,6 +37,7 @@ class RowBuilder:
         self.with_height = bundle.manifest.output.with_height
         self.geoid_m = bundle.airport.geoid_undulation_m
         self.track = track
+        self.derived = DerivedQuantities(self.runway_frame, 3 if self.with_height else 2)
 
     def build(self, frame_index: int, t_s: float, boxes: Mapping[str, np.ndarray], ready_s: float,
               times: StageTimes) -> PositionRow:
@@ -71,6 +73,7 @@ class RowBuilder:
             if self.with_height:
                 fields.update(h_ell_m=shown[2], h_msl_m=shown[2] - self.geoid_m)
         if tracked is not None:
+            fields.update(self.tracked_fields(tracked))
             fields["track"] = tracked.status
             fields["provisional"] = tracked.provisional if tracked.has_position else None
             fields["track_id"] = self.track.track_id if self.track is not None else None
@@ -78,6 +81,41 @@ class RowBuilder:
                 fields.update(raw_lat_deg=kept[0], raw_lon_deg=kept[1], raw_h_ell_m=kept[2] if self.with_height else None)
         empty = dict.fromkeys(("lat_deg", "lon_deg", "h_ell_m", "h_msl_m", "along_m", "cross_m", "dtt_nm"))
         return PositionRow(frame=frame_index, t_s=t_s, cameras=raw.cameras_used, latency_ms=0.0, **{**empty, **fields})
+
+    def tracked_fields(self, tracked: TrackEstimate, lag_s: float = 0.0) -> dict[str, Any]:
+        """The track's sigmas, derived quantities (towerkit.track.derived) and smoothing lag, as row fields."""
+        fields: dict[str, Any] = {"smooth_lag_s": lag_s}
+        if not tracked.has_position or tracked.covariance is None:
+            return fields
+        d = self.derived.dims
+        state = np.concatenate([tracked.position_m, tracked.velocity_mps])
+        q = self.derived.of(state, tracked.covariance[: 2 * d, : 2 * d])
+        fields.update(along_sigma_m=float(tracked.sigma_m[0]), cross_sigma_m=q.cross_track_sigma_m, gs_kt=q.ground_speed_kt,
+                      gs_sigma_kt=q.ground_speed_sigma_kt, tt_threshold_s=q.time_to_threshold_s,
+                      tt_threshold_sigma_s=q.time_to_threshold_sigma_s)
+        if self.with_height:
+            fields.update(vs_fpm=q.vertical_speed_fpm, vs_sigma_fpm=q.vertical_speed_sigma_fpm,
+                          gp_dev_ft=q.glide_path_deviation_ft, gp_dev_sigma_ft=q.glide_path_deviation_sigma_ft,
+                          gp_dev_dots=q.glide_path_deviation_dots, gp_dev_sigma_dots=q.glide_path_deviation_sigma_dots)
+        return fields
+
+    def smoothed_row(self, live: PositionRow, smoothed: TrackEstimate, lag_s: float) -> PositionRow:
+        """`live` (a written-later row) with the smoothed track's position and derived fields in place of the live
+        filter's; the raw estimate, cameras, status and times stay."""
+        cleared = dict.fromkeys(("lat_deg", "lon_deg", "h_ell_m", "h_msl_m", "along_m", "cross_m", "dtt_nm",
+                                 "along_sigma_m", "cross_sigma_m", "gs_kt", "gs_sigma_kt", "tt_threshold_s",
+                                 "tt_threshold_sigma_s", "vs_fpm", "vs_sigma_fpm", "gp_dev_ft", "gp_dev_sigma_ft",
+                                 "gp_dev_dots", "gp_dev_sigma_dots"))
+        fields: dict[str, Any] = {**cleared, **self.tracked_fields(smoothed, lag_s)}
+        if smoothed.has_position:
+            (shown,) = self.geodetic([smoothed.position_m])
+            assert shown is not None
+            along = float(smoothed.position_m[0])
+            fields.update(lat_deg=shown[0], lon_deg=shown[1], along_m=along, cross_m=float(smoothed.position_m[1]),
+                          dtt_nm=float(self.runway_frame.distance_to_touchdown_nm(along)))
+            if self.with_height:
+                fields.update(h_ell_m=shown[2], h_msl_m=shown[2] - self.geoid_m)
+        return replace(live, **fields)
 
     def geodetic(self, positions: Sequence[np.ndarray | None]) -> list[Geodetic | None]:
         """(lat_deg, lon_deg, h_ell_m) of each runway position (D,) given (None stays None), in one conversion.

@@ -18,9 +18,9 @@ Example::
     smoother = FixedLagSmoother(Tracker(config, touchdown_along_m), lag_s=3.0)
     for t, z in measurements:
         smoother.step(t, z)                  # the live (filtered) estimate, as Tracker.step
-        for index, estimate in smoother.ready():
-            ...                              # estimate of step `index` (0-based), smoothed over lag_s seconds
-    for index, estimate in smoother.flush():
+        for index, estimate, later_s in smoother.ready():
+            ...                              # step `index` (0-based), smoothed over later_s (>= lag_s) seconds
+    for index, estimate, later_s in smoother.flush():
         ...                                  # the last lag_s seconds, smoothed over what there is
 """
 
@@ -28,11 +28,26 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from towerkit.track.config import TrackerConfig
 from towerkit.track.tracker import StepRecord, TrackEstimate, TrackedPositions, Tracker
+
+
+#: Step statuses whose measurement entered the filter (coasting and rejected steps carry no new information).
+MEASURED = ("init", "tracking", "restart")
+
+
+class Smoothed(NamedTuple):
+    """One step's smoothed estimate: its 0-based step index, the estimate, and how many seconds of later
+    measurements of its own track segment it used (less than the lag at the end of a stream or of a track, or
+    when the track coasted)."""
+
+    index: int
+    estimate: TrackEstimate
+    later_s: float
 
 
 @dataclass
@@ -71,7 +86,7 @@ class FixedLagSmoother:
         self._count += 1
         return estimate
 
-    def ready(self) -> list[tuple[int, TrackEstimate]]:
+    def ready(self) -> list[Smoothed]:
         """The steps older than `lag_s` behind the latest, smoothed over every later step of their segment (oldest
         first; each step is given once)."""
         if not self._steps:
@@ -82,28 +97,29 @@ class FixedLagSmoother:
             out.append(self._pop_smoothed())
         return out
 
-    def flush(self) -> list[tuple[int, TrackEstimate]]:
+    def flush(self) -> list[Smoothed]:
         """Every step not given yet, smoothed over what there is (the end of the stream)."""
         out = []
         while self._steps:
             out.append(self._pop_smoothed())
         return out
 
-    def _pop_smoothed(self) -> tuple[int, TrackEstimate]:
+    def _pop_smoothed(self) -> Smoothed:
         first = self._steps[0]
-        x, p = self._backward(first)
+        x, p, last_t_s = self._backward(first)
         self._steps.popleft()
         r, d = first.record, self.tracker.dims
         if x is None or p is None:
             nan = np.full(d, np.nan)
-            return first.index, TrackEstimate(r.t_s, nan, nan.copy(), nan.copy(), r.status)
-        return first.index, TrackEstimate(r.t_s, x[:d].copy(), x[d: 2 * d].copy(), np.sqrt(np.diag(p)[:d]), r.status,
-                                          r.provisional)
+            return Smoothed(first.index, TrackEstimate(r.t_s, nan, nan.copy(), nan.copy(), r.status), 0.0)
+        estimate = TrackEstimate(r.t_s, x[:d].copy(), x[d: 2 * d].copy(), np.sqrt(np.diag(p)[:d]), r.status,
+                                 r.provisional, p.copy())
+        return Smoothed(first.index, estimate, last_t_s - r.t_s)
 
-    def _backward(self, target: _Step) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """RTS from the newest step of `target`'s segment back to `target`."""
+    def _backward(self, target: _Step) -> tuple[np.ndarray | None, np.ndarray | None, float]:
+        """RTS from the newest step of `target`'s segment back to `target` (and that newest step's time)."""
         if target.record.x is None:
-            return None, None
+            return None, None, target.record.t_s
         chain = []
         for step in self._steps:  # the target is the oldest kept step; its segment runs contiguously after it
             if step.segment != target.segment:
@@ -118,7 +134,8 @@ class FixedLagSmoother:
             c = step.gain
             x = step.record.x + c @ (x - after.prior_x)
             p = step.record.p + c @ (p - after.prior_p) @ c.T
-        return x, p
+        measured = [s.record.t_s for s in chain if s.record.status in MEASURED]
+        return x, p, max(measured[-1] if measured else target.record.t_s, target.record.t_s)
 
 
 def smooth_positions(t_s: np.ndarray, positions_m: np.ndarray, config: TrackerConfig, touchdown_along_m: float,
@@ -135,8 +152,8 @@ def smooth_positions(t_s: np.ndarray, positions_m: np.ndarray, config: TrackerCo
     status = np.empty(len(times), dtype=object)
     provisional = np.zeros(len(times), dtype=bool)
 
-    def take(items: list[tuple[int, TrackEstimate]]) -> None:
-        for index, estimate in items:
+    def take(items: list[Smoothed]) -> None:
+        for index, estimate, _ in items:
             out[index], status[index], provisional[index] = estimate.position_m, estimate.status, estimate.provisional
 
     for t, row in zip(times, z):

@@ -45,6 +45,8 @@ class TrackEstimate:
     status: TrackStatus
     #: The track is not confirmed yet (fewer than M of its first N measurements agreed with it).
     provisional: bool = False
+    #: The whole state's covariance (the filter's layout: positions, velocities[, accelerations]); None when lost.
+    covariance: np.ndarray | None = None
 
     @property
     def has_position(self) -> bool:
@@ -157,7 +159,7 @@ class Tracker:
             nan = np.full(d, np.nan)
             return TrackEstimate(t_s, nan, nan.copy(), nan.copy(), status)
         return TrackEstimate(t_s, state.x[:d].copy(), state.x[d : 2 * d].copy(), np.sqrt(np.diag(state.p)[:d]), status,
-                             not state.confirmed)
+                             not state.confirmed, state.p.copy())
 
     def step(self, t_s: float, z: np.ndarray | None) -> TrackEstimate:
         """Advance to `t_s` (>= the last step's time) with measurement `z` (D,) or None / non-finite (none)."""
