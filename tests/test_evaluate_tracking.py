@@ -7,6 +7,7 @@ import pytest
 
 from towerkit.evaluate.accuracy import score
 from towerkit.evaluate.suite import SuiteOptions, run_suite
+from towerkit.evaluate.box_ekf import BOX_EKF
 from towerkit.evaluate.report import render_markdown
 from towerkit.evaluate.tracking import TRACKED, smoothed_name, tracked_result
 from towerkit.positioning import Positioner
@@ -101,7 +102,8 @@ def test_suite_reports_the_tracked_method_beside_the_reference():
     output = run_suite(geometry, samples, {"learned": predictor}, options)
     report = output.report
     smoothed = smoothed_name(3.0)
-    assert [m.method for m in report.nominal] == ["learned", TRACKED, smoothed]
+    assert [m.method for m in report.nominal] == ["learned", TRACKED, smoothed, BOX_EKF]
+    assert output.extra["box_ekf_status"].shape == (len(output.samples),)
     errors = {m.method: m.overall.euclidean_m.mean for m in report.nominal}
     assert errors[smoothed] < errors[TRACKED] < errors["learned"]  # white noise: both sides of a frame help
     # the bound over time: below the per-frame bound in every bin, and looser for the filter's larger q

@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from towerkit.descriptors import Airport, Camera
 from towerkit.evaluate.baselines import LeastSquaresConfig, ProfilePrior, assumed_attitude, least_squares_position
+from towerkit.evaluate.box_ekf import BOX_EKF, box_ekf_result
 from towerkit.evaluate.bound import BoundBin, FrameBound, cramer_rao_bound, summarise_bound
 from towerkit.evaluate.accuracy import MethodMetrics, MethodResult, score
 from towerkit.evaluate.posterior_bound import motion_psd_from_trajectories, posterior_bound_bins
@@ -25,13 +26,15 @@ from towerkit.evaluate.projection import Attitude, BoxProjector
 from towerkit.evaluate.result import ConditionResult, EvaluationReport, acceptance_checks, paper_checks
 from towerkit.evaluate.robustness import PATTERNS, miscalibrated, miscalibration_offsets, redraw_detections
 from towerkit.evaluate.samples import EvalSet
-from towerkit.evaluate.tracking import TRACKED, smoothed_name, tracked_result
+from towerkit.evaluate.tracking import TRACKED, is_temporal, smoothed_name, tracked_result
 from towerkit.errors import ModelMismatchError
 from towerkit.geo import RunwayFrame
 from towerkit.positioning import Positioner, RunwayPositions
 from towerkit.sim.flight.aircraft import AircraftType
 from towerkit.detect.noise import NoiseConfig
 from towerkit.track import TrackerConfig
+from towerkit.track.box_ekf import BoxEkfConfig
+from towerkit.track.config import WHITE_FRACTION
 
 GEOMETRIC = "geometric multi-view"
 GEOMETRIC_PRIOR = "geometric + profile prior"
@@ -66,6 +69,9 @@ class SuiteOptions(BaseModel):
     #: method: replay and analysis (`towerkit run --smooth-s`). 3 s chosen on the development seed (1 s: 1.6 / 2.6 /
     #: 5.7 / 9.4 / 37.1 m, 3 s: 1.4 / 2.0 / 5.0 / 7.4 / 35.3 m against the filter's 2.0 / 3.3 / 6.5 / 10.8 / 38.9 m).
     smooth_lag_s: Annotated[float, Field(gt=0.0, le=60.0)] | None = 3.0
+    #: Also score the box EKF (towerkit.track.box_ekf: coordinated turn, the boxes through the camera model, seeded
+    #: by the reference model); None: no such row. Its seed sigma is the tracker's table at the full RMS.
+    box_ekf: BoxEkfConfig | None = BoxEkfConfig()
 
     def tracks(self) -> bool:
         return self.track and self.tracker.measurement is not None
@@ -193,6 +199,8 @@ def _steps(options: SuiteOptions, positioners: Mapping[str, Positioner], samples
     steps = [f"learned: {name}" for name in positioners] + ([TRACKED] if tracked else [])
     if tracked and options.smooth_lag_s is not None:
         steps.append(smoothed_name(options.smooth_lag_s))
+    if tracked and options.box_ekf is not None:
+        steps.append(BOX_EKF)
     if options.baselines:
         steps += [GEOMETRIC] + [f"monocular {c}" for c in samples.camera_ids]
         if with_prior:
@@ -260,6 +268,11 @@ def run_suite(
             smoothed = smoothed_name(lag)
             nominal[smoothed] = timed(smoothed, lambda: tracked_result(
                 geometry.frame, samples, nominal[reference], options.tracker, smoothed, lag)[0])
+        ekf, table = options.box_ekf, options.tracker.measurement
+        if ekf is not None and table is not None and geometry.profile_up_m is not None:
+            seed_noise = table.scaled(1.0 / WHITE_FRACTION, f"{table.source} / {WHITE_FRACTION:g} (full RMS)")
+            nominal[BOX_EKF], extra["box_ekf_status"] = timed(BOX_EKF, lambda: box_ekf_result(
+                geometry, samples, nominal[reference], seed_noise, ekf))
     ls = options.least_squares
     if options.baselines:
         nominal[GEOMETRIC] = timed(GEOMETRIC, lambda: geometric_result(
@@ -290,8 +303,7 @@ def run_suite(
     comparison = paper_checks(ref_metrics, verdict_bound)
     tracked_metrics = nominal[TRACKED].metrics if TRACKED in nominal else None
     tracked_comparison = paper_checks(tracked_metrics, verdict_bound) if tracked_metrics is not None else ()
-    temporal = {TRACKED} | ({smoothed_name(options.smooth_lag_s)} if options.smooth_lag_s is not None else set())
-    baselines = tuple(r.metrics for name, r in nominal.items() if name not in positioners and name not in temporal)
+    baselines = tuple(r.metrics for name, r in nominal.items() if name not in positioners and not is_temporal(name))
     report = EvaluationReport(
         dataset=dict(dataset_info or {}),
         model=dict(model_info or {}),

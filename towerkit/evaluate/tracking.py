@@ -18,9 +18,20 @@ from towerkit.track.smoother import smooth_positions
 TRACKED = "learned + track filter"
 
 
+SMOOTHED_PREFIX = "learned + fixed-lag smoother"
+
+
 def smoothed_name(lag_s: float) -> str:
     """The method name of the fixed-lag smoother row (its delay in the name: it is not a live method)."""
-    return f"learned + fixed-lag smoother ({lag_s:g} s delay)"
+    return f"{SMOOTHED_PREFIX} ({lag_s:g} s delay)"
+
+
+def is_temporal(method: str) -> bool:
+    """Whether a report row reads the sequence of frames (track filter, smoother, box EKF): such rows are neither
+    the per-frame reference nor a per-frame baseline in the acceptance checks."""
+    from towerkit.evaluate.box_ekf import BOX_EKF
+
+    return method in (TRACKED, BOX_EKF) or method.startswith(SMOOTHED_PREFIX)
 
 
 def tracked_positions(

@@ -48,6 +48,13 @@ class MeasurementNoise(BaseModel):
             raise ValueError(f"bins_nm must be strictly increasing (got {self.bins_nm})")
         return self
 
+    def scaled(self, factor: float, source: str | None = None) -> "MeasurementNoise":
+        """Every sigma times `factor` (e.g. the full per-frame RMS back from the filter's white part)."""
+        up = None if self.up_sigma_m is None else tuple(v * factor for v in self.up_sigma_m)
+        return MeasurementNoise(bins_nm=self.bins_nm, along_sigma_m=tuple(v * factor for v in self.along_sigma_m),
+                                cross_sigma_m=tuple(v * factor for v in self.cross_sigma_m), up_sigma_m=up,
+                                source=source if source is not None else f"{self.source} x{factor:g}")
+
     def centres_nm(self) -> np.ndarray:
         edges = np.concatenate([[0.0], np.asarray(self.bins_nm, np.float64)])
         return (edges[:-1] + edges[1:]) / 2.0

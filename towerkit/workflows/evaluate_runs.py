@@ -19,6 +19,7 @@ from towerkit.evaluate.output import write_report_dir
 from towerkit.evaluate.result import ConditionResult, EvaluationReport, acceptance_checks
 from towerkit.evaluate.samples import EvalSet, load_eval_set
 from towerkit.evaluate.suite import Geometry, Progress, SuiteOptions, SuiteOutput, run_suite
+from towerkit.evaluate.tracking import is_temporal
 from towerkit.geo import RunwayFrame
 from towerkit.sim.flight.aircraft import aircraft_type
 from towerkit.detect.noise import NoiseConfig
@@ -124,7 +125,7 @@ def with_conditions(report: EvaluationReport, conditions: Sequence[ConditionResu
     names = {c.condition for c in conditions}
     robustness = (*(c for c in report.robustness if c.condition not in names), *conditions)
     reference = report.method(report.reference_method) if report.reference_method else None
-    baselines = tuple(m for m in report.nominal if m.method not in learned and m.method != report.tracked_method)
+    baselines = tuple(m for m in report.nominal if m.method not in learned and not is_temporal(m.method))
     checks = acceptance_checks(reference, baselines, robustness, report.paper_checks, tracked=report.tracked_paper_checks)
     return report.model_copy(update={"robustness": robustness, "checks": checks})
 

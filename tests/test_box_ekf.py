@@ -1,0 +1,76 @@
+"""The box EKF (towerkit.track.box_ekf): the coordinated-turn step, far below its seeds' error on a simulated
+approach, recovery from a wild first seed, causality."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from towerkit.evaluate.accuracy import score
+from towerkit.evaluate.box_ekf import BOX_EKF, box_ekf_positions, box_ekf_result
+from towerkit.evaluate.stats import distance_bin_index
+from towerkit.track import MeasurementNoise
+from towerkit.track.box_ekf import coordinated_turn
+
+from .evaluate_helpers import eval_set, wsss_geometry
+
+SEED_NOISE = MeasurementNoise(bins_nm=(10.0,), along_sigma_m=(40.0,), cross_sigma_m=(4.0,), source="test")
+
+
+def test_coordinated_turn_step():
+    x = np.array([-1000.0, 0.0, 300.0, 70.0, 0.0, 0.0, -3.5])
+    straight = coordinated_turn(x, 2.0)
+    np.testing.assert_allclose(straight[:3], [-860.0, 0.0, 293.0])
+    turning = x.copy()
+    turning[5] = math.radians(3.0)  # a standard-rate turn to the right
+    later = coordinated_turn(turning, 1.0)
+    assert later[1] > 0.0 and later[4] == pytest.approx(math.radians(3.0))
+    assert math.hypot(later[0] - x[0], later[1]) == pytest.approx(70.0, rel=1e-3)  # chord of a 3 deg arc
+    full_circle = coordinated_turn(turning, 120.0)
+    np.testing.assert_allclose(full_circle[:2], x[:2], atol=1e-6)
+    nearly_straight = turning.copy()
+    nearly_straight[5] = 1e-9
+    np.testing.assert_allclose(coordinated_turn(nearly_straight, 2.0)[:2], straight[:2], atol=1e-5)
+
+
+def _seeds(samples, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return samples.runway_m[:, :2] + rng.normal(size=(len(samples), 2)) * np.array([40.0, 4.0])
+
+
+def test_the_boxes_locate_far_better_than_the_seeds_and_the_filter_is_causal():
+    geometry = wsss_geometry()
+    samples = eval_set(seeds=(1,)).with_any_detection()
+    seeds = _seeds(samples)
+    learned = score("seeds", geometry.frame, samples, seeds)
+    result, status = box_ekf_result(geometry, samples, learned, SEED_NOISE)
+    assert result.method == BOX_EKF
+    bins = distance_bin_index(samples.dtt_nm)
+    ekf_error = np.hypot(*(result.pred_runway_m[:, :2] - samples.runway_m[:, :2]).T)
+    seed_error = np.hypot(*(seeds - samples.runway_m[:, :2]).T)
+    for b in range(4):  # 2..8 NM: the seeds are 40 m along; at 2 fps the boxes alone do better, most near in
+        inside = bins == b
+        assert np.nanmean(ekf_error[inside]) < np.nanmean(seed_error[inside]) / (4.0 if b == 0 else 1.5), b
+    assert (status == "tracking").mean() > 0.9
+    up_error = np.abs(result.pred_runway_m[:, 2] - samples.runway_m[:, 2])
+    assert np.nanmedian(up_error) < 5.0  # the height comes from the boxes, not the profile it started at
+    head = len(samples) // 3
+    first, _ = box_ekf_positions(geometry, samples.take(np.arange(head)),
+                                 score("seeds", geometry.frame, samples.take(np.arange(head)), seeds[:head]), SEED_NOISE)
+    np.testing.assert_array_equal(first, result.pred_runway_m[:head])
+
+
+def test_a_wild_first_seed_is_recovered_from():
+    geometry = wsss_geometry()
+    samples = eval_set(seeds=(1,)).with_any_detection()
+    seeds = _seeds(samples)
+    seeds[0, 0] += 3000.0  # the first learned estimate 3 km off: the track starts there
+    positions, status = box_ekf_positions(geometry, samples, score("seeds", geometry.frame, samples, seeds),
+                                          SEED_NOISE)
+    error = np.hypot(*(positions[:, :2] - samples.runway_m[:, :2]).T)
+    assert error[0] > 2000.0
+    settled = samples.t_s > samples.t_s[0] + 30.0
+    assert np.nanmedian(error[settled]) < 20.0
+    assert {"reseed", "rejected"} & set(status.tolist()) or error[5] < 100.0

@@ -1,0 +1,229 @@
+"""A temporal estimator that measures the boxes themselves: an extended Kalman filter whose measurement model is
+the camera projection of the aircraft and whose motion model is a coordinated turn, seeded by the learned
+per-frame estimate.
+
+Why a second temporal estimator: the track filter (towerkit.track.tracker) smooths the learned per-frame
+positions, so it inherits their drifting bias; this filter instead compares every detected box (centre, width,
+height, every camera) with the box the aircraft would show from the predicted state, through the real camera model
+and the type's shape (towerkit.evaluate.projection.BoxProjector: the geometric baseline's forward model), so the
+sequence of boxes (growth, drift, the aspect change in a bank) informs the state directly. The learned estimate
+only starts (and, when it persistently disagrees, restarts) the track.
+
+State x = (along, cross, up, ground speed V, course chi relative to the runway course (+ to the right), turn
+rate omega, vertical speed), runway frame. Motion: the exact coordinated-turn step
+    along += V / omega (sin(chi + omega dt) - sin chi),  cross += V / omega (cos chi - cos(chi + omega dt)),
+    chi += omega dt,  up += vz dt
+(straight-line limit for omega -> 0), white noise on V, omega and vz (and a small random walk on position for what
+the model leaves out: crab, wind, shape). The box is predicted at heading = course + chi (no crab: a tower does not
+know the wind aloft), the approach pitch, and the bank of a coordinated turn, atan(V omega / g). Measurement noise is
+the detector noise model (centre sigma, size sigma + fraction of the size). The Jacobian of the boxes is taken with
+respect to position only (attitude held at the prediction: its effect on a box is second order against position).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Annotated
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+from scipy.stats import chi2
+
+from towerkit.detect.noise import NoiseConfig
+from towerkit.evaluate.projection import Attitude, BoxProjector
+
+G_MPS2 = 9.80665
+PositiveFloat = Annotated[float, Field(gt=0.0)]
+
+
+class BoxEkfConfig(BaseModel):
+    """Noise densities, gate and restart rules of the box EKF (defaults chosen on the development seed)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    #: White-noise spectral densities: ground-speed change (m^2/s^3), turn-rate change (rad^2/s^3), vertical-speed
+    #: change (m^2/s^3), and the position random walk (m^2/s) for what the motion model leaves out.
+    speed_psd: PositiveFloat = 0.5
+    turn_psd: PositiveFloat = 1e-5
+    vertical_psd: PositiveFloat = 0.05
+    position_psd: PositiveFloat = 0.5
+    #: Chi-square gate on the stacked box innovation (4 values per detecting camera).
+    gate_probability: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.9999
+    #: Without an accepted frame for longer than this the track is dropped and the next seed starts a new one.
+    max_coast_s: PositiveFloat = 2.0
+    #: Restart at the learned estimate when it lies more than `reseed_sigma` combined sigmas from the track for
+    #: `reseed_frames` frames in a row (the filter locked onto a wrong solution).
+    reseed_sigma: PositiveFloat = 6.0
+    reseed_frames: Annotated[int, Field(ge=1, le=1000)] = 30
+    #: Start: the seed's position sigma is the learned estimate's (given per frame); the rest of the state's prior.
+    initial_up_sigma_m: PositiveFloat = 100.0
+    initial_speed_mps: float = 75.0
+    initial_speed_sigma_mps: PositiveFloat = 15.0
+    initial_course_sigma_deg: PositiveFloat = 10.0
+    initial_turn_sigma_deg_s: PositiveFloat = 1.5
+    initial_vertical_sigma_mps: PositiveFloat = 3.0
+
+
+@dataclass(frozen=True)
+class BoxEkfEstimate:
+    """One step's output: position (3,) m (NaN when lost), its one-sigma (3,), status (init, tracking, coast,
+    rejected, reseed, lost), and the full state (7,) and covariance (7, 7) (None when lost)."""
+
+    position_m: np.ndarray
+    sigma_m: np.ndarray
+    status: str
+    state: np.ndarray | None = None
+    covariance: np.ndarray | None = None
+
+
+def coordinated_turn(x: np.ndarray, dt_s: float) -> np.ndarray:
+    """The state `dt_s` seconds later under the coordinated-turn model (no noise)."""
+    a, c, u, v, chi, omega, vz = x
+    out = x.copy()
+    if abs(omega) < 1e-7:
+        out[0], out[1] = a + v * dt_s * math.cos(chi), c + v * dt_s * math.sin(chi)
+    else:
+        out[0] = a + v / omega * (math.sin(chi + omega * dt_s) - math.sin(chi))
+        out[1] = c + v / omega * (math.cos(chi) - math.cos(chi + omega * dt_s))
+    out[2] = u + vz * dt_s
+    out[4] = chi + omega * dt_s
+    return out
+
+
+def _transition_jacobian(x: np.ndarray, dt_s: float) -> np.ndarray:
+    """d coordinated_turn / d x by central differences (the closed form has a removable singularity at omega 0)."""
+    steps = np.array([1.0, 1.0, 1.0, 1e-3, 1e-6, 1e-6, 1e-3])
+    jac = np.empty((7, 7))
+    for i, step in enumerate(steps):
+        plus, minus = x.copy(), x.copy()
+        plus[i] += step
+        minus[i] -= step
+        jac[:, i] = (coordinated_turn(plus, dt_s) - coordinated_turn(minus, dt_s)) / (2.0 * step)
+    return jac
+
+
+class BoxEkf:
+    """Streaming box EKF of one aircraft over the cameras of `projector` (slots in its camera order)."""
+
+    def __init__(self, projector: BoxProjector, course_deg: float, pitch_deg: float, noise: NoiseConfig,
+                 config: BoxEkfConfig = BoxEkfConfig()) -> None:
+        self.projector = projector
+        self.course_deg = float(course_deg)
+        self.pitch_deg = float(pitch_deg)
+        self.noise = noise
+        self.config = config
+        self._x: np.ndarray | None = None
+        self._p: np.ndarray | None = None
+        self._t: float | None = None
+        self._accepted_t: float | None = None
+        self._disagree = 0
+        self._gates: dict[int, float] = {}
+
+    def reset(self) -> None:
+        self._x = self._p = self._t = self._accepted_t = None
+        self._disagree = 0
+
+    def attitude(self, x: np.ndarray) -> Attitude:
+        bank = math.degrees(math.atan(x[3] * x[5] / G_MPS2))
+        return Attitude.constant(1, self.course_deg + math.degrees(x[4]), self.pitch_deg, bank)
+
+    def _process_noise(self, dt: float) -> np.ndarray:
+        c = self.config
+        q = np.zeros((7, 7))
+        q[0, 0] = q[1, 1] = q[2, 2] = c.position_psd * dt
+        q[3, 3] = c.speed_psd * dt
+        q[4, 4], q[4, 5], q[5, 4], q[5, 5] = (c.turn_psd * dt**3 / 3.0, c.turn_psd * dt**2 / 2.0,
+                                              c.turn_psd * dt**2 / 2.0, c.turn_psd * dt)
+        q[6, 6] = c.vertical_psd * dt
+        return q
+
+    def _seed(self, seed_m: np.ndarray, seed_sigma_m: np.ndarray, up_m: float) -> None:
+        c = self.config
+        self._x = np.array([seed_m[0], seed_m[1], up_m, c.initial_speed_mps, 0.0, 0.0, 0.0])
+        self._p = np.diag(np.square([seed_sigma_m[0], seed_sigma_m[1], c.initial_up_sigma_m, c.initial_speed_sigma_mps,
+                                     math.radians(c.initial_course_sigma_deg), math.radians(c.initial_turn_sigma_deg_s),
+                                     c.initial_vertical_sigma_mps]))
+        self._disagree = 0
+
+    def _estimate(self, status: str) -> BoxEkfEstimate:
+        if self._x is None or self._p is None:
+            nan = np.full(3, np.nan)
+            return BoxEkfEstimate(nan, nan.copy(), status)
+        return BoxEkfEstimate(self._x[:3].copy(), np.sqrt(np.diag(self._p)[:3]), status, self._x.copy(), self._p.copy())
+
+    def step(self, t_s: float, boxes_px: np.ndarray, detected: np.ndarray, seed_m: np.ndarray | None,
+             seed_sigma_m: np.ndarray, seed_up_m: float) -> BoxEkfEstimate:
+        """Advance to `t_s` with this frame's boxes (N, 4) / detected (N,) and the learned estimate `seed_m`
+        (along, cross; None or NaN: none) with its sigma (2,); `seed_up_m` is the height a new track starts at."""
+        seed = None if seed_m is None or not np.isfinite(seed_m[:2]).all() else np.asarray(seed_m[:2], np.float64)
+        if self._x is not None and self._p is not None and self._t is not None:
+            dt = t_s - self._t
+            f = _transition_jacobian(self._x, dt)
+            self._x = coordinated_turn(self._x, dt)
+            self._p = f @ self._p @ f.T + self._process_noise(dt)
+            if self._accepted_t is not None and t_s - self._accepted_t > self.config.max_coast_s:
+                self.reset()
+        self._t = t_s
+        if self._x is None:
+            if seed is None:
+                return self._estimate("lost")
+            self._seed(seed, seed_sigma_m, seed_up_m)
+            self._t = self._accepted_t = t_s
+            return self._estimate("init")
+        if seed is not None and self._disagrees(seed, seed_sigma_m):
+            self._disagree += 1
+            if self._disagree >= self.config.reseed_frames:
+                self._seed(seed, seed_sigma_m, float(self._x[2]))
+                self._accepted_t = t_s
+                return self._estimate("reseed")
+        elif seed is not None:
+            self._disagree = 0
+        seen = np.flatnonzero(np.asarray(detected, bool))
+        if seen.size == 0:
+            return self._estimate("coast")
+        status = self._update(boxes_px, seen)
+        if status == "tracking":
+            self._accepted_t = t_s
+        return self._estimate(status)
+
+    def _gate(self, dof: int) -> float:
+        if dof not in self._gates:
+            self._gates[dof] = float(chi2.ppf(self.config.gate_probability, dof))
+        return self._gates[dof]
+
+    def _disagrees(self, seed: np.ndarray, seed_sigma_m: np.ndarray) -> bool:
+        assert self._x is not None and self._p is not None
+        gap = seed - self._x[:2]
+        spread = np.diag(self._p)[:2] + np.square(seed_sigma_m[:2])
+        return bool(np.sum(gap * gap / spread) > self.config.reseed_sigma**2)
+
+    def _update(self, boxes_px: np.ndarray, seen: np.ndarray) -> str:
+        assert self._x is not None and self._p is not None
+        position = self._x[None, :3]
+        attitude = self.attitude(self._x)
+        at = self.projector.project(position, attitude)
+        predicted = at.boxes[0, seen]
+        if not np.isfinite(predicted).all():
+            return "coast"
+        jac = self.projector.jacobian(position, attitude, at=at, central=False)[0, seen]  # (n, 4, 3)
+        h = np.zeros((4 * seen.size, 7))
+        h[:, :3] = jac.reshape(-1, 3)
+        z = np.asarray(boxes_px, np.float64)[seen].reshape(-1)
+        sigma = np.empty_like(predicted)
+        sigma[:, :2] = self.noise.centre_sigma_px
+        sigma[:, 2:] = self.noise.size_sigma_px + self.noise.size_sigma_frac * np.abs(predicted[:, 2:])
+        r = np.diag(np.square(sigma.reshape(-1)))
+        y = z - predicted.reshape(-1)
+        s = h @ self._p @ h.T + r
+        try:
+            s_inv = np.linalg.inv(s)
+        except np.linalg.LinAlgError:
+            return "coast"
+        if float(y @ s_inv @ y) > self._gate(y.size):
+            return "rejected"
+        gain = self._p @ h.T @ s_inv
+        self._x = self._x + gain @ y
+        identity_minus = np.eye(7) - gain @ h
+        self._p = identity_minus @ self._p @ identity_minus.T + gain @ r @ gain.T  # Joseph form: stays symmetric PSD
+        return "tracking"
