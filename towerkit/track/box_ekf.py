@@ -31,7 +31,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from scipy.stats import chi2
 
 from towerkit.detect.noise import NoiseConfig
-from towerkit.evaluate.projection import Attitude, BoxProjector
+from towerkit.evaluate.projection import JACOBIAN_STEPS_M, Attitude, BoxProjector
 
 G_MPS2 = 9.80665
 PositiveFloat = Annotated[float, Field(gt=0.0)]
@@ -124,9 +124,9 @@ class BoxEkf:
         self._x = self._p = self._t = self._accepted_t = None
         self._disagree = 0
 
-    def attitude(self, x: np.ndarray) -> Attitude:
+    def attitude(self, x: np.ndarray, n: int = 1) -> Attitude:
         bank = math.degrees(math.atan(x[3] * x[5] / G_MPS2))
-        return Attitude.constant(1, self.course_deg + math.degrees(x[4]), self.pitch_deg, bank)
+        return Attitude.constant(n, self.course_deg + math.degrees(x[4]), self.pitch_deg, bank)
 
     def _process_noise(self, dt: float) -> np.ndarray:
         c = self.config
@@ -200,13 +200,13 @@ class BoxEkf:
 
     def _update(self, boxes_px: np.ndarray, seen: np.ndarray) -> str:
         assert self._x is not None and self._p is not None
-        position = self._x[None, :3]
-        attitude = self.attitude(self._x)
-        at = self.projector.project(position, attitude)
-        predicted = at.boxes[0, seen]
-        if not np.isfinite(predicted).all():
+        # the box at the prediction and at a step along each axis, in one projection call (forward differences)
+        positions = self._x[None, :3] + np.vstack([np.zeros(3), np.diag(JACOBIAN_STEPS_M)])
+        boxes = self.projector.project(positions, self.attitude(self._x, 4)).boxes[:, seen]  # (4, n, 4)
+        predicted = boxes[0]
+        if not np.isfinite(boxes).all():
             return "coast"
-        jac = self.projector.jacobian(position, attitude, at=at, central=False)[0, seen]  # (n, 4, 3)
+        jac = np.moveaxis((boxes[1:] - predicted[None]) / np.asarray(JACOBIAN_STEPS_M)[:, None, None], 0, -1)  # (n, 4, 3)
         h = np.zeros((4 * seen.size, 7))
         h[:, :3] = jac.reshape(-1, 3)
         z = np.asarray(boxes_px, np.float64)[seen].reshape(-1)
