@@ -142,6 +142,10 @@ def test_chi2_quantiles_match_tables():
     assert chi2_quantile(0.95, 1) == pytest.approx(3.841, abs=1e-3)
     assert chi2_quantile(0.999, 2) == pytest.approx(-2 * math.log(0.001), abs=1e-6)
     assert chi2_quantile(0.99, 3) == pytest.approx(11.345, abs=1e-3)
+    assert chi2_quantile(0.95, 8) == pytest.approx(15.507, abs=1e-3)  # the box EKF's two cameras x 4 box values
+    assert chi2_quantile(0.999, 4) == pytest.approx(18.467, abs=1e-3)
+    with pytest.raises(ValueError, match="even"):
+        chi2_quantile(0.99, 5)
     f, q = motion_model(0.5, 2, (1.0, 2.0))
     assert f.shape == q.shape == (4, 4) and q[1, 1] == pytest.approx(2.0 * 0.5**3 / 3)
 

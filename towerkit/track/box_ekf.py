@@ -28,10 +28,10 @@ from typing import Annotated
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
-from scipy.stats import chi2
 
 from towerkit.detect.noise import NoiseConfig
 from towerkit.evaluate.projection import JACOBIAN_STEPS_M, Attitude, BoxProjector
+from towerkit.track.kalman import chi2_quantile
 
 G_MPS2 = 9.80665
 PositiveFloat = Annotated[float, Field(gt=0.0)]
@@ -189,7 +189,7 @@ class BoxEkf:
 
     def _gate(self, dof: int) -> float:
         if dof not in self._gates:
-            self._gates[dof] = float(chi2.ppf(self.config.gate_probability, dof))
+            self._gates[dof] = chi2_quantile(self.config.gate_probability, dof)
         return self._gates[dof]
 
     def _disagrees(self, seed: np.ndarray, seed_sigma_m: np.ndarray) -> bool:

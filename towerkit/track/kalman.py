@@ -70,18 +70,24 @@ def update(x: np.ndarray, p: np.ndarray, h: np.ndarray, y: np.ndarray, s: np.nda
 
 
 def chi2_quantile(probability: float, dof: int) -> float:
-    """Chi-square quantile for 1 to 3 degrees of freedom (closed-form CDFs, bisection): the innovation gate."""
+    """Chi-square quantile (closed-form CDFs, bisection): the innovation gate. 1 to 3 degrees of freedom, and any
+    even number (the box EKF's 4 per camera): 1 - exp(-x/2) sum_{i < k/2} (x/2)^i / i!. No scipy: the tower
+    install has none."""
     if not 0.0 < probability < 1.0:
         raise ValueError(f"gate probability must be in (0, 1), got {probability}")
 
     def cdf(x: float) -> float:
         if dof == 1:
             return math.erf(math.sqrt(x / 2.0))
-        if dof == 2:
-            return 1.0 - math.exp(-x / 2.0)
         if dof == 3:
             return math.erf(math.sqrt(x / 2.0)) - math.sqrt(2.0 * x / math.pi) * math.exp(-x / 2.0)
-        raise ValueError(f"chi2_quantile supports 1 to 3 degrees of freedom, got {dof}")
+        if dof >= 2 and dof % 2 == 0:
+            half, term, total = x / 2.0, 1.0, 0.0
+            for i in range(dof // 2):
+                total += term
+                term *= half / (i + 1)
+            return 1.0 - math.exp(-half) * total
+        raise ValueError(f"chi2_quantile supports 1 to 3 or an even number of degrees of freedom, got {dof}")
 
     low, high = 0.0, 1.0
     while cdf(high) < probability:
