@@ -174,6 +174,9 @@ def paper(
     box_scale: bool = typer.Option(True, "--box-scale/--no-box-scale",
                                    help="The box-scale sensitivity stage (test boxes scaled 0.95-1.05, and the fitted "
                                         "per-camera correction; no training)"),
+    video: bool = typer.Option(True, "--video/--no-video",
+                               help="The video stage: test approaches rendered at 30 fps, the detector of `towerkit "
+                                    "run`, the model and the track filter on its boxes, the oracle beside it"),
     root: Path = root_option(),
     threads: int = typer.Option(2, "--threads", min=1, max=64,
                                 help="torch CPU threads (1 trains faster when other jobs share the cores)"),
@@ -198,6 +201,8 @@ def paper(
         overrides["fleet"] = None
     if not box_scale:
         overrides["box_scale"] = None
+    if not video:
+        overrides["video"] = None
     config = BenchmarkConfig.quick_config(**overrides) if quick else BenchmarkConfig.paper(**overrides)
     registry = Registry.discover(root)
 

@@ -20,6 +20,7 @@ from towerkit.cli import render as render_cli
 from towerkit.cli import run as run_cli
 from towerkit.cli import simulate as simulate_cli
 from towerkit.cli import train as train_cli
+from towerkit.cli import video as video_cli
 from towerkit.cli.errors import report_and_exit
 from towerkit.cli.extras import train_side, train_side_group
 
@@ -44,6 +45,7 @@ app.command("run")(run_cli.run)
 app.command("simulate")(train_side("simulate", simulate_cli.simulate))
 app.command("train")(train_side("train", train_cli.train))
 app.command("evaluate")(train_side("evaluate", evaluate_cli.evaluate))
+evaluate_cli.benchmark_app.command("video")(video_cli.benchmark_video)
 app.add_typer(train_side_group(evaluate_cli.benchmark_app, "benchmark"), name="benchmark")
 app.add_typer(train_side_group(render_cli.app, "render"), name="render")
 

@@ -19,7 +19,7 @@ import pandas as pd
 from towerkit.errors import DataError
 from towerkit.geo.bins import BIN_EDGES_NM, bin_labels, distance_bin_index
 
-__all__ = ["BIN_EDGES_NM", "DetectionScores", "match_frame", "score_detections", "score_files"]
+__all__ = ["BIN_EDGES_NM", "DetectionScores", "gate_px", "match_frame", "score_detections", "score_files"]
 
 
 @dataclass(frozen=True)
@@ -30,12 +30,17 @@ class DetectionScores:
     ignored_detections: int
 
 
+def gate_px(true_xywh: np.ndarray, min_gate_px: float) -> np.ndarray:
+    """(N,) the match gate of each true box: max(`min_gate_px`, half its longer side) (module docstring)."""
+    return np.maximum(min_gate_px, np.asarray(true_xywh, np.float64)[..., 2:].max(axis=-1) / 2)
+
+
 def match_frame(true_xywh: np.ndarray, det_xywh: np.ndarray, min_gate_px: float) -> list[tuple[int, int]]:
     """Greedy closest-first (truth index, detection index) pairs within each truth's gate."""
     if len(true_xywh) == 0 or len(det_xywh) == 0:
         return []
     dist = np.linalg.norm(true_xywh[:, None, :2] - det_xywh[None, :, :2], axis=2)
-    gate = np.maximum(min_gate_px, true_xywh[:, 2:].max(axis=1) / 2)
+    gate = gate_px(true_xywh, min_gate_px)
     ti, di = np.nonzero(dist <= gate[:, None])
     order = np.lexsort((di, ti, dist[ti, di]))
     used_t, used_d, pairs = set(), set(), []

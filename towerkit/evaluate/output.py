@@ -16,6 +16,7 @@ from towerkit.evaluate.plots import (
     plot_ood,
     plot_training_curves,
     plot_trajectories,
+    plot_video,
 )
 from towerkit.evaluate.report import render_markdown
 from towerkit.evaluate.suite import SuiteOutput
@@ -75,6 +76,8 @@ def write_report_dir(
         add(plot_methods(out / "methods.png", output.nominal, output.samples, bound))
     if report.ood is not None:
         add(plot_ood(out / "ood.png", report.ood))
+    if report.video is not None:
+        add(plot_video(out / "video.png", report.video))
     write_text_atomic(out / "metrics.json", report.to_json())
     write_text_atomic(out / "report.md", render_markdown(report, figures))
     return [out / "metrics.json", out / "report.md", *written]

@@ -8,7 +8,10 @@
 - `methods.png`: mean Euclidean error per bin of every method, the paper and the mean error an efficient estimator
   would make at the bound (log scale);
 - `ood.png`: mean Euclidean error per bin under each out-of-distribution condition, the reference model against the
-  geometric baseline, with the reference's nominal errors (log scale).
+  geometric baseline, with the reference's nominal errors (log scale);
+- `video.png`: the video Table II (towerkit.evaluate.video): mean and p95 Euclidean error per bin of the detector
+  and the oracle on the rendered frames, per frame and tracked, with the box-level rows; the detector's width and
+  height error per bin (median, and the std as bars).
 Boxes span the quartiles, whiskers the 5th to 95th percentiles; outliers are not drawn.
 """
 
@@ -22,7 +25,7 @@ import numpy as np
 
 from towerkit.evaluate.bound import BoundBin
 from towerkit.evaluate.accuracy import MethodResult
-from towerkit.evaluate.paper import PAPER_TABLE_II
+from towerkit.evaluate.paper import PAPER_TABLE_II, paper_row
 from towerkit.evaluate.samples import EvalSet
 from towerkit.evaluate.stats import BIN_EDGES_NM, bin_title, distance_bin_index
 from towerkit.files import write_bytes_atomic
@@ -245,6 +248,49 @@ def plot_ood(path: Path, ood: Any) -> Path | None:
     return _save(fig, path)
 
 
+def plot_video(path: Path, video: Any) -> Path | None:
+    """The video stage's figure (module docstring) from its report section; None when it was not scored."""
+    if video is None or video.status != "scored" or not video.rows:
+        return None
+    plt = _pyplot()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
+    x = np.array(BIN_EDGES_NM[1:])
+    styles = {(False, False): "o-", (False, True): "o--", (True, False): "s-", (True, True): "s--"}
+    colours = {False: "tab:red", True: "tab:blue"}
+    for row in video.rows:
+        oracle = row.detector == "oracle"
+        mean = np.array([np.nan if b.euclidean_m.mean is None else b.euclidean_m.mean for b in row.bins])
+        p95 = np.array([np.nan if b.euclidean_m.p95 is None else b.euclidean_m.p95 for b in row.bins])
+        left.plot(x, mean, styles[(oracle, row.tracked)], color=colours[oracle], label=row.name, ms=4)
+        left.plot(x, p95, "_", color=colours[oracle], ms=10, mew=1.5 if not row.tracked else 0.8)
+    for name, means in video.box_level.items():
+        left.plot(x, [np.nan if m is None else m for m in means], "^:", color="grey", ms=4, label=f"box level: {name}")
+    rows = [paper_row(float(e)) for e in x]
+    paper = [np.nan if r is None else r.euclidean_m[0] for r in rows]
+    left.plot(x, paper, "k*", ms=7, label="paper, Table II")
+    left.set_yscale("log")
+    left.set_ylabel("Euclidean error (m): mean (points), p95 (bars)", fontsize=8)
+    left.set_title("position error on rendered frames", fontsize=10)
+    left.legend(fontsize=6)
+    for detector, colour, shift in ((video.detector.get("backend", "?"), "tab:red", -0.12), ("oracle", "tab:blue", 0.12)):
+        pooled = [video.box_error(detector, label) for label in video.labels]
+        for k, (axis, marker) in enumerate((("width", "o"), ("height", "s"))):
+            median = np.array([np.nan if b is None or getattr(b, f"{axis}_bias_median_px") is None
+                               else getattr(b, f"{axis}_bias_median_px") for b in pooled])
+            std = np.array([np.nan if b is None or getattr(b, f"{axis}_std_px") is None
+                            else getattr(b, f"{axis}_std_px") for b in pooled])
+            right.errorbar(x + shift + 0.06 * k, median, yerr=std, fmt=marker + ("-" if k == 0 else ":"), color=colour,
+                           ms=4, capsize=2, label=f"{detector} {axis}")
+    right.axhline(0.0, color="k", lw=0.6)
+    right.set_ylabel("box error, detected - true (px): median, std bars", fontsize=8)
+    right.set_title("chosen boxes against the renderer's truth", fontsize=10)
+    right.legend(fontsize=6)
+    for ax in (left, right):
+        ax.set_xticks(x, [bin_title(e) for e in x], fontsize=8)
+        ax.grid(alpha=0.3, which="both")
+    return _save(fig, path)
+
+
 FIGURE_CAPTIONS = {
     "training_curves.png": "Fig. 7: latitude and longitude MAPE and validation error during training",
     "trajectories.png": "Fig. 8: predicted versus true tracks of the test scenarios (runway frame)",
@@ -254,5 +300,7 @@ FIGURE_CAPTIONS = {
     "methods.png": "Mean Euclidean error of every method, the paper and the bound",
     "ood.png": "Out of distribution: mean Euclidean error per bin under each condition, the reference model against "
     "the geometric baseline (95 % approach-bootstrap intervals), with its nominal errors",
+    "video.png": "Video Table II: the detector and the oracle on rendered frames, per frame and tracked, beside the "
+    "box-level rows; the detector's box width and height error per bin",
 }
 

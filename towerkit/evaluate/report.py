@@ -16,6 +16,7 @@ from towerkit.evaluate.paper import PAPER_TABLE_II
 from towerkit.evaluate.fleet import fleet_section
 from towerkit.evaluate.result import EvaluationReport, PaperCheck
 from towerkit.evaluate.stats import Summary, bin_title
+from towerkit.evaluate.video import video_section
 
 DEFINITIONS = (
     "Errors are prediction minus truth. Latitude/longitude errors are signed, in 1e-5 degrees. Along-track and "
@@ -344,6 +345,7 @@ def render_markdown(report: EvaluationReport, figures: Sequence[tuple[str, str]]
     lines += ood_section(report)
     lines += fleet_section(report)
     lines += box_scale_section(report.box_scale)
+    lines += video_section(report.video)
     if ref is not None:
         lines += [f"## Breakdowns ({ref.method})", "", "By time of day:", "", breakdown_table(ref.by_time_of_day, "time"), "",
                   "By number of cameras that detected the aircraft:", "",

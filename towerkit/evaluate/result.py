@@ -22,6 +22,7 @@ from towerkit.evaluate.ood import OodReport
 from towerkit.evaluate.fleet import FleetReport
 from towerkit.evaluate.paper import PAPER_MAPE_PCT, PAPER_TABLE_II, paper_row
 from towerkit.evaluate.stats import BIN_EDGES_NM, bin_labels
+from towerkit.evaluate.video import VideoReport
 
 SCHEMA_VERSION = 1
 
@@ -112,6 +113,9 @@ class EvaluationReport(_Frozen):
     #: Box-scale sensitivity (towerkit.workflows.box_scale): test boxes scaled in width / height, before and after
     #: the fitted per-camera correction.
     box_scale: BoxScaleReport | None = None
+    #: The video Table II (towerkit.workflows.video): the reference model on a detector's boxes in rendered frames
+    #: and on the oracle's, per frame and tracked, the detector's box errors and the stage's times.
+    video: VideoReport | None = None
     paper_mape_pct: float = PAPER_MAPE_PCT
     timings_s: dict[str, float] = {}
     notes: tuple[str, ...] = ()

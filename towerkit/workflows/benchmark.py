@@ -15,10 +15,15 @@
 7. box-scale sensitivity (towerkit.workflows.box_scale): the test boxes scaled by a few per cent in width and in
    height, the reference run and the geometric baseline, before and after a per-camera correction fitted through the
    frozen reference model on one validation approach (no training, so `--reuse` re-scores it);
-8. write the report directory (report.md, metrics.json, PNG figures, predictions.csv).
+8. video (towerkit.workflows.video): the test approaches rendered for both cameras at 30 fps, the detector of
+   `towerkit run` on the frames, the reference model and the track filter on its boxes, the oracle on the same
+   frames, and the detector's box errors: the video Table II beside the box-level one (no training; rendered and
+   detected streams are cached by content hash, so `--reuse` re-scores without re-rendering);
+9. write the report directory (report.md, metrics.json, PNG figures, predictions.csv).
 
 Layout of OUT: data/ (the dataset), runs/learned/, runs/one-view-<camera>/, runs/two-view-short/ (run directories),
-robustness/ (its datasets and runs), ood/<condition>/ (the re-flown test scenarios), then the report files at the top. Training runs use a fixed number of epochs
+robustness/ (its datasets and runs), ood/<condition>/ (the re-flown test scenarios), video/ (the stream cache), then
+the report files at the top. Training runs use a fixed number of epochs
 and samples per epoch so that the same command gives the same table; `max_minutes` is only a safety net (a run that
 hits it says so in the report).
 """
@@ -42,6 +47,7 @@ from towerkit.evaluate.box_scale_fit import BoxScaleFitConfig
 from towerkit.workflows.box_scale import BoxScaleConfig
 from towerkit.workflows.ood import OodConfig
 from towerkit.workflows.robustness import SHORT_TWO_VIEW, RobustnessConfig
+from towerkit.workflows.video import VideoConfig
 from towerkit.sim.observation.dataset import DatasetConfig
 from towerkit.train.config import AddCameraConfig, PhaseConfig, TrainConfig
 
@@ -60,6 +66,7 @@ MASTER_SEED = 20261216
 ROBUSTNESS_STAGE = "robustness: simulate and train"
 FLEET_STAGE = "mixed fleet: simulate, train, score"
 BOX_SCALE_STAGE = "box scale"
+VIDEO_STAGE = "video: render, detect, score"
 
 #: Stage callback: (stage description, stages done, stages in all).
 StageProgress = Callable[[str, int, int], None]
@@ -120,6 +127,9 @@ class BenchmarkConfig(BaseModel):
     #: The box-scale sensitivity stage (None: skip): test boxes scaled in width / height, and the per-camera
     #: correction fitted on a validation approach (towerkit.workflows.box_scale); no training.
     box_scale: BoxScaleConfig | None = BoxScaleConfig()
+    #: The video stage (None: skip): the video Table II from rendered frames and the detector of `towerkit run`
+    #: (towerkit.workflows.video); no training.
+    video: VideoConfig | None = VideoConfig()
     quick: bool = False
     #: Reuse an existing dataset directory / trained run instead of simulating / training (same protocol checks).
     data_dir: Path | None = None
@@ -165,6 +175,7 @@ class BenchmarkConfig(BaseModel):
             "ood": OodConfig(conditions=QUICK_CONDITIONS),
             "fleet": None,
             "box_scale": BoxScaleConfig(factors=(0.95, 1.05), axes=("width",), fit=BoxScaleFitConfig(min_frames=20)),
+            "video": VideoConfig(start_nm=5.0, max_seconds=4.0),
             "quick": True,
         }
         settings.update(overrides)
@@ -217,6 +228,7 @@ def run_paper_benchmark(
     stages += ["out of distribution"] if config.ood is not None else []
     stages += [FLEET_STAGE] if config.fleet is not None else []
     stages += [BOX_SCALE_STAGE] if config.box_scale is not None else []
+    stages += [VIDEO_STAGE] if config.video is not None else []
     notes: list[str] = [protocol_note(config.dataset.seed)]
 
     def begin(i: int) -> float:
@@ -317,6 +329,15 @@ def run_paper_benchmark(
         output = with_box_scale(output, run_box_scale(models, data_dir, output, config.box_scale, config.suite,
                                                       registry, suite_progress))
         seconds[BOX_SCALE_STAGE] = time.perf_counter() - started
+    if config.video is not None:
+        from towerkit.workflows.video import run_video_stage, with_video
+
+        started = begin(stages.index(VIDEO_STAGE))
+        video_config = config.video.model_copy(update={"reuse": config.video.reuse or config.reuse})
+        video = run_video_stage(models[REFERENCE], data_dir, out / "video", output.report, video_config, registry,
+                                suite_progress, config.threads)
+        output = replace(output, report=with_video(output.report, video))
+        seconds[VIDEO_STAGE] = time.perf_counter() - started
     write_output(out, output, models)
     if stage is not None:
         stage("done", len(stages), len(stages))

@@ -260,7 +260,7 @@ def _run_clip(bundle_path: Path, videos: dict[str, Path], truth_csv: Path, track
     import pandas as pd
 
     from towerkit.bundle import open_bundle
-    from towerkit.detect.spec import DetectorSpec
+    from towerkit.detect.backends.oracle import oracle_spec
     from towerkit.runtime import RuntimeConfig, open_sink, run_video
 
     bundle = open_bundle(bundle_path)
@@ -269,8 +269,7 @@ def _run_clip(bundle_path: Path, videos: dict[str, Path], truth_csv: Path, track
     rows: list[Any] = []
     summary = run_video(bundle, videos, [open_sink(tracks, bundle.manifest.output.with_height)], RuntimeConfig(),
                         notify, annotated, rows.append, truth)
-    oracle = DetectorSpec(backend="oracle", mode="direct", settings={"seed": seed},
-                          camera_settings={c: {"truth_csv": str(truth_csv), "camera_id": c} for c in videos})
+    oracle = oracle_spec(seed, truth_csv={c: truth_csv for c in videos})
     oracle_rows: list[Any] = []
     oracle_summary = run_video(bundle, videos, [open_sink(tracks.with_name("tracks-oracle.csv"), bundle.manifest.output.with_height)],
                                RuntimeConfig(detector=oracle), notify, None, oracle_rows.append)

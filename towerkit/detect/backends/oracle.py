@@ -11,7 +11,7 @@ or (from the command line) `truth_csv=PATH camera_id=ID` with the truth CSV sche
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +22,7 @@ from towerkit.detect.detections import Detections
 from towerkit.detect.protocol import DetectorInfo, check_image
 from towerkit.errors import DetectorError
 
-__all__ = ["OracleDetector", "OracleSettings", "create"]
+__all__ = ["OracleDetector", "OracleSettings", "create", "oracle_spec"]
 
 TruthFn = Callable[[int], Any]
 
@@ -149,6 +149,20 @@ def create(truth: TruthFn | Sequence[Any] | np.ndarray | None = None, noise: Any
     else:
         source = _truth_from_sequence(truth)
     return OracleDetector(source, _noise_model(noise), config)
+
+
+def oracle_spec(seed: int, noise: Any = None, truth_csv: Mapping[str, str | Path] | None = None) -> Any:
+    """The oracle as a detection stage (a `DetectorSpec`): whole frames (its boxes come from truth, not pixels, so
+    no tiles and no running mean), frame i's noise drawn from (seed, i), through `noise` (a NoiseConfig or its
+    fields; None: the default model) and, per camera, the truth file `truth_csv[camera_id]` (None: the caller passes
+    `truth=` to the backend). The demo's clip and the benchmark's video stage both score their oracle rows with it."""
+    from towerkit.detect.spec import DetectorSpec
+
+    settings: dict[str, Any] = {"seed": int(seed)}
+    if noise is not None:
+        settings["noise"] = noise.model_dump(mode="json") if hasattr(noise, "model_dump") else dict(noise)
+    cameras = {c: {"truth_csv": str(path), "camera_id": c} for c, path in (truth_csv or {}).items()}
+    return DetectorSpec(backend="oracle", mode="direct", settings=settings, camera_settings=cameras)
 
 
 create.settings_model = OracleSettings  # type: ignore[attr-defined]  # `towerkit detectors show oracle`
