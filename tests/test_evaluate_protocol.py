@@ -138,7 +138,7 @@ def test_retrained_miscalibration_rows_differ_from_nominal_and_the_bump_is_recov
     out = tmp_path / "bench"
     report = run_paper_benchmark(out, config, registry(), stage=lambda name, *_: stages.append(name)).output.report
     assert stages == ["simulate", "train learned", "train two-view (short schedule)", "robustness: simulate and train",
-                      "evaluate", "out of distribution", "box scale", "done"]
+                      "evaluate", "out of distribution", "box scale", "video: render, detect, score", "done"]
     conditions = {c.condition: c for c in report.robustness}
     miscal = conditions["miscalibration 0.5 deg common"]  # replaces the suite's geometric-only row of that name
     assert [m.method for m in miscal.methods] == [robustness.SHORT_TWO_VIEW, GEOMETRIC]

@@ -125,7 +125,11 @@ def test_benchmark_reuses_a_dataset_and_a_run_and_reports_its_stages(dataset, ru
         suite=SuiteOptions(baselines=False, bound=False, camera_missing=False, miscalibration_deg=(), noise_factor=None),
     )
     outcome = run_paper_benchmark(tmp_path / "bench", config, registry(), stage=lambda *a: stages.append(a))
-    assert [s[0] for s in stages] == ["simulate", "train learned", "evaluate", "out of distribution", "box scale", "done"]
+    assert [s[0] for s in stages] == ["simulate", "train learned", "evaluate", "out of distribution", "box scale",
+                                      "video: render, detect, score", "done"]
+    video = outcome.output.report.video  # a dataset at 0.5 fps: nothing to render at the cameras' 30 fps
+    assert video is not None and video.status == "skipped" and "0.5 fps" in video.reason
+    assert "Not run:" in (tmp_path / "bench" / "report.md").read_text()
     assert not (tmp_path / "bench" / "data").exists() and not (tmp_path / "bench" / "runs").exists()
     report = outcome.output.report
     assert "--quick" in report.title and report.reference_method == "learned"

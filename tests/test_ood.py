@@ -173,7 +173,8 @@ def test_benchmark_runs_the_stage_after_the_evaluation(dataset, run_dir, tmp_pat
     stages: list[str] = []
     out = tmp_path / "bench"
     outcome = run_paper_benchmark(out, config, registry(), stage=lambda name, *_: stages.append(name))
-    assert stages == ["simulate", "train learned", "evaluate", "out of distribution", "box scale", "done"]
+    assert stages == ["simulate", "train learned", "evaluate", "out of distribution", "box scale",
+                      "video: render, detect, score", "done"]
     metrics = json.loads((out / "metrics.json").read_text())
     assert [c["status"] for c in metrics["ood"]["conditions"]] == ["scored", "skipped"]
     assert metrics["ood"]["conditions"][0]["data_dir"] == str(out / "ood" / "start-150-m-high")

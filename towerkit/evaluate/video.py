@@ -222,7 +222,7 @@ def _table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
 
 
 NOTE = (
-    "The five test approaches rendered for both cameras ({frames}) and run through the detection stage of "
+    "{n} test approach(es) rendered for {cameras} ({frames}) and run through the detection stage of "
     "`towerkit run` (detector `{detector}`, mode {mode}: running mean, ROI, box selection), then the reference "
     "model per frame-set and the causal track filter (sigma table from the run's validation metrics). The oracle "
     "reads the renderer's true boxes through the box-level noise model the model was trained on, on the same frames: "
@@ -239,7 +239,8 @@ def video_section(report: VideoReport | None) -> list[str]:
     if report.status == "skipped":
         return out + [f"Not run: {report.reason}", ""]
     mode = report.detector.get("mode", "?")
-    out += [NOTE.format(frames=report.frames, detector=report.detector.get("backend", "?"), mode=mode), ""]
+    out += [NOTE.format(n=len(report.scenarios), cameras=", ".join(report.cameras), frames=report.frames,
+                        detector=report.detector.get("backend", "?"), mode=mode), ""]
     titles = [bin_title(label) for label in report.labels]
     rows = [[r.name] + [f"{_f(b.euclidean_m.mean)} ({_f(b.detection_rate, 3)})" for b in r.bins]
             + [f"{_f(r.overall.euclidean_m.mean)} ({_f(r.overall.detection_rate, 3)})"] for r in report.rows]

@@ -178,7 +178,7 @@ def write_cached(cache_dir: Path, job: StreamJob, key: str, result: StreamResult
         columns.update({f"{prefix}_{name}": boxes[:, i] for i, name in enumerate(XYWH)})
     columns.update(det_count=result.detector_count, det_pass=result.detector_pass.astype(str))
     table, meta = _paths(cache_dir, job, key)
-    write_csv_atomic(table, pd.DataFrame(columns), float_format="%.6f")
+    write_csv_atomic(table, pd.DataFrame(columns), float_format="%.17g")  # exact: a re-score is identical
     write_json_atomic(meta, {"key": key, "scenario_id": job.scenario_id, "camera_id": job.camera.id,
                              "frames": len(result.frames), "render_s": result.render_s, "detect_s": result.detect_s,
                              "oracle_s": result.oracle_s})
