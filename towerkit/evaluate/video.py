@@ -87,7 +87,8 @@ class BoxErrorBin(_Frozen):
 
 
 class StreamStat(_Frozen):
-    """One (scenario, camera) stream: frames, whether it came from the cache, and its CPU seconds."""
+    """One (scenario, camera) stream: frames, whether it came from the cache, its seconds per part (wall clock in
+    its worker) and its CPU seconds per part (`cpu_s`)."""
 
     scenario_id: str
     camera_id: str
@@ -97,6 +98,7 @@ class StreamStat(_Frozen):
     render_s: float
     detect_s: float
     oracle_s: float
+    cpu_s: dict[str, float] = {}
     passes: dict[str, int] = {}
 
 
@@ -117,8 +119,8 @@ class VideoReport(_Frozen):
     box_level: dict[str, tuple[float | None, ...]] = {}
     box_errors: tuple[BoxErrorBin, ...] = ()
     streams: tuple[StreamStat, ...] = ()
-    #: Stage seconds: render / detect / oracle (CPU, summed over streams), streams_wall (the pool), estimate,
-    #: track, score, total.
+    #: Stage seconds: render / detect / oracle (wall clock in the workers, summed over streams; `*_cpu` the same
+    #: parts' CPU time), streams_wall (the pool), estimate, track, score, total (wall clock).
     seconds: dict[str, float] = {}
     workers: int = 1
     #: 1-minute load average of the machine when the stage started and ended.

@@ -186,7 +186,9 @@ def run_video_stage(run_dir: Path, data_dir: Path, cache_dir: Path, box_level: E
     reference = box_level.reference_method if box_level is not None else None
     means = box_level_means(box_level.nominal, [reference or "", TRACKED]) if box_level is not None else {}
     seconds = {"render": sum(r.render_s for r in results), "detect": sum(r.detect_s for r in results),
-               "oracle": sum(r.oracle_s for r in results), "streams_wall": wall_s, **timed,
+               "oracle": sum(r.oracle_s for r in results),
+               **{f"{part}_cpu": sum(r.cpu.get(part, 0.0) for r in results) for part in ("render", "detect", "oracle")},
+               "streams_wall": wall_s, **timed,
                "score": time.perf_counter() - t0}
     seconds["total"] = time.perf_counter() - started
     load_end = _load()
@@ -197,7 +199,8 @@ def run_video_stage(run_dir: Path, data_dir: Path, cache_dir: Path, box_level: E
         box_level=means, box_errors=tuple(box_errors),
         streams=tuple(StreamStat(scenario_id=j.scenario_id, camera_id=r.camera_id, time_of_day=j.time_of_day,
                                  frames=len(r.frames), cached=r.cached, render_s=round(r.render_s, 2),
-                                 detect_s=round(r.detect_s, 2), oracle_s=round(r.oracle_s, 2), passes=r.passes())
+                                 detect_s=round(r.detect_s, 2), oracle_s=round(r.oracle_s, 2),
+                                 cpu_s={k: round(v, 2) for k, v in r.cpu.items()}, passes=r.passes())
                       for j, r in zip(jobs, results)),
         seconds={k: round(v, 1) for k, v in seconds.items()}, workers=config.workers or workers,
         load_average=None if load_start is None or load_end is None else (load_start, load_end),

@@ -20,7 +20,7 @@ import json
 import time
 import zlib
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -65,7 +65,9 @@ class StreamJob:
 @dataclass(frozen=True)
 class StreamResult:
     """Per frame of one stream: the true box and whether it is visible, the detector's chosen box (NaN: none),
-    its number of detections and which pass ran, the oracle's chosen box; CPU seconds per part."""
+    its number of detections and which pass ran, the oracle's chosen box. Seconds per part, wall clock in the
+    worker (`*_s`: on a loaded machine, time waiting for a core included) and CPU time of the worker (`cpu`:
+    part -> seconds, what the part costs whatever else runs)."""
 
     scenario_id: str
     camera_id: str
@@ -79,6 +81,7 @@ class StreamResult:
     render_s: float
     detect_s: float
     oracle_s: float
+    cpu: dict[str, float] = field(default_factory=dict)
     cached: bool = False
 
     def passes(self) -> dict[str, int]:
@@ -131,29 +134,30 @@ def run_stream(job: StreamJob) -> StreamResult:
 
     camera = CameraModel.from_descriptor(job.camera, job.airport)
     aircraft = aircraft_type(job.aircraft)
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     background = camera_background(camera, job.time_of_day, job.render)
     truth, visible = observe_boxes(job.trajectory, camera, aircraft)  # the renderer's truth (it projects the same)
     truth, visible = np.asarray(truth, np.float64), np.asarray(visible, bool)
     frames = render_frames(job.trajectory, camera, aircraft, job.time_of_day, seed=job.seed, config=job.render,
                            background=background)
-    render_s = time.perf_counter() - started
+    render_s, render_cpu = time.perf_counter() - started, time.process_time() - cpu_started
     stage = detection_stage(job.detector, camera.id)
     oracle = DetectionStage(create_detector(job.oracle.backend, truth=lambda i: (truth[i:i + 1], visible[i:i + 1]),
                                             **job.oracle.settings_for(camera.id)), job.oracle)
     n = len(job.trajectory)
     chosen, oracle_chosen = np.full((n, 4), np.nan), np.full((n, 4), np.nan)
     count, passes = np.zeros(n, np.int64), np.zeros(n, np.int8)
-    detect_s = oracle_s = 0.0
+    detect_s = oracle_s = detect_cpu = oracle_cpu = 0.0
     for k in range(n):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         image = next(frames)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         found = stage(image)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
         by_oracle = oracle(image)
-        t3 = time.perf_counter()
+        t3, c3 = time.perf_counter(), time.process_time()
         render_s, detect_s, oracle_s = render_s + t1 - t0, detect_s + t2 - t1, oracle_s + t3 - t2
+        render_cpu, detect_cpu, oracle_cpu = render_cpu + c1 - c0, detect_cpu + c2 - c1, oracle_cpu + c3 - c2
         count[k] = len(found.detections)
         passes[k] = PASS_CODES.index(stage.last_pass) if stage.last_pass in PASS_CODES else 0
         if found.chosen is not None:
@@ -161,7 +165,8 @@ def run_stream(job: StreamJob) -> StreamResult:
         if by_oracle.chosen is not None:
             oracle_chosen[k] = by_oracle.chosen_xywh
     return StreamResult(job.scenario_id, camera.id, np.asarray(job.frames, np.int64), truth, visible, chosen, count,
-                        np.array(PASS_CODES, dtype=object)[passes], oracle_chosen, render_s, detect_s, oracle_s)
+                        np.array(PASS_CODES, dtype=object)[passes], oracle_chosen, render_s, detect_s, oracle_s,
+                        {"render": render_cpu, "detect": detect_cpu, "oracle": oracle_cpu})
 
 
 def _paths(cache_dir: Path, job: StreamJob, key: str) -> tuple[Path, Path]:
@@ -181,7 +186,7 @@ def write_cached(cache_dir: Path, job: StreamJob, key: str, result: StreamResult
     write_csv_atomic(table, pd.DataFrame(columns), float_format="%.17g")  # exact: a re-score is identical
     write_json_atomic(meta, {"key": key, "scenario_id": job.scenario_id, "camera_id": job.camera.id,
                              "frames": len(result.frames), "render_s": result.render_s, "detect_s": result.detect_s,
-                             "oracle_s": result.oracle_s})
+                             "oracle_s": result.oracle_s, "cpu": result.cpu})
 
 
 def read_cached(cache_dir: Path, job: StreamJob, key: str) -> StreamResult | None:
@@ -202,7 +207,8 @@ def read_cached(cache_dir: Path, job: StreamJob, key: str) -> StreamResult | Non
     return StreamResult(job.scenario_id, job.camera.id, rows["frame"].to_numpy(np.int64), boxes("true"),
                         rows["visible"].to_numpy(bool), boxes("det"), rows["det_count"].to_numpy(np.int64),
                         rows["det_pass"].astype(str).to_numpy(object), boxes("oracle"), float(info["render_s"]),
-                        float(info["detect_s"]), float(info["oracle_s"]), cached=True)
+                        float(info["detect_s"]), float(info["oracle_s"]),
+                        {k: float(v) for k, v in info.get("cpu", {}).items()}, cached=True)
 
 
 def _init_worker() -> None:
