@@ -87,3 +87,26 @@ def test_oracle_needs_truth_and_valid_noise(registry):
         registry.create("oracle", truth=[], noise="loud")
     with pytest.raises(DetectorError, match=r"boxes \(N, 4\)"):
         registry.create("oracle", truth=lambda i: np.zeros((2, 3)))(FRAME)
+
+
+def test_oracle_spec_is_a_stage_through_the_noise_model_it_names():
+    from towerkit.detect.backends.oracle import oracle_spec
+    from towerkit.detect.noise import NoiseConfig
+    from towerkit.detect.registry import create_detector
+    from towerkit.detect.stage import DetectionStage
+
+    exact = NoiseConfig(centre_sigma_px=0.0, size_sigma_px=0.0, size_sigma_frac=0.0, miss_prob_large=0.0,
+                        miss_prob_small=0.0)
+    image = np.zeros((100, 200, 3), np.uint8)
+    truth = [np.array([[100.0, 50.0, 30.0, 8.0]])] * 3
+
+    def chosen(spec):
+        stage = DetectionStage(create_detector("oracle", truth=truth, **spec.settings_for("c")), spec)
+        assert stage.mode == "direct" and stage.temporal is None  # truth, not pixels: no tiles, no running mean
+        return [stage(image).chosen_xywh for _ in truth]
+
+    assert all(np.array_equal(box, truth[0][0]) for box in chosen(oracle_spec(7, exact)))
+    noisy = chosen(oracle_spec(7))  # the default model: jittered, the same on every run of one seed
+    assert not np.array_equal(noisy[0], truth[0][0]) and np.array_equal(noisy[1], chosen(oracle_spec(7))[1])
+    assert not np.array_equal(noisy[1], chosen(oracle_spec(8))[1])
+    assert oracle_spec(1, truth_csv={"c": "t.csv"}).settings_for("c") == {"seed": 1, "truth_csv": "t.csv", "camera_id": "c"}
