@@ -180,3 +180,15 @@ def test_benchmark_video_writes_the_section_beside_the_box_level_report(bench, t
     assert "## Video Table II" in text and "video.png" in text
     assert (out / "video.png").read_bytes()[:4] == b"\x89PNG"
     assert json.loads((out / "metrics.json").read_text())["video"]["rows"][0]["bins"][1]["frame_sets"] == 30
+
+
+def test_a_bin_over_the_box_level_ratio_gets_a_note_with_its_box_errors(staged):
+    from towerkit.evaluate.video import miss_notes
+
+    report, _, _ = staged
+    mean = report.row("contrast, per frame").bins[1].euclidean_m.mean
+    assert miss_notes(report.rows, (None, mean, None, None, None), report.box_errors, "contrast", 0.5, 0.03) == []
+    (note,) = miss_notes(report.rows, (None, mean / 2.0, None, None, None), report.box_errors, "contrast", 0.5, 0.03)
+    pooled = report.box_error("contrast", "(2,4]")
+    assert note.startswith(f"4 NM: contrast per frame {mean:.1f} m against {mean / 2:.1f} m box level (2.00x")
+    assert f"width {pooled.width_bias_median_px:+.2f} px median" in note and "the oracle on the same frames" in note

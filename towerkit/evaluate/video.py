@@ -213,6 +213,36 @@ def box_level_means(methods: Sequence[object], names: Sequence[str]) -> dict[str
     return out
 
 
+def miss_notes(rows: Sequence[VideoRow], box_level: Sequence[float | None], box_errors: Sequence[BoxErrorBin],
+               detector: str, size_sigma_px: float, size_sigma_frac: float) -> list[str]:
+    """One line per bin where the detector's per-frame mean is over BOX_LEVEL_RATIO x the box-level mean: by how
+    much, the oracle's mean on the same frames (the estimator's share), and the bin's box errors beside the noise
+    model the estimator learnt (unbiased sizes, sigma `size_sigma_px` + `size_sigma_frac` x size)."""
+    per_frame = next((r for r in rows if r.detector == detector and not r.tracked), None)
+    oracle = next((r for r in rows if r.detector == "oracle" and not r.tracked), None)
+    if per_frame is None:
+        return []
+    out = []
+    for k, b in enumerate(per_frame.bins):
+        ref = box_level[k] if k < len(box_level) else None
+        mean = b.euclidean_m.mean
+        if mean is None or not ref or mean <= BOX_LEVEL_RATIO * ref:
+            continue
+        box = next((e for e in box_errors if (e.detector, e.label, e.camera, e.time_of_day) == (detector, b.label, "all", "all")), None)
+        o = None if oracle is None else oracle.bins[k].euclidean_m.mean
+        text = (f"{bin_title(b.label)}: {detector} per frame {mean:.1f} m against {ref:.1f} m box level "
+                f"({mean / ref:.2f}x, {BOX_LEVEL_RATIO:g}x allowed); the oracle on the same frames {_f(o)} m")
+        if box is not None and box.true_width_median_px is not None:
+            sigma = size_sigma_px + size_sigma_frac * box.true_width_median_px
+            text += (f"; {detector} boxes: width {_f(box.width_bias_median_px, 2, True)} px median "
+                     f"(std {_f(box.width_std_px, 2)}), height {_f(box.height_bias_median_px, 2, True)} px "
+                     f"(std {_f(box.height_std_px, 2)}), centre {_f(box.centre_err_median_px, 2)} px, recall "
+                     f"{_f(box.recall, 3)}, against the unbiased +-{sigma:.2f} px width the model learnt "
+                     f"(true width {box.true_width_median_px:.1f} px); along-track bias {_f(b.along_m.mean, 1, True)} m")
+        out.append(text)
+    return out
+
+
 def _f(value: float | None, digits: int = 1, signed: bool = False) -> str:
     if value is None:
         return "-"
@@ -285,4 +315,4 @@ def video_section(report: VideoReport | None) -> list[str]:
 
 
 __all__ = ["BOX_LEVEL_RATIO", "BoxErrorBin", "StreamStat", "VideoBin", "VideoReport", "VideoRow", "box_error_bins",
-           "box_level_means", "video_row", "video_section"]
+           "box_level_means", "miss_notes", "video_row", "video_section"]

@@ -37,7 +37,7 @@ from towerkit.evaluate.stats import BIN_EDGES_NM, bin_labels, bin_title
 from towerkit.evaluate.suite import Progress, learned_result
 from towerkit.evaluate.tracking import TRACKED, tracked_result
 from towerkit.evaluate.video import (
-    BOX_LEVEL_RATIO, StreamStat, VideoReport, box_error_bins, box_level_means, video_row,
+    BOX_LEVEL_RATIO, StreamStat, VideoReport, box_error_bins, box_level_means, miss_notes, video_row,
 )
 from towerkit.sim.rendering.render import RenderConfig
 from towerkit.workflows.video_streams import StreamJob, StreamResult, oracle_seed, run_streams
@@ -190,6 +190,9 @@ def run_video_stage(run_dir: Path, data_dir: Path, cache_dir: Path, box_level: E
                **{f"{part}_cpu": sum(r.cpu.get(part, 0.0) for r in results) for part in ("render", "detect", "oracle")},
                "streams_wall": wall_s, **timed,
                "score": time.perf_counter() - t0}
+    noise = NoiseConfig.model_validate(dataset.manifest["noise_model"]["config"])
+    reference_means = means.get(reference or "", ())
+    misses = miss_notes(rows, reference_means, box_errors, detector, noise.size_sigma_px, noise.size_sigma_frac)
     seconds["total"] = time.perf_counter() - started
     load_end = _load()
     return VideoReport(
@@ -204,7 +207,8 @@ def run_video_stage(run_dir: Path, data_dir: Path, cache_dir: Path, box_level: E
                       for j, r in zip(jobs, results)),
         seconds={k: round(v, 1) for k, v in seconds.items()}, workers=config.workers or workers,
         load_average=None if load_start is None or load_end is None else (load_start, load_end),
-        notes=(f"estimator: {run_dir} (torch); {source}", f"{len(video)} frame-sets rendered, {len(jobs)} streams"),
+        notes=(f"estimator: {run_dir} (torch); {source}", f"{len(video)} frame-sets rendered, {len(jobs)} streams",
+               *misses),
     )
 
 
