@@ -166,35 +166,41 @@ def _transcode(frame: np.ndarray, codec: str) -> np.ndarray:
 
 
 def score_live(times: Sequence[str] | None = None, every: int = 15, codec: str = "raw", detector: str = "contrast",
-               settings: dict[str, Any] | None = None, mode: str = "auto", temporal: int | None = None
-               ) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Render, (optionally) JPEG-compress and detect every benchmark stream without files; with `temporal` > 1
-    (None: what the backend's info asks for, as the CLI and the runtime do) the stage runs on the running mean
-    over each scored frame and the 2 x temporal - 1 consecutive frames before it (a fresh stage per scored
-    frame). Returns one row per (time, camera) and the per-bin table of every stream pooled per time of day."""
+               settings: dict[str, Any] | None = None, mode: str = "auto", temporal: int | None = None,
+               seed: int = 0) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """Render, (optionally) JPEG-compress and detect every benchmark stream of the scenarios of `seed` without
+    files; with `temporal` > 1 (None: what the backend's info asks for, as the CLI and the runtime do) the stage
+    runs on the running mean over each scored frame and the 2 x temporal - 1 consecutive frames before it (a fresh
+    stage per scored frame). Returns one row per (time, camera), the per-bin table of every stream pooled per time
+    of day, and the size errors of the box the stage chose for the aircraft (`towerkit.detect.box_errors`, one
+    row per scored frame where it is the aircraft, with `time`)."""
+    from towerkit.detect.box_errors import box_size_errors
     from towerkit.detect.io import detections_frame
     from towerkit.detect.scores import score_detections
     from towerkit.detect.registry import create_detector
     from towerkit.detect.spec import DetectorSpec
     from towerkit.detect.stage import DetectionStage, temporal_frames_for
 
-    rows, pooled = [], {}
+    rows, pooled, sizes = [], {}, []
     spec = DetectorSpec(backend=detector, settings=settings or {}, mode=mode, temporal_frames=temporal)
     temporal = temporal_frames_for(create_detector(detector, **spec.settings), temporal)
     burst = 1 if temporal <= 1 else 2 * temporal  # long enough for the running mean to settle
-    for stream in benchmark_streams(times, every=every, burst=burst):
+    for stream in benchmark_streams(times, every=every, burst=burst, master_seed=seed):
         backend = create_detector(detector, **spec.settings)
-        found, busy = [], 0.0
+        found, chosen, busy = [], [], 0.0
         for i, burst in enumerate(stream.frames()):
             stage = DetectionStage(backend, spec)
             for frame in burst[:-1]:  # the frames before the scored one, into the running mean
                 stage(_transcode(frame, codec))
             frame = _transcode(burst[-1], codec)
             start = time.perf_counter()
-            found.append((i, i / 30.0, stream.camera_id, stage(frame).detections))
+            result = stage(frame)
             busy += time.perf_counter() - start
+            found.append((i, i / 30.0, stream.camera_id, result.detections))
+            chosen.append(np.full(4, np.nan) if result.chosen is None else result.chosen_xywh)
         dets = detections_frame(found)
         truth = stream.truth.assign(visible=stream.truth["visible"].astype(bool))
+        sizes.append(box_size_errors(truth, np.array(chosen)).assign(time=stream.time_of_day))
         rows.append(_row(stream.time_of_day, stream.camera_id, score_detections(dets, truth).table,
                          1000 * busy / max(len(found), 1)))
         pooled.setdefault(stream.time_of_day, []).append((dets, truth))
@@ -203,7 +209,26 @@ def score_live(times: Sequence[str] | None = None, every: int = 15, codec: str =
         dets = pd.concat([d for d, _ in parts], ignore_index=True)
         truth = pd.concat([t for _, t in parts], ignore_index=True)
         per_time.append(score_detections(dets, truth).table.assign(time=time_of_day))
-    return pd.DataFrame(rows), pd.concat(per_time, ignore_index=True)
+    return pd.DataFrame(rows), pd.concat(per_time, ignore_index=True), pd.concat(sizes, ignore_index=True)
+
+
+def write_size_bias(errors: pd.DataFrame, out_dir: Path, meta: dict[str, Any]) -> pd.DataFrame:
+    """The size-bias table (per time of day and bin, cameras pooled; and per bin over every time) of `score_live`'s
+    size errors, written as `size_bias.json` (with `meta`: the command's settings) and `size_bias.md`."""
+    from towerkit.detect.box_errors import size_bias_markdown, size_bias_table
+    from towerkit.files import write_json_atomic, write_text_atomic
+
+    per_time = size_bias_table(errors, ("time",))
+    pooled = size_bias_table(errors.assign(time="all"), ("time",))
+    table = pd.concat([per_time, pooled], ignore_index=True)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    records = [{k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in r.items()}
+               for r in table.to_dict("records")]
+    write_json_atomic(out_dir / "size_bias.json", {"meta": meta, "rows": records})
+    write_text_atomic(out_dir / "size_bias.md", f"Width and height bias of the chosen box (detected - true), "
+                      f"cameras pooled: `{meta.get('command', '')}`\n\n" + size_bias_markdown(table))
+    return table
 
 
 def _row(time_of_day: str, camera_id: str, table: pd.DataFrame, ms_per_frame: float) -> dict[str, Any]:
@@ -286,6 +311,10 @@ def _main(argv: Sequence[str] | None = None) -> None:
     live.add_argument("--codec", default="raw")
     live.add_argument("--temporal", type=int, default=None,
                       help="detect on the mean of N consecutive frames (default: the backend's, 6 for contrast)")
+    live.add_argument("--seed", type=int, default=0,
+                      help="scenario seed: 0 (development, the default) or 20261216 (master, held out)")
+    live.add_argument("--sizes-out", type=Path, default=None,
+                      help="write the chosen box's width/height bias per time and bin (size_bias.json, .md) here")
     score = sub.add_parser("score", help="detect on the clips written by render")
     score.add_argument("--clips", type=Path, required=True)
     speed = sub.add_parser("speed", help="time the full tiled pass, the ROI pass and the whole-frame pass")
@@ -304,12 +333,19 @@ def _main(argv: Sequence[str] | None = None) -> None:
     if args.command == "render":
         render_clips(args.out, args.times, every=args.every, video=args.video)
     elif args.command == "live":
-        streams, bins = score_live(args.times, args.every, args.codec, args.detector, parse_settings(args.setting),
-                                   args.mode, args.temporal)
+        streams, bins, sizes = score_live(args.times, args.every, args.codec, args.detector,
+                                          parse_settings(args.setting), args.mode, args.temporal, args.seed)
         print(streams.to_string(**show))
         print(bins[["time", "bin_nm", "frames", "visible", "found", "recall", "centre_err_median_px",
                     "centre_err_p95_px", "w_err_median_px", "h_err_median_px", "false_per_100_frames"]]
               .to_string(**show))
+        if args.sizes_out is not None:
+            from towerkit.detect.box_errors import size_bias_markdown
+
+            meta = {"command": "python benchmarks/detector_bench.py " + " ".join(argv or sys.argv[1:]),
+                    "seed": args.seed, "every": args.every, "mode": args.mode, "codec": args.codec,
+                    "detector": args.detector, "settings": parse_settings(args.setting), "date": time.strftime("%Y-%m-%d")}
+            print(size_bias_markdown(write_size_bias(sizes, args.sizes_out, meta)))
     elif args.command == "score":
         print(score_clips(args.clips, args.detector, parse_settings(args.setting), args.mode).to_string(**show))
     else:
