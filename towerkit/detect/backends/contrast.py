@@ -67,6 +67,10 @@ class ContrastSettings(BaseModel):
     lights_ratio: float = Field(0.5, gt=0)  # a blob whose peak is this x the sky's grey level above it is lights
     lights_lift: float = Field(0.1, ge=0)  # lights only (dawn, night): the aircraft's box centre lies this x the
     # box width above theirs (the fin and body are too dark to see; measured on rendered B737-800s); 0 = off
+    lights_span_ratio: float = Field(0.18, ge=0)  # lit blobs (dawn, night): the two landing lights sit in the wing
+    # roots, this x the span apart (+-9 % of a B737-800's span), so once they are resolved (two peaks, about 8 NM
+    # and nearer) the box is at least their separation / this wide: the wings beyond them are lost in the dawn
+    # noise; 0 = off
     min_area_px: int = Field(2, ge=1)  # pixels above threshold
     min_size_px: float = Field(2.0, ge=0)  # longer box side at least
     max_size_px: float = Field(400.0, gt=0)
@@ -243,9 +247,13 @@ class ContrastDetector:
             if box is None:
                 continue
             bx, by, bw, bh = box
-            if s.lights_lift > 0 and _lights_only(g[y0:y0 + patch.shape[0], x0:x0 + patch.shape[1]], core, blob,
-                                                  s.lights_ratio):
-                by, bh = by - s.lights_lift * bw, bh + s.lights_lift * bw
+            grey = g[y0:y0 + patch.shape[0], x0:x0 + patch.shape[1]]
+            lights = (s.lights_lift > 0 or s.lights_span_ratio > 0) and _lit(grey, core, s.lights_ratio)
+            separation = _lights_separation(grey, core, s.lights_ratio) if lights and s.lights_span_ratio else None
+            if lights and s.lights_lift > 0 and _lights_only(grey, core, blob, s.lights_ratio):
+                by, bh = by - s.lights_lift * bw, bh + s.lights_lift * bw  # measured on the lights' own box
+            if separation is not None:  # the span, less the offset that the faded tips of a seen wing need
+                bw = max(bw, separation / s.lights_span_ratio - s.size_offset_px[0])
             boxes.append((bx + x0, by + y0, bw, bh))
             snrs.append((peaks[i] - centre) / spread)
         out, scores = [], []
@@ -292,6 +300,13 @@ def _merge_wing_parts(boxes: list[tuple[float, float, float, float]], snrs: list
     return boxes, snrs
 
 
+def _lit(gray: np.ndarray, core: np.ndarray, ratio: float) -> bool:
+    """True when a blob's brightest pixel stands at least `ratio` x the sky's grey level above the sky: emissive
+    lights against a dark sky, never a sunlit skin (a bright sky leaves no room above it)."""
+    sky = float(np.median(gray))
+    return float(gray[core].max()) - sky >= ratio * max(sky, 1.0)
+
+
 def _lights_only(gray: np.ndarray, core: np.ndarray, blob: np.ndarray, ratio: float) -> bool:
     """True when a blob is an aircraft's lights and nothing above them: its brightest pixel stands at least
     `ratio` x the sky's grey level above the sky (emissive lights against a dark sky, never a sunlit skin), and
@@ -303,6 +318,45 @@ def _lights_only(gray: np.ndarray, core: np.ndarray, blob: np.ndarray, ratio: fl
     if float(gray[core].max()) - sky < bright or float(gray[top:top + 3][core[top:top + 3]].max()) - sky < bright:
         return False
     return bool(np.argmax(blob.any(axis=1)) >= top - 2)
+
+
+def _lights_separation(gray: np.ndarray, core: np.ndarray, ratio: float, dip: float = 0.7) -> float | None:
+    """Distance (px) between the two landing lights of a lights-only blob, or None when they are not resolved.
+
+    Per column, the brightest pixel of the core's rows above the sky; the two lights are the highest peak and the
+    highest one beyond a dip below `dip` x the lower of the two (so one bloomed light, or two merged at range,
+    give None); each light's column is the centroid of its side of the dip (within 2 px of its peak), weighted by
+    brightness above the `ratio` x sky level that marks lights (as `_lights_only`), which a saturated light keeps."""
+    rows = np.flatnonzero(core.any(axis=1))
+    cols = np.flatnonzero(core.any(axis=0))
+    if cols.size < 3:
+        return None
+    sky = float(np.median(gray))
+    lo, hi = int(cols[0]), int(cols[-1]) + 1
+    profile = gray[rows[0]:rows[-1] + 1, lo:hi].astype(np.float64).max(axis=0) - sky
+    weight = np.maximum(profile - ratio * max(sky, 1.0), 0.0)
+    first = int(np.argmax(profile))
+    best = None
+    for other in range(len(profile)):
+        a, b = sorted((first, other))
+        if b - a < 2:
+            continue
+        low = float(profile[a:b + 1].min())
+        if low < dip * min(profile[a], profile[b]) and weight[other] > 0 and (
+                best is None or profile[other] > profile[best]):
+            best = other
+    if best is None:
+        return None
+    a, b = sorted((first, best))
+    split = a + int(np.argmin(profile[a:b + 1]))
+    centres = []
+    for peak, start, stop in ((a, max(a - 2, 0), split), (b, split + 1, min(b + 3, len(profile)))):
+        w = weight[max(start, peak - 2):min(stop, peak + 3)]
+        x = np.arange(max(start, peak - 2), min(stop, peak + 3), dtype=np.float64)
+        if w.sum() <= 0:
+            return None
+        centres.append(float((x * w).sum() / w.sum()))
+    return centres[1] - centres[0]
 
 
 def _grown(core: np.ndarray, low: np.ndarray, spread_px: int = 5) -> np.ndarray:
