@@ -147,17 +147,41 @@ def _lights_frame(sky: float, seed: int = 3) -> np.ndarray:
     return np.repeat(np.clip(np.round(gray), 0, 255).astype(np.uint8)[..., None], 3, axis=2)
 
 
-def test_lights_alone_give_the_aircraft_box_above_them(contrast):
-    unlifted = DetectorRegistry().create("contrast", lights_lift=0.0)
-    dawn = contrast(_lights_frame(60.0))
+def test_lights_alone_give_the_aircraft_box_above_them():
+    # the lights' own box (the span rule off, it is tested below): the lift is a part of that box's width
+    lifted = DetectorRegistry().create("contrast", lights_span_ratio=0.0)
+    unlifted = DetectorRegistry().create("contrast", lights_lift=0.0, lights_span_ratio=0.0)
+    dawn = lifted(_lights_frame(60.0))
     plain = unlifted(_lights_frame(60.0))
     assert len(dawn) == len(plain) == 1
     assert abs(plain.xywh[0, 1] - 300.5) < 0.3  # the lights' own centre
-    lift = 0.1 * (dawn.xywh[0, 2] - 2.0)  # lights_lift x the width before size_offset_px
+    lift = 0.1 * (dawn.xywh[0, 2] - ContrastSettings().size_offset_px[0])  # x the width before the offset
     np.testing.assert_allclose(dawn.xywh[0, 1], plain.xywh[0, 1] - lift, atol=1e-6)
     # a bright blob against a bright (day) sky is sunlit skin, not lights: no lift
-    day, day_plain = contrast(_lights_frame(200.0)), unlifted(_lights_frame(200.0))
+    day, day_plain = lifted(_lights_frame(200.0)), unlifted(_lights_frame(200.0))
     np.testing.assert_allclose(day.xywh, day_plain.xywh)
+
+
+def _light_pair_frame(sky: float, separation_px: int, seed: int = 4) -> np.ndarray:
+    """Two saturated 2 x 2 landing lights `separation_px` apart (centre to centre) around x = 400.5, row 300.5."""
+    rng = np.random.default_rng(seed)
+    gray = np.full((600, 800), sky) + rng.normal(0, 2.0, (600, 800))
+    for x in (400 - separation_px // 2, 400 + separation_px - separation_px // 2):
+        gray[300:302, x:x + 2] = 250.0
+    return np.repeat(np.clip(np.round(gray), 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+
+
+@pytest.mark.parametrize("separation", [4, 6, 9])
+def test_resolved_landing_lights_give_the_span(contrast, separation):
+    # wing-root lights lights_span_ratio x the span apart: the box spans the (unseen) wings, centred on the pair
+    ratio = ContrastSettings().lights_span_ratio
+    (box,) = contrast(_light_pair_frame(60.0, separation)).xywh
+    centre = 400.5 + (separation % 2) / 2
+    assert abs(box[2] - separation / ratio) < 0.5 and abs(box[0] - centre) < 0.3, box
+    # off (ratio 0), the box is the lights' own; one light alone has no pair to measure
+    off = DetectorRegistry().create("contrast", lights_span_ratio=0.0)
+    assert off(_light_pair_frame(60.0, separation)).xywh[0, 2] < separation / ratio - 5
+    assert contrast(_light_pair_frame(60.0, 0)).xywh[0, 2] < 8  # both at one place: a single light
 
 
 def test_contrast_asks_for_tiles_and_a_running_mean(contrast):
