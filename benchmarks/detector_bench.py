@@ -4,6 +4,7 @@ Not a unit test (minutes of CPU) and not part of the library (it needs the simul
 repository root when a detector or the renderer changes.
 
     .venv/bin/python benchmarks/detector_bench.py live   [--codec raw|jpeg95] [--setting k=v ...] [--mode tiled]
+                                                         [--seed 20261216] [--sizes-out DIR]
     .venv/bin/python benchmarks/detector_bench.py render --out runs/detect-clips [--video mp4v|mjpg|ffv1]
     .venv/bin/python benchmarks/detector_bench.py score  --clips runs/detect-clips [--setting k=v ...] [--mode tiled]
     .venv/bin/python benchmarks/detector_bench.py speed  [--times 12:00]
@@ -14,7 +15,12 @@ each with the simulator's renderer (`towerkit.sim`); detection runs through the 
 (`towerkit.detect.stage`), as `towerkit detect` and the runtime run it. `live` detects on the frames as rendered
 (`raw`) or after a JPEG round trip (`jpeg95`), without files. `render` writes 5 times x 2 cameras as
 `<HHMM>/<camera_id>.mp4` (the renderer's video formats: mp4v, the default, or mjpg / ffv1) and `<HHMM>/truth.csv`
-(the detect-eval schema, frames renumbered from 0, the source frame in `src_frame`). `score` runs a detector over
+(the detect-eval schema, frames renumbered from 0, the source frame in `src_frame`). `live --sizes-out DIR` also
+writes the size bias of the box the stage chose for the aircraft (what the runtime positions from) per time of
+day and distance bin, cameras pooled, and per bin over every time: median and mean of detected - true width and
+height, MAD, IQR and the bias relative to the true size (`towerkit.detect.box_errors`; DIR/size_bias.json with the
+command's settings, DIR/size_bias.md, also printed). `--seed` picks the scenarios: 0, the development seed
+(default: choices are made on it), or 20261216, the master seed (held out). `score` runs a detector over
 every clip and prints recall, centre error and false detections per time of day and camera; `speed` times the full
 tiled pass, the ROI pass and the whole-frame pass on rendered frames.
 

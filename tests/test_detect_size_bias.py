@@ -75,3 +75,26 @@ def test_without_the_lights_span_rule_the_dawn_box_is_the_lights(dawn):
     lights = _rendered_widths("06:00", 3.0, "wsss-cam1", {"lights_span_ratio": 0.0})
     assert float(np.median(lights["w_err_px"])) < -3 * WIDTH_BOUND_PX
     assert float(np.median(lights["true_w_px"] - dawn["true_w_px"])) == 0.0  # the same frames
+
+
+def test_size_errors_keep_only_boxes_on_the_aircraft_and_bin_them():
+    from towerkit.detect.box_errors import size_bias_markdown
+
+    truth = pd.DataFrame({"frame": range(5), "camera_id": "c", "dtt_nm": [3.0, 3.5, 5.0, 9.0, 9.5],
+                          "visible": [True, True, True, True, False], "true_x_px": 100.0, "true_y_px": 50.0,
+                          "true_w_px": [20.0, 20.0, 16.0, 10.0, 10.0], "true_h_px": 6.0})
+    chosen = np.array([[100.5, 50.0, 18.0, 6.5],     # on the aircraft: -2 px (-10 %)
+                       [101.0, 50.0, 22.0, 5.5],     # +2 px
+                       [np.nan] * 4,                  # none chosen
+                       [130.0, 50.0, 10.0, 6.0],     # 30 px off a 10 px box: not the aircraft
+                       [100.0, 50.0, 9.0, 6.0]])     # not visible
+    errors = box_size_errors(truth, chosen)
+    assert errors["frame"].tolist() == [0, 1] and errors["bin_nm"].tolist() == ["(2,4]", "(2,4]"]
+    np.testing.assert_allclose(errors["w_err_px"], [-2.0, 2.0])
+    np.testing.assert_allclose(errors["w_rel"], [-0.1, 0.1])
+    table = size_bias_table(errors.assign(time="t"))
+    row = table[table["bin_nm"] == "(2,4]"].iloc[0]
+    assert row["n"] == 2 and row["w_bias_median_px"] == 0.0 and row["w_mad_px"] == 2.0 and row["h_iqr_px"] == 0.5
+    assert "| t | 4 NM | 2 |" in size_bias_markdown(table)
+    with pytest.raises(ValueError, match="chosen boxes"):
+        box_size_errors(truth, chosen[:2])

@@ -60,13 +60,13 @@ class ContrastSettings(BaseModel):
     merge_gap_px: int = Field(1, ge=0)  # blobs this close join (wing fragments)
     edge_fraction: tuple[float, float] = (0.2, 0.4)  # (x, y): box edge where contrast falls to this part of
     # its local plateau (low along x: wing tips fade out)
-    grow_k_sigma: float = Field(2.0, gt=0)  # hysteresis: a blob's side edges grow over connected pixels above
-    # median + grow_k_sigma x spread (the faint wing tips the threshold cuts off); 2 (was 3) chosen on the
-    # development seed's rendered clips: the noon width bias at 2-6 NM -4.1 -> -2.4 px, same recall, no false ones
+    grow_k_sigma: float = Field(3.0, gt=0)  # hysteresis: a blob's side edges grow over connected pixels above
+    # median + grow_k_sigma x spread (the faint wing tips the threshold cuts off)
     grow_px: int = Field(24, ge=0)  # the growth looks at most this far beyond the blob's rectangle
-    size_offset_px: tuple[float, float] = (1.0, 0.0)  # added to every box's (w, h): the wing tips still lost
-    # in the noise; minus the median width bias of the chosen box on rendered B737-800 clips with this offset 0
-    # (-0.75 px, the development seed's five test scenarios, both cameras, docs/RENDER.md); height -0.3 px left
+    size_offset_px: tuple[float, float] = (2.0, 0.0)  # added to every box's (w, h): the wing tips still lost
+    # in the noise (not to a width from the landing lights' span); the median width bias on rendered B737-800
+    # clips (-2.2 px, WSSS test scenarios of master seed 1, not the benchmark's seed 0), height -0.3 px left alone;
+    # on the development seed's it leaves the 8-10 NM widths within 0.7 px (docs/RENDER.md)
     lights_ratio: float = Field(0.5, gt=0)  # a blob whose peak is this x the sky's grey level above it is lights
     lights_lift: float = Field(0.1, ge=0)  # lights only (dawn, night): the aircraft's box centre lies this x the
     # box width above theirs (the fin and body are too dark to see; measured on rendered B737-800s); 0 = off
