@@ -11,7 +11,8 @@ import pytest
 
 from towerkit.evaluate.result import read_report
 from towerkit.evaluate.suite import GEOMETRIC, GEOMETRIC_PRIOR, SuiteOptions
-from towerkit.evaluate.tracking import TRACKED
+from towerkit.evaluate.box_ekf import BOX_EKF
+from towerkit.evaluate.tracking import TRACKED, smoothed_name
 from towerkit.workflows.evaluate_runs import evaluate_runs
 from towerkit.sim.observation.dataset import DatasetConfig, generate_dataset
 from towerkit.sim.flight.trajectory import ApproachConfig
@@ -76,7 +77,7 @@ def test_evaluate_cli_scores_a_trained_run(dataset, run_dir, tmp_path, monkeypat
     assert code == 0, stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["reference_method"] == "learned"
-    assert [m["method"] for m in metrics["nominal"]] == ["learned", "again", TRACKED]
+    assert [m["method"] for m in metrics["nominal"]] == ["learned", "again", TRACKED, smoothed_name(3.0), BOX_EKF]
     assert metrics["nominal"][0]["by_distance"] == metrics["nominal"][1]["by_distance"]  # same run, same numbers
     learned, tracked = metrics["nominal"][0], metrics["nominal"][2]
     assert learned["n_predicted"] == learned["n_frames"] > 0  # the two-camera model predicts every frame with a box
@@ -167,9 +168,10 @@ def test_trained_run_is_scored_in_runway_metres_with_one_wgs84_conversion_per_me
     calls = []
     convert = RunwayFrame.runway_to_geodetic
     monkeypatch.setattr(RunwayFrame, "runway_to_geodetic", lambda self, *a: calls.append(1) or convert(self, *a))
-    options = SuiteOptions(baselines=False, bound=False, camera_missing=False, miscalibration_deg=(), noise_factor=None)
+    options = SuiteOptions(baselines=False, bound=False, camera_missing=False, miscalibration_deg=(), noise_factor=None,
+                           box_ekf=None)  # the box EKF projects through WGS84 at every step: it is its model, not scoring
     output = evaluate_runs({"learned": run_dir}, dataset, None, options, registry())
-    assert list(output.nominal) == ["learned", TRACKED] and len(calls) == 2
+    assert list(output.nominal) == ["learned", TRACKED, smoothed_name(3.0)] and len(calls) == 3
     monkeypatch.undo()
 
     samples, positioner = output.samples, TorchPositioner.load(run_dir)

@@ -128,7 +128,8 @@ def test_recorded_evaluation_matches_the_simulator_path(dataset, run_dir, record
     sim = json.loads((tmp_path / "sim" / "metrics.json").read_text())
     rec = json.loads((tmp_path / "rec" / "metrics.json").read_text())
     assert [m["method"] for m in rec["nominal"]] == [m["method"] for m in sim["nominal"]] == \
-        ["learned", "learned + track filter"]
+        ["learned", "learned + track filter", "learned + fixed-lag smoother (3 s delay)",
+         "box EKF (coordinated turn, seeded by learned)"]
     assert rec["dataset"]["kind"] == "recording" and rec["dataset"]["dropped without truth"] == 0
 
     # per frame: identical predictions, truth within the bound

@@ -59,8 +59,9 @@ def staged(bench):
 def test_the_detector_finds_the_rendered_aircraft_where_the_renderer_put_it(staged):
     report, _, _ = staged
     assert report.status == "scored" and report.cameras == CAMERAS and len(report.streams) == 2
-    assert [r.name for r in report.rows] == ["contrast, per frame", "contrast + track filter", "oracle, per frame",
-                                             "oracle + track filter"]
+    assert [r.name for r in report.rows] == ["contrast, per frame", "contrast + track filter", "contrast + box EKF",
+                                             "oracle, per frame", "oracle + track filter", "oracle + box EKF"]
+    assert [r.method for r in report.rows] == ["per frame", "track filter", "box EKF"] * 2
     assert {s.frames for s in report.streams} == {30} and not any(s.cached for s in report.streams)
     assert all(s.passes.get("roi", 0) >= 25 for s in report.streams)  # acquired, then followed in the ROI
     for row in report.rows:  # every frame-set is (2, 4] NM and located by both detectors
@@ -76,7 +77,8 @@ def test_the_detector_finds_the_rendered_aircraft_where_the_renderer_put_it(stag
     assert oracle.centre_err_median_px < 1.0 and abs(oracle.width_bias_mean_px) < 1.0  # the noise model's 0.5 px
     assert {b.camera for b in report.box_errors if b.detector == "contrast"} == {"all", *CAMERAS}
     assert report.box_error("contrast", "(2,4]", time_of_day=NOON).visible == 60
-    assert set(report.seconds) >= {"render", "detect", "oracle", "streams_wall", "estimate", "track", "total"}
+    assert set(report.seconds) >= {"render", "detect", "oracle", "streams_wall", "estimate", "track", "box_ekf",
+                                   "total"}
     assert report.seconds["render"] > 0 and report.seconds["detect"] > 0
 
 
@@ -88,6 +90,8 @@ def test_positions_from_the_detector_are_as_good_as_from_the_oracle_boxes(staged
     assert contrast.euclidean_m.mean < 3.0 * oracle.euclidean_m.mean + 20.0
     tracked = report.row("contrast + track filter").bins[1]
     assert tracked.located == contrast.located and tracked.euclidean_m.mean < contrast.euclidean_m.mean * 1.5
+    ekf = report.row("contrast + box EKF").bins[1]  # the boxes through the camera model, seeded by the same model
+    assert ekf.located >= contrast.located - 1 and ekf.euclidean_m.mean < contrast.euclidean_m.mean * 1.5
 
 
 def test_a_reuse_reads_every_stream_back_and_scores_the_same(staged, bench):

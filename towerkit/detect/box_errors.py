@@ -18,6 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
+from towerkit.detect.scores import gate_px
 from towerkit.geo.bins import bin_labels, bin_title, distance_bin_index
 
 __all__ = ["SIZE_COLUMNS", "box_size_errors", "size_bias_markdown", "size_bias_table"]
@@ -33,7 +34,7 @@ def box_size_errors(truth: pd.DataFrame, chosen_xywh: np.ndarray, min_gate_px: f
     if len(chosen) != len(truth):
         raise ValueError(f"{len(chosen)} chosen boxes for {len(truth)} truth rows")
     true = truth[["true_x_px", "true_y_px", "true_w_px", "true_h_px"]].to_numpy(np.float64)
-    gate = np.maximum(min_gate_px, np.nanmax(true[:, 2:], axis=1) / 2)
+    gate = gate_px(np.nan_to_num(true), min_gate_px)
     distance = np.linalg.norm(chosen[:, :2] - true[:, :2], axis=1)
     keep = truth["visible"].to_numpy(bool) & np.isfinite(distance) & (distance <= gate)
     index = distance_bin_index(truth["dtt_nm"].to_numpy(np.float64))

@@ -255,13 +255,14 @@ def plot_video(path: Path, video: Any) -> Path | None:
     plt = _pyplot()
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
     x = np.array(BIN_EDGES_NM[1:])
-    styles = {(False, False): "o-", (False, True): "o--", (True, False): "s-", (True, True): "s--"}
+    lines = {"per frame": "-", "track filter": "--", "box EKF": ":"}
     colours = {False: "tab:red", True: "tab:blue"}
     for row in video.rows:
         oracle = row.detector == "oracle"
         mean = np.array([np.nan if b.euclidean_m.mean is None else b.euclidean_m.mean for b in row.bins])
         p95 = np.array([np.nan if b.euclidean_m.p95 is None else b.euclidean_m.p95 for b in row.bins])
-        left.plot(x, mean, styles[(oracle, row.tracked)], color=colours[oracle], label=row.name, ms=4)
+        left.plot(x, mean, ("s" if oracle else "o") + lines.get(row.method, "-."), color=colours[oracle],
+                  label=row.name, ms=4)
         left.plot(x, p95, "_", color=colours[oracle], ms=10, mew=1.5 if not row.tracked else 0.8)
     for name, means in video.box_level.items():
         left.plot(x, [np.nan if m is None else m for m in means], "^:", color="grey", ms=4, label=f"box level: {name}")

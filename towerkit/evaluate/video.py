@@ -51,12 +51,19 @@ class VideoBin(_Frozen):
     along_m: Summary
 
 
+#: How a row's positions were made from the boxes: the per-frame estimator, the causal track filter over it, or the
+#: box EKF seeded by it (both temporal: `tracked`).
+VideoMethod = Literal["per frame", "track filter", "box EKF"]
+
+
 class VideoRow(_Frozen):
-    """One method on the rendered frames: `detector` the stage that gave the boxes, `tracked` through the filter."""
+    """One method on the rendered frames: `detector` the stage that gave the boxes, `method` what made positions of
+    them (`tracked`: a temporal method, not the paper's per-frame one)."""
 
     name: str
     detector: str
     tracked: bool
+    method: VideoMethod = "per frame"
     bins: tuple[VideoBin, ...]
     overall: VideoBin
 
@@ -145,11 +152,11 @@ def _bin(label: str, result: MethodResult, rows: np.ndarray) -> VideoBin:
                     cross_abs_m=Summary.of(np.abs(e.cross_m[located])), along_m=Summary.of(e.along_m[located]))
 
 
-def video_row(name: str, detector: str, tracked: bool, result: MethodResult, samples: EvalSet) -> VideoRow:
+def video_row(name: str, detector: str, method: VideoMethod, result: MethodResult, samples: EvalSet) -> VideoRow:
     """A row from a method's result on every rendered frame-set (`samples`, frames without a box included)."""
     index = distance_bin_index(samples.dtt_nm, BIN_EDGES_NM)
     bins = tuple(_bin(label, result, index == k) for k, label in enumerate(bin_labels(BIN_EDGES_NM)))
-    return VideoRow(name=name, detector=detector, tracked=tracked, bins=bins,
+    return VideoRow(name=name, detector=detector, tracked=method != "per frame", method=method, bins=bins,
                     overall=_bin("all", result, np.ones(len(samples), bool)))
 
 

@@ -6,7 +6,8 @@ Table II from rendered frames, a real detector and the trained model.
    worker processes over the streams, results cached by content hash so a re-score does not re-render);
 2. the chosen boxes onto the test frame-sets (`EvalSet.with_detections`), the reference run's estimator per
    frame-set (`towerkit.evaluate.suite.learned_result`, as Table II) and the causal track filter
-   (`towerkit.evaluate.tracking.tracked_result`, its sigma table from the run's validation metrics);
+   (`towerkit.evaluate.tracking.tracked_result`, its sigma table from the run's validation metrics), and the box
+   EKF on the same boxes seeded by the per-frame positions (`towerkit.evaluate.box_ekf.box_ekf_result`);
 3. the rows, the box errors against the renderer's truth and the box-level rows of the same run beside them
    (towerkit.evaluate.video), and three checks of issue 12 in the report's `checks`.
 
@@ -35,17 +36,21 @@ from towerkit.evaluate.result import Check, EvaluationReport
 from towerkit.evaluate.samples import EvalSet, eval_set_of
 from towerkit.evaluate.stats import BIN_EDGES_NM, bin_labels, bin_title
 from towerkit.evaluate.suite import Progress, learned_result
-from towerkit.evaluate.tracking import TRACKED, tracked_result
+from towerkit.evaluate.box_ekf import BOX_EKF, box_ekf_result
+from towerkit.evaluate.tracking import TRACKED, is_temporal, tracked_result
 from towerkit.evaluate.video import (
     BOX_LEVEL_RATIO, StreamStat, VideoReport, box_error_bins, box_level_means, miss_notes, video_row,
 )
 from towerkit.sim.rendering.render import RenderConfig
+from towerkit.evaluate.box_ekf_filter import BoxEkfConfig
+from towerkit.track.config import WHITE_FRACTION
 from towerkit.workflows.video_streams import StreamJob, StreamResult, oracle_seed, run_streams
 
 DETECTOR_ROW = "{detector}, per frame"
 DETECTOR_TRACKED = "{detector} + track filter"
 ORACLE_ROW = "oracle, per frame"
 ORACLE_TRACKED = "oracle + track filter"
+BOX_EKF_ROW = "{detector} + box EKF"
 
 
 class VideoConfig(BaseModel):
@@ -66,6 +71,8 @@ class VideoConfig(BaseModel):
     workers: Annotated[int, Field(ge=1, le=64)] | None = None
     #: Read streams back from the cache where their content hash matches (`--reuse`).
     reuse: bool = False
+    #: The box EKF rows (issue 13's second temporal estimator, seeded by the per-frame rows; None: none).
+    box_ekf: BoxEkfConfig | None = BoxEkfConfig()
 
     def frames_text(self, fps: float) -> str:
         if self.start_nm is None and self.max_seconds is None:
@@ -169,22 +176,31 @@ def run_video_stage(run_dir: Path, data_dir: Path, cache_dir: Path, box_level: E
     timed: dict[str, float] = {}
     positioner = load_positioner(Path(run_dir), geometry)
     tracker, source = tracker_for_run(Path(run_dir))
+    seed_noise = None if tracker.measurement is None else tracker.measurement.scaled(
+        1.0 / WHITE_FRACTION, f"{tracker.measurement.source} / {WHITE_FRACTION:g} (full RMS)")
+    ekf = config.box_ekf if seed_noise is not None and geometry.profile_up_m is not None else None
     rows = []
-    for name, tracked_name, label, samples in ((DETECTOR_ROW.format(detector=detector),
-                                                DETECTOR_TRACKED.format(detector=detector), detector, by_detector),
-                                               (ORACLE_ROW, ORACLE_TRACKED, "oracle", by_oracle)):
+    for label, samples in ((detector, by_detector), ("oracle", by_oracle)):
+        name = ORACLE_ROW if label == "oracle" else DETECTOR_ROW.format(detector=detector)
         t0 = time.perf_counter()
         learned = learned_result(name, positioner, geometry, samples)
         t1 = time.perf_counter()
+        tracked_name = ORACLE_TRACKED if label == "oracle" else DETECTOR_TRACKED.format(detector=detector)
         tracked, _ = tracked_result(geometry.frame, samples, learned, tracker, tracked_name)
         t2 = time.perf_counter()
-        rows += [video_row(name, label, False, learned, samples), video_row(tracked_name, label, True, tracked, samples)]
+        rows += [video_row(name, label, "per frame", learned, samples),
+                 video_row(tracked_name, label, "track filter", tracked, samples)]
+        if ekf is not None and seed_noise is not None:
+            by_ekf, _ = box_ekf_result(geometry, samples, learned, seed_noise, ekf)
+            rows.append(video_row(BOX_EKF_ROW.format(detector=label), label, "box EKF", by_ekf, samples))
+        t3 = time.perf_counter()
         timed["estimate"] = timed.get("estimate", 0.0) + t1 - t0
         timed["track"] = timed.get("track", 0.0) + t2 - t1
+        timed["box_ekf"] = timed.get("box_ekf", 0.0) + t3 - t2
     t0 = time.perf_counter()
     box_errors = _box_errors(jobs, results, detector)
     reference = box_level.reference_method if box_level is not None else None
-    means = box_level_means(box_level.nominal, [reference or "", TRACKED]) if box_level is not None else {}
+    means = box_level_means(box_level.nominal, [reference or "", TRACKED, BOX_EKF]) if box_level is not None else {}
     seconds = {"render": sum(r.render_s for r in results), "detect": sum(r.detect_s for r in results),
                "oracle": sum(r.oracle_s for r in results),
                **{f"{part}_cpu": sum(r.cpu.get(part, 0.0) for r in results) for part in ("render", "detect", "oracle")},
@@ -219,7 +235,7 @@ def video_checks(report: VideoReport) -> tuple[Check, ...]:
         return ()
     detector = report.detector.get("backend", "?")
     per_frame, tracked = report.row(DETECTOR_ROW.format(detector=detector)), report.row(DETECTOR_TRACKED.format(detector=detector))
-    box = next((v for k, v in report.box_level.items() if k != TRACKED), None)
+    box = next((v for k, v in report.box_level.items() if not is_temporal(k)), None)
     checks = []
 
     def gaps(row: Any, limit: float) -> tuple[bool | None, str]:
