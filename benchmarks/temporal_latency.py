@@ -7,7 +7,7 @@ per-frame estimate (truth + 40 m along / 4 m cross: latency does not depend on t
 frame-set, medians and 95th percentiles over the approach after a warm-up second:
 - `track`: the causal track filter's step (towerkit.track.Tracker), what `towerkit run` adds per frame-set;
 - `smooth`: the fixed-lag smoother's step and release (3 s lag: a 90-step backward pass per frame);
-- `box_ekf`: the box EKF's step (towerkit.evaluate.box_ekf_filter: one projection of the type's shape into both cameras);
+- `box_ekf`: the box EKF's step (towerkit.track.box_ekf: one projection of the type's shape into both cameras);
 - `derived`: the derived quantities and their sigmas of one track estimate (towerkit.track.derived).
 Each also as a ratio to the fixed reference workload timed in the same process (benchmarks/reference.py), since
 the two cores are shared.
@@ -65,11 +65,11 @@ def main() -> None:
     args = parser.parse_args()
 
     from towerkit.detect.noise import NoiseConfig
-    from towerkit.evaluate.projection import BoxProjector
+    from towerkit.camera.box_projection import BoxProjector
     from towerkit.geo import RunwayFrame
     from towerkit.sim.flight.aircraft import aircraft_type
     from towerkit.track import DEFAULT_MEASUREMENT, Tracker, TrackerConfig
-    from towerkit.evaluate.box_ekf_filter import BoxEkf
+    from towerkit.track.box_ekf import BoxEkf
     from towerkit.track.derived import DerivedQuantities
     from towerkit.track.smoother import FixedLagSmoother
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from towerkit.camera import CameraModel
 from towerkit.descriptors import Registry
-from towerkit.evaluate.projection import Attitude, BoxProjector
+from towerkit.camera.box_projection import Attitude, BoxProjector
 from towerkit.evaluate.samples import EvalSet
 from towerkit.evaluate.suite import Geometry
 from towerkit.geo import RunwayFrame

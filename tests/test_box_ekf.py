@@ -1,4 +1,4 @@
-"""The box EKF (towerkit.evaluate.box_ekf_filter): the coordinated-turn step, far below its seeds' error on a simulated
+"""The box EKF (towerkit.track.box_ekf): the coordinated-turn step, far below its seeds' error on a simulated
 approach, recovery from a wild first seed, causality."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from towerkit.evaluate.accuracy import score
 from towerkit.evaluate.box_ekf import BOX_EKF, box_ekf_positions, box_ekf_result
 from towerkit.evaluate.stats import distance_bin_index
 from towerkit.track import MeasurementNoise
-from towerkit.evaluate.box_ekf_filter import coordinated_turn
+from towerkit.track.box_ekf import coordinated_turn
 
 from .evaluate_helpers import eval_set, wsss_geometry
 

@@ -9,7 +9,7 @@ import pytest
 
 from towerkit.evaluate.baselines import LeastSquaresConfig, assumed_attitude, least_squares_position, ranging_guess
 from towerkit.evaluate.bound import cramer_rao_bound
-from towerkit.evaluate.projection import Attitude, camera_to_pixel
+from towerkit.camera.box_projection import Attitude, camera_to_pixel
 from towerkit.sim.flight.aircraft import aircraft_type
 from towerkit.detect.noise import DetectorNoise, NoiseConfig
 from towerkit.sim.observation.observe import observe_boxes

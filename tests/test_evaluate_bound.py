@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from towerkit.evaluate.bound import cramer_rao_bound, expected_norm, fisher_information, measurement_sigmas, summarise_bound
-from towerkit.evaluate.projection import Attitude
+from towerkit.camera.box_projection import Attitude
 from towerkit.detect.noise import NoiseConfig
 
 from .evaluate_helpers import projector, wsss_geometry

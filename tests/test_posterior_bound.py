@@ -11,7 +11,7 @@ from towerkit.evaluate.bound import cramer_rao_bound
 from towerkit.evaluate.posterior_bound import (
     MIN_PSD, motion_psd_from_trajectories, posterior_bound_bins, posterior_covariance,
 )
-from towerkit.evaluate.projection import Attitude
+from towerkit.camera.box_projection import Attitude
 
 from .evaluate_helpers import projector, wsss_geometry
 

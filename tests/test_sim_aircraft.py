@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from towerkit.errors import DataError
 from towerkit.geo import enu_to_enu_rotation
 from towerkit.sim.flight.aircraft import KNOTS_PER_MPS, PART_NAMES, aircraft_type, body_to_enu_rotation, known_aircraft_codes
-from towerkit.sim.flight.attitude import enu_to_enu_rotations
+from towerkit.camera.attitude import enu_to_enu_rotations
 
 CODES = known_aircraft_codes()
 

@@ -109,6 +109,16 @@ class CameraEntry(_Frozen):
     box_scale: BoxScale = NO_SCALE
 
 
+class AircraftShape(_Frozen):
+    """The trained type's shape for the box EKF's measurement model (`towerkit run --temporal box-ekf`): the body
+    points whose projections bound its box (m, body axes x forward, y right, z down: the simulator's mesh hull)
+    and the pitch on the approach (angle of attack less the glide slope)."""
+
+    type: str
+    points_body_m: Annotated[tuple[tuple[float, float, float], ...], Field(min_length=4)]
+    pitch_deg: Annotated[float, Field(ge=-15.0, le=20.0)]
+
+
 class OutputSpec(_Frozen):
     """How the estimator's normalised output becomes runway-frame metres: value_m = output * std_m + mean_m."""
 
@@ -154,6 +164,8 @@ class Manifest(_Frozen):
     output: OutputSpec
     detector: str = DETECTOR_FILE
     smoke: SmokeCase
+    #: Absent in bundles of a mixed fleet (no one shape) or built before it existed: no box EKF then.
+    aircraft_shape: AircraftShape | None = None
     training: dict[str, Any] = {}
     metrics: dict[str, Any] = {}
     source: dict[str, Any] = {}

@@ -16,7 +16,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from towerkit.errors import DataError
+from towerkit.errors import DataError, ModelMismatchError
 from towerkit.runtime.outputs import refuse_inputs_as_outputs
 
 err_console = Console(stderr=True)
@@ -73,6 +73,10 @@ def run(
     smooth: float = typer.Option(None, "--smooth-s",
                                  help="Replay / analysis: write each row S seconds late with the fixed-lag "
                                       "smoother's position (smooth_lag_s says how much later data it used)"),
+    temporal: str = typer.Option("track", "--temporal",
+                                 help="Temporal estimator of the tracked position: track (the track filter over the "
+                                      "per-frame estimate) or box-ekf (every camera's box through the camera model "
+                                      "and the trained type's shape, seeded by it; docs/RUNTIME.md)"),
     latency: bool = typer.Option(True, "--latency/--no-latency",
                                  help="Write latency_ms; --no-latency: two runs of the same input are byte-identical"),
     detector_deadline: float = typer.Option(None, "--detector-deadline",
@@ -111,9 +115,15 @@ def run(
                                detector_settings=parse_settings(setting), detector=spec, track=track,
                                detector_deadline_s=detector_deadline,
                                start_utc=parse_start_time(start_time) if start_time is not None else None,
-                               aircraft_type=aircraft_type, smooth_lag_s=smooth)
+                               aircraft_type=aircraft_type, smooth_lag_s=smooth, temporal=temporal)
         if smooth is not None and not track:
             raise DataError("--smooth-s smooths the track filter's positions: it cannot run with --no-track")
+        if temporal == "box-ekf" and (smooth is not None or not track):
+            raise DataError("--temporal box-ekf is a temporal estimator of its own: it cannot run with "
+                            + ("--smooth-s" if smooth is not None else "--no-track"))
+    if temporal == "box-ekf" and opened.manifest.aircraft_shape is None:
+        raise ModelMismatchError(f"{bundle}: --temporal box-ekf needs the bundle's aircraft shape (a single-type "
+                                 "model's bundle, built by this towerkit); this bundle has none")
     if aircraft_type is not None:
         opened.positioner(1).size_scale(aircraft_type)  # a wrong or unusable type: one line, before any output
     total = None
@@ -210,7 +220,7 @@ def stop_on_sigterm() -> Iterator[None]:
 
 _OPTIONS = {"onnx_threads": "--threads", "max_frames": "--max-frames", "stall_timeout_s": "--stall-timeout",
             "detector_deadline_s": "--detector-deadline", "mode": "--mode", "backend": "--detector",
-            "smooth_lag_s": "--smooth-s"}
+            "smooth_lag_s": "--smooth-s", "temporal": "--temporal"}
 
 
 @contextmanager

@@ -48,7 +48,7 @@ from towerkit.evaluate.accuracy import (
 )
 from towerkit.evaluate.output import write_report_dir
 from towerkit.evaluate.paper import PAPER_MAPE_PCT, PAPER_TABLE_II, PaperRow
-from towerkit.evaluate.projection import Attitude, BoxProjector
+from towerkit.camera.box_projection import Attitude, BoxProjector
 from towerkit.evaluate.result import ConditionResult, EvaluationReport, PaperCheck, read_report
 from towerkit.evaluate.samples import EvalSet, eval_set_of, load_eval_set
 from towerkit.evaluate.stats import BIN_EDGES_NM, Summary, distance_bin_index

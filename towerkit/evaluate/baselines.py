@@ -29,7 +29,7 @@ from typing import Annotated
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from towerkit.evaluate.projection import Attitude, BoxProjector, ProjectedBoxes
+from towerkit.camera.box_projection import Attitude, BoxProjector, ProjectedBoxes
 from towerkit.geo import enu_to_geodetic
 from towerkit.detect.noise import NoiseConfig
 

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from towerkit.evaluate.projection import Attitude, BoxProjector
+from towerkit.camera.box_projection import Attitude, BoxProjector
 from towerkit.evaluate.stats import BIN_EDGES_NM, bin_labels, distance_bin_index
 from towerkit.detect.noise import NoiseConfig
 

@@ -1,4 +1,4 @@
-"""The "box EKF" method: the coordinated-turn EKF on the boxes (towerkit.evaluate.box_ekf_filter), seeded by the reference
+"""The "box EKF" method: the coordinated-turn EKF on the boxes (towerkit.track.box_ekf), seeded by the reference
 model's per-frame positions, one test approach at a time in time order, scored on the same frames."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from towerkit.evaluate.accuracy import MethodResult, score
 from towerkit.evaluate.samples import EvalSet
 from towerkit.geo import METRES_PER_NM
 from towerkit.track import MeasurementNoise
-from towerkit.evaluate.box_ekf_filter import BoxEkf, BoxEkfConfig
+from towerkit.track.box_ekf import BoxEkf, BoxEkfConfig
 
 if TYPE_CHECKING:
     from towerkit.evaluate.suite import Geometry

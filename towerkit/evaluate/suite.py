@@ -22,7 +22,7 @@ from towerkit.evaluate.box_ekf import BOX_EKF, box_ekf_result
 from towerkit.evaluate.bound import BoundBin, FrameBound, cramer_rao_bound, summarise_bound
 from towerkit.evaluate.accuracy import MethodMetrics, MethodResult, score
 from towerkit.evaluate.posterior_bound import motion_psd_from_trajectories, posterior_bound_bins
-from towerkit.evaluate.projection import Attitude, BoxProjector
+from towerkit.camera.box_projection import Attitude, BoxProjector
 from towerkit.evaluate.result import ConditionResult, EvaluationReport, acceptance_checks, paper_checks
 from towerkit.evaluate.robustness import PATTERNS, miscalibrated, miscalibration_offsets, redraw_detections
 from towerkit.evaluate.samples import EvalSet
@@ -33,7 +33,7 @@ from towerkit.positioning import Positioner, RunwayPositions
 from towerkit.sim.flight.aircraft import AircraftType
 from towerkit.detect.noise import NoiseConfig
 from towerkit.track import TrackerConfig
-from towerkit.evaluate.box_ekf_filter import BoxEkfConfig
+from towerkit.track.box_ekf import BoxEkfConfig
 from towerkit.track.config import WHITE_FRACTION
 
 GEOMETRIC = "geometric multi-view"
@@ -69,7 +69,7 @@ class SuiteOptions(BaseModel):
     #: method: replay and analysis (`towerkit run --smooth-s`). 3 s chosen on the development seed (1 s: 1.6 / 2.6 /
     #: 5.7 / 9.4 / 37.1 m, 3 s: 1.4 / 2.0 / 5.0 / 7.4 / 35.3 m against the filter's 2.0 / 3.3 / 6.5 / 10.8 / 38.9 m).
     smooth_lag_s: Annotated[float, Field(gt=0.0, le=60.0)] | None = 3.0
-    #: Also score the box EKF (towerkit.evaluate.box_ekf_filter: coordinated turn, the boxes through the camera model, seeded
+    #: Also score the box EKF (towerkit.track.box_ekf: coordinated turn, the boxes through the camera model, seeded
     #: by the reference model); None: no such row. Its seed sigma is the tracker's table at the full RMS.
     box_ekf: BoxEkfConfig | None = BoxEkfConfig()
 

@@ -22,7 +22,7 @@ import yaml
 from towerkit import __version__
 from towerkit.bundle.manifest import (
     DETECTOR_FILE, ESTIMATOR_FILE, MANIFEST_FILE, AirportEntry, CameraEntry, FileEntry, Manifest, ModelEntry,
-    OutputSpec, SmokeCase, airport_file, calibration_file, camera_file, sha256_bytes,
+    AircraftShape, OutputSpec, SmokeCase, airport_file, calibration_file, camera_file, sha256_bytes,
 )
 from towerkit.descriptors import Airport, Camera, Registry, descriptor_sha256
 from towerkit.detect.spec import DetectorSpec
@@ -173,6 +173,7 @@ def build_bundle(
         cameras=tuple(camera_entries),
         estimator=_model_entry(ESTIMATOR_FILE, exported.estimator, sessions["estimator"]),
         output=output,
+        aircraft_shape=aircraft_shape(positioner.trained_aircraft, airport, runway),
         smoke=SmokeCase(
             boxes_px=tuple(tuple(tuple(float(v) for v in box) for box in row) for row in boxes),
             mask=tuple(tuple(bool(v) for v in row) for row in detected),
@@ -191,6 +192,19 @@ def build_bundle(
     files[MANIFEST_FILE] = manifest.to_json()
     path = write_bundle(files, out, as_zip, overwrite)
     return BuildResult(path, manifest, gap.features, gap.estimate)
+
+
+def aircraft_shape(code: str | None, airport: Any, runway: str) -> AircraftShape | None:
+    """The trained type's hull points and approach pitch for the runtime's box EKF (None without one type)."""
+    if code is None:
+        return None
+    from towerkit.geo import RunwayFrame
+    from towerkit.sim.flight.aircraft import aircraft_type
+
+    aircraft = aircraft_type(code)
+    pitch = aircraft.angle_of_attack_deg - RunwayFrame.of(airport, runway).runway.ils.glide_slope_deg
+    points = tuple(tuple(float(v) for v in p) for p in aircraft.box_points_body())
+    return AircraftShape(type=code, points_body_m=points, pitch_deg=pitch)  # type: ignore[arg-type]
 
 
 def _metrics(metrics: dict[str, Any], run_dir: Path) -> dict[str, Any]:

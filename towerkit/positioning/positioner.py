@@ -102,17 +102,24 @@ class Positioner(ABC):
                 f"positioner input must be boxes (B, {n}, 4) and detected (B, {n}) for cameras "
                 f"{list(self.camera_ids)}; received {boxes.shape} and {detected.shape}"
             )
-        boxes = np.where(detected[..., None], boxes, 0.0).astype(np.float32)
+        boxes = self.measured_boxes(boxes, detected, size_scale)
+        used = self.usable(boxes, detected)
+        runway_m = np.array(self._estimate_m(boxes, used), dtype=np.float64)
+        runway_m[~used.any(axis=1)] = np.nan
+        return RunwayPositions(self.camera_ids, runway_m, used)
+
+    def measured_boxes(self, boxes_px: np.ndarray, detected: np.ndarray,
+                       size_scale: tuple[float, float] | None = None) -> np.ndarray:
+        """(B, N, 4) float32 boxes as the model reads them: undetected slots zeroed, widths and heights times the
+        type input's `size_scale` and each camera's box-scale correction (the box EKF measures these too)."""
+        boxes = np.where(np.asarray(detected, bool)[..., None], np.asarray(boxes_px, np.float32), 0.0).astype(np.float32)
         if not np.isfinite(boxes).all():
             raise DataError("detected boxes must be finite")
         if size_scale is not None:
             boxes[..., 2:4] *= np.asarray(size_scale, np.float32).reshape(2)
         if self.box_scale is not None and not is_identity(self.box_scale):
             boxes = scale_boxes(boxes, self.box_scale)
-        used = self.usable(boxes, detected)
-        runway_m = np.array(self._estimate_m(boxes, used), dtype=np.float64)
-        runway_m[~used.any(axis=1)] = np.nan
-        return RunwayPositions(self.camera_ids, runway_m, used)
+        return boxes
 
     def slot_boxes(self, boxes_by_camera: Mapping[str, Box | None]) -> tuple[np.ndarray, np.ndarray]:
         """One frame-set, camera id -> box (x, y, w, h) or None -> (1, N, 4) float32 boxes and (1, N) detected."""

@@ -28,7 +28,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import AwareDatetime, BaseModel, ConfigDict, Field
@@ -50,6 +50,7 @@ from towerkit.runtime.rows import RowBuilder
 from towerkit.runtime.time_utc import UtcClock
 from towerkit.runtime.timing import StageTimes
 from towerkit.runtime.smoothing import SmoothingSink
+from towerkit.runtime.box_ekf_stage import BoxEkfStage
 from towerkit.runtime.tracking import TrackStage
 from towerkit.runtime.volume import ApproachVolume, VolumeGate
 from towerkit.track import TrackerConfig
@@ -87,6 +88,10 @@ class RuntimeConfig(BaseModel):
     track: bool = True
     #: The filter; its sigma table defaults to the bundle manifest's validation metrics per distance bin.
     tracker: TrackerConfig = TrackerConfig()
+    #: Which temporal estimator makes the tracked position (`--temporal`): the track filter over the per-frame
+    #: estimate, or the box EKF on every camera's box seeded by it (towerkit.runtime.box_ekf_stage; needs the
+    #: bundle's aircraft shape).
+    temporal: Literal["track", "box-ekf"] = "track"
     #: Replay and analysis (`--smooth-s S`): the outputs get each row S seconds late with the fixed-lag smoother's
     #: position (towerkit.runtime.smoothing; `smooth_lag_s` in every row); None: live rows, the causal filter.
     smooth_lag_s: Annotated[float, Field(gt=0.0, le=60.0)] | None = None
@@ -292,10 +297,18 @@ def _row_stages(bundle: Bundle, config: RuntimeConfig, notify: Notify, sinks: Se
     sink with `smooth_lag_s`)."""
     if config.smooth_lag_s is not None and not config.track:
         raise DataError("--smooth-s smooths the track filter's positions: it cannot run with --no-track")
-    track = TrackStage(bundle, config.tracker, notify, config.smooth_lag_s) if config.track else None
+    if config.temporal == "box-ekf" and config.smooth_lag_s is not None:
+        raise DataError("--smooth-s smooths the track filter's positions: it cannot run with --temporal box-ekf")
+    if config.temporal == "box-ekf" and not config.track:
+        raise DataError("--temporal box-ekf is a temporal estimator: it cannot run with --no-track")
+    track: TrackStage | BoxEkfStage | None = None
+    if config.track and config.temporal == "box-ekf":
+        track = BoxEkfStage(bundle, config.tracker, notify)
+    elif config.track:
+        track = TrackStage(bundle, config.tracker, notify, config.smooth_lag_s)
     builder = RowBuilder(bundle, config.onnx_threads, track, config.aircraft_type)
     gate = VolumeGate(config.approach, bundle.runway_frame().threshold_h_ell_m, notify)
-    if track is not None and track.smoother is not None:
+    if isinstance(track, TrackStage) and track.smoother is not None:
         sinks = [SmoothingSink(sinks, builder, track, gate)]
     return builder, gate, sinks
 

@@ -18,6 +18,7 @@ from towerkit.bundle.load import Bundle
 from towerkit.positioning import RunwayPosition
 from towerkit.runtime.outputs import PositionRow
 from towerkit.runtime.timing import StageTimes
+from towerkit.runtime.box_ekf_stage import BoxEkfStage
 from towerkit.runtime.tracking import TrackStage
 from towerkit.track import TrackEstimate
 from towerkit.track.derived import DerivedQuantities
@@ -28,7 +29,7 @@ Geodetic = tuple[float, float, float]
 class RowBuilder:
     """The bundle's ONNX positioner and (when on) the track stage, turning each frame-set into a PositionRow."""
 
-    def __init__(self, bundle: Bundle, threads: int = 1, track: TrackStage | None = None,
+    def __init__(self, bundle: Bundle, threads: int = 1, track: "TrackStage | BoxEkfStage | None" = None,
                  aircraft_type: str | None = None) -> None:
         self.positioner = bundle.positioner(threads)
         #: the type input (None without a type): ModelMismatchError here, before the first frame, if it cannot be used
@@ -44,13 +45,15 @@ class RowBuilder:
         """Row of one frame-set from its chosen boxes (camera id -> (x, y, w, h)); latency_ms counts from `ready_s`
         (the frame-set complete) to the row being ready, filter and conversion included."""
         started = time.perf_counter()
-        position = self.positioner.predict_batch(*self.positioner.slot_boxes(boxes), size_scale=self.size_scale)[0]
+        slots, detected = self.positioner.slot_boxes(boxes)
+        position = self.positioner.predict_batch(slots, detected, size_scale=self.size_scale)[0]
         estimated = time.perf_counter()
         if boxes:
             times.add("estimate", estimated - started)
         tracked = None
         if self.track is not None:
-            tracked = self.track.apply(frame_index, t_s, position)
+            measured = self.positioner.measured_boxes(slots, detected, self.size_scale)
+            tracked = self.track.apply(frame_index, t_s, position, measured[0], detected[0])
             times.add("track", time.perf_counter() - estimated)
         converting = time.perf_counter()
         row = self.row(frame_index, t_s, position, tracked)

@@ -80,9 +80,13 @@ class DerivedQuantities:
     def _gpip_distance(self, x: np.ndarray) -> float:
         return math.hypot(self.gpip_along_m - x[0], x[1])
 
+    def glide_path_up_m(self, along_m: float, cross_m: float = 0.0) -> float:
+        """Height (m, runway frame) of the nominal glide path at (along, cross), earth curvature included."""
+        d = math.hypot(self.gpip_along_m - along_m, cross_m)
+        return d * math.tan(self.theta_rad) + d * d / (2.0 * EARTH_RADIUS_M)
+
     def _glide_path_deviation_m(self, x: np.ndarray) -> float:
-        d = self._gpip_distance(x)
-        return float(x[2] - (d * math.tan(self.theta_rad) + d * d / (2.0 * EARTH_RADIUS_M)))
+        return float(x[2] - self.glide_path_up_m(float(x[0]), float(x[1])))
 
     def _glide_path_deviation_dots(self, x: np.ndarray) -> float:
         d = self._gpip_distance(x)

@@ -42,7 +42,7 @@ from towerkit.evaluate.video import (
     BOX_LEVEL_RATIO, StreamStat, VideoReport, box_error_bins, box_level_means, miss_notes, video_row,
 )
 from towerkit.sim.rendering.render import RenderConfig
-from towerkit.evaluate.box_ekf_filter import BoxEkfConfig
+from towerkit.track.box_ekf import BoxEkfConfig
 from towerkit.track.config import WHITE_FRACTION
 from towerkit.workflows.video_streams import StreamJob, StreamResult, oracle_seed, run_streams
 

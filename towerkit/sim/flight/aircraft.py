@@ -24,7 +24,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from towerkit.errors import DataError
-from towerkit.sim.flight.attitude import body_to_enu_rotation, enu_to_enu_rotations
+from towerkit.camera.attitude import body_to_enu_rotation, enu_to_enu_rotations
 from towerkit.sim.flight.mesh import PART_NAMES, Airframe, Mesh, build_mesh, convex_hull_indices
 
 KNOTS_PER_MPS = 3600.0 / 1852.0

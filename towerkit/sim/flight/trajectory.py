@@ -42,7 +42,7 @@ from towerkit.descriptors.models import Airport
 from towerkit.errors import DataError
 from towerkit.geo import METRES_PER_NM, RunwayFrame, geodetic_to_ecef
 from towerkit.sim.flight.aircraft import KNOTS_PER_MPS, AircraftType, aircraft_type
-from towerkit.sim.flight.attitude import ecef_to_enu_rotations
+from towerkit.camera.attitude import ecef_to_enu_rotations
 from towerkit.sim.flight.fte import FlightTechnicalError
 from towerkit.sim.flight.profile import (
     SMOOTHSTEP_MAX_SLOPE,

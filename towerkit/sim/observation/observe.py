@@ -25,7 +25,7 @@ import numpy as np
 from towerkit.camera import CameraModel
 from towerkit.geo import geodetic_to_enu
 from towerkit.sim.flight.aircraft import AircraftType
-from towerkit.sim.flight.attitude import body_to_target_enu_rotation
+from towerkit.camera.attitude import body_to_target_enu_rotation
 from towerkit.sim.flight.trajectory import Trajectory
 
 MIN_VISIBLE_WIDTH_PX = 3.0

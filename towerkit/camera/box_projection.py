@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from towerkit.geo import RunwayFrame, geodetic_to_enu
-from towerkit.sim.flight.attitude import body_to_target_enu_rotation
+from towerkit.camera.attitude import body_to_target_enu_rotation
 
 if TYPE_CHECKING:
     from towerkit.camera import CameraModel

@@ -5,7 +5,7 @@ per-frame estimate.
 Why a second temporal estimator: the track filter (towerkit.track.tracker) smooths the learned per-frame
 positions, so it inherits their drifting bias; this filter instead compares every detected box (centre, width,
 height, every camera) with the box the aircraft would show from the predicted state, through the real camera model
-and the type's shape (towerkit.evaluate.projection.BoxProjector: the geometric baseline's forward model), so the
+and the type's shape (towerkit.camera.box_projection.BoxProjector: the geometric baseline's forward model), so the
 sequence of boxes (growth, drift, the aspect change in a bank) informs the state directly. The learned estimate
 only starts (and, when it persistently disagrees, restarts) the track.
 
@@ -24,17 +24,31 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Protocol
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from towerkit.detect.noise import NoiseConfig
-from towerkit.evaluate.projection import JACOBIAN_STEPS_M, Attitude, BoxProjector
+from towerkit.camera.box_projection import JACOBIAN_STEPS_M, Attitude, BoxProjector
 from towerkit.track.kalman import chi2_quantile
+from towerkit.track.tracker import TrackEstimate, TrackStatus
 
 G_MPS2 = 9.80665
 PositiveFloat = Annotated[float, Field(gt=0.0)]
+
+
+class BoxNoise(Protocol):
+    """The detector noise the measurement model assumes (towerkit.detect.noise.NoiseConfig has these): centre sigma,
+    and size sigma as a floor plus a fraction of the size, in pixels."""
+
+    @property
+    def centre_sigma_px(self) -> float: ...
+
+    @property
+    def size_sigma_px(self) -> float: ...
+
+    @property
+    def size_sigma_frac(self) -> float: ...
 
 
 class BoxEkfConfig(BaseModel):
@@ -77,6 +91,32 @@ class BoxEkfEstimate:
     covariance: np.ndarray | None = None
 
 
+#: The box EKF's statuses as the track filter's (`reseed` is its `restart`: a new track at the learned estimate).
+STATUS_AS_TRACK: dict[str, TrackStatus] = {"init": "init", "tracking": "tracking", "coast": "coast",
+                                           "rejected": "rejected", "reseed": "restart", "lost": "lost"}
+
+
+def as_track_estimate(estimate: BoxEkfEstimate, t_s: float, dims: int) -> TrackEstimate:
+    """The estimate in the track filter's terms (position and velocity in the first `dims` runway axes, the
+    covariance of (positions, velocities) by linearising V cos chi, V sin chi), so the runtime's rows and derived
+    quantities read either estimator alike."""
+    status = STATUS_AS_TRACK[estimate.status]
+    if estimate.state is None or estimate.covariance is None:
+        nan = np.full(dims, np.nan)
+        return TrackEstimate(t_s, nan, nan.copy(), nan.copy(), status)
+    _, _, _, v, chi, _, vz = estimate.state
+    velocity = np.array([v * math.cos(chi), v * math.sin(chi), vz])
+    jac = np.zeros((6, 7))
+    jac[0, 0] = jac[1, 1] = jac[2, 2] = 1.0
+    jac[3, 3], jac[3, 4] = math.cos(chi), -v * math.sin(chi)
+    jac[4, 3], jac[4, 4] = math.sin(chi), v * math.cos(chi)
+    jac[5, 6] = 1.0
+    full = jac @ estimate.covariance @ jac.T
+    keep = np.r_[0:dims, 3:3 + dims]
+    return TrackEstimate(t_s, estimate.position_m[:dims].copy(), velocity[:dims], estimate.sigma_m[:dims].copy(),
+                         status, covariance=full[np.ix_(keep, keep)])
+
+
 def coordinated_turn(x: np.ndarray, dt_s: float) -> np.ndarray:
     """The state `dt_s` seconds later under the coordinated-turn model (no noise)."""
     a, c, u, v, chi, omega, vz = x
@@ -106,7 +146,7 @@ def _transition_jacobian(x: np.ndarray, dt_s: float) -> np.ndarray:
 class BoxEkf:
     """Streaming box EKF of one aircraft over the cameras of `projector` (slots in its camera order)."""
 
-    def __init__(self, projector: BoxProjector, course_deg: float, pitch_deg: float, noise: NoiseConfig,
+    def __init__(self, projector: BoxProjector, course_deg: float, pitch_deg: float, noise: BoxNoise,
                  config: BoxEkfConfig = BoxEkfConfig()) -> None:
         self.projector = projector
         self.course_deg = float(course_deg)
