@@ -153,7 +153,7 @@ def test_remove_camera_keeps_the_rest(added, tmp_path: Path):
 def test_chosen_usable_range_leaves_no_validation_bin_worse(added, base_run: Path, data_dir: Path):
     """The acceptance rule of add-camera's usable range, re-checked from the saved runs: on the validation frames
     the old cameras saw, the new model (with its chosen minimum box width) is no worse in any distance bin."""
-    from towerkit.train.camera_ops import _subset
+    from towerkit.train.tensors import subset_rows
     from towerkit.train.validation import error_summary
     from towerkit.train.split import split_scenarios
     from towerkit.train.tensors import to_tensors
@@ -165,7 +165,7 @@ def test_chosen_usable_range_leaves_no_validation_bin_worse(added, base_run: Pat
     frames = dataset.frames.select_cameras(new_model.camera_ids)
     rows = np.isin(frames.scenario_id, list(split.val)) & frames.detected[:, 1:].any(axis=1)
     data = to_tensors(frames, new_model)
-    common = _subset(data, rows)
+    common = subset_rows(data, rows)
     before = error_summary(old_model, to_tensors(common.frames.select_cameras(old_model.camera_ids), old_model), 4096)
     after = error_summary(new_model, common, 4096)
     assert new_model.cameras[0].min_box_width_px == added.min_box_width_px

@@ -171,6 +171,40 @@ def camera_add(
     console.print(f"wrote {out} in {result.seconds:.0f} s")
 
 
+def camera_finetune(
+    model: Path = typer.Argument(..., help="Trained run directory"),
+    out: Path = typer.Option(..., "--out", help="New run directory to write"),
+    recorded: Path = typer.Option(None, "--recorded", help="Recording directory (docs/DATASET.md, Recorded data): "
+                                  "this tower's detections with surveillance truth"),
+    observations: Path = typer.Option(None, "--observations", help="Or a recorded detections + truth CSV"),
+    camera: list[str] = typer.Option([], "--camera", help="Fine-tune this camera's calibration net (repeat; "
+                                     "default: every camera the recording has boxes of)"),
+    epochs: int = typer.Option(None, "--epochs", min=1, help="Max epochs (default 8)"),
+    seed: int = typer.Option(0, "--seed", help=SEED_HELP),
+    threads: int = typer.Option(2, "--threads", min=1, max=256, help="torch CPU threads"),
+) -> None:
+    """Fine-tune the calibration nets on a recording with truth; the estimator stays frozen (the paper's future
+    work). Before / after figures are on held-out blocks of the recording."""
+    from rich.markup import escape
+
+    from towerkit.train import RichReporter
+    from towerkit.train.finetune import FinetuneConfig
+    from towerkit.workflows.finetune import finetune_run
+
+    err = Console(stderr=True)
+    base = FinetuneConfig()
+    update: dict[str, Any] = {"seed": seed, "threads": threads, "cameras": tuple(camera)}
+    if epochs is not None:
+        update["phase"] = {**base.phase.model_dump(), "epochs": epochs}
+    config = FinetuneConfig.model_validate({**base.model_dump(), **update})
+    with RichReporter(console) as reporter:
+        result = finetune_run(model, out, recorded, observations, config,
+                              lambda m: err.print(f"[yellow]warning:[/yellow] {escape(m)}", soft_wrap=True), reporter)
+    console.print(_bins_table("held-out blocks, before", result.before))
+    console.print(_bins_table(f"same frames, {', '.join(result.cameras)} fine-tuned", result.after))
+    console.print(f"wrote {out} in {result.seconds:.0f} s")
+
+
 def camera_remove(
     camera_id: str = typer.Argument(..., help="Camera id to drop"),
     model: Path = typer.Option(..., "--model", help="Trained run directory"),

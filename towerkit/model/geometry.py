@@ -100,9 +100,14 @@ def fit_effective_span_m(pose: CameraPose, boxes_px: np.ndarray, runway_m: np.nd
     """The camera's effective aircraft width: median over training boxes of true range x angular width (w / fx).
 
     runway_m (S, 3) are the true positions (along, cross, up) of the (S, 4) boxes."""
+    return effective_span_m(pose.position_m, float(pose.camera_matrix[0, 0]), boxes_px, runway_m)
+
+
+def effective_span_m(position_m: np.ndarray, fx_px: float, boxes_px: np.ndarray, runway_m: np.ndarray) -> float:
+    """`fit_effective_span_m` for a camera at `position_m` (runway Cartesian) with focal length `fx_px`."""
     points = runway_to_cartesian(runway_m)
-    ranges = np.linalg.norm(points - pose.position_m[None, :], axis=1)
-    angular = np.asarray(boxes_px, np.float64)[:, 2] / pose.camera_matrix[0, 0]
+    ranges = np.linalg.norm(points - np.asarray(position_m, np.float64)[None, :], axis=1)
+    angular = np.asarray(boxes_px, np.float64)[:, 2] / fx_px
     ok = np.isfinite(ranges) & np.isfinite(angular) & (angular > 0)
     if not ok.any():
         raise ValueError("no finite box to fit the effective span on")

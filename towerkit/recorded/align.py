@@ -230,3 +230,11 @@ def align_recording(recording: Recording, frame: RunwayFrame, notify: Notify = p
         bank_deg=np.zeros(len(t)), boxes_px=sets.boxes_px[ok], detected=sets.detected[ok],
         n_frame_sets=len(sets.t_utc_s), drops=drops, aircraft_types=types,
     )
+
+
+def align_with_truth(recording: Recording, frame: RunwayFrame, notify: Notify = print) -> AlignedRecording:
+    """`align_recording`, refusing (DataError naming the recording) a recording where no frame-set has truth."""
+    aligned = align_recording(recording, frame, notify)
+    if not len(aligned):
+        raise DataError(f"{recording.root}: no frame-set has truth ({aligned.drops.describe(recording.meta.max_truth_gap_s)})")
+    return aligned

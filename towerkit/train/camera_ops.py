@@ -27,7 +27,7 @@ from towerkit.train.losses import calibration_loss, elementwise_loss, estimator_
 from towerkit.train.observations import block_roles, load_observations
 from towerkit.train.progress import Reporter, SilentReporter
 from towerkit.train.split import split_scenarios
-from towerkit.train.tensors import TensorSet, fit_normalisation, predict, to_tensors
+from towerkit.train.tensors import TensorSet, fit_normalisation, predict, subset_rows, to_tensors
 
 
 @dataclass
@@ -105,11 +105,6 @@ def with_simulated_camera(dataset: Dataset, camera: Camera, airport: Airport) ->
     return dataset.with_camera(record, observe_new_camera(dataset, camera, airport))
 
 
-def _subset(data: TensorSet, rows: np.ndarray) -> TensorSet:
-    index = torch.from_numpy(np.flatnonzero(rows))
-    return TensorSet(data.frames.take(np.flatnonzero(rows)), data.boxes[index], data.detected[index], data.target[index])
-
-
 def add_camera(
     run_dir: Path | str,
     camera: Camera,
@@ -165,9 +160,9 @@ def add_camera(
     for parameter in trainable:
         parameter.requires_grad_(True)
     data = to_tensors(frames, model)
-    train_set = _subset(data, train_rows)
+    train_set = subset_rows(data, train_rows)
     val_rows = (roles == "val") & new_detected
-    val_set = _subset(data, val_rows if val_rows.any() else train_rows)
+    val_set = subset_rows(data, val_rows if val_rows.any() else train_rows)
     kind, beta = config.loss, config.huber_beta
     alone = torch.zeros(1, len(model.camera_ids), dtype=torch.bool)
     alone[0, slot] = True
@@ -289,7 +284,7 @@ def _choose_min_box_width(
         return 0.0
     reporter = reporter or SilentReporter()
     reporter.start_phase("usable range", 1, len(config.min_box_width_candidates_px) + 1)
-    common = _subset(data, rows)
+    common = subset_rows(data, rows)
     before = error_summary(old_model, to_tensors(common.frames.select_cameras(old_model.camera_ids), old_model),
                            config.eval_batch_size)
     limit = {b["bin_nm"]: b["euclidean_m_mean"] + max(config.usable_bin_tolerance_m,
@@ -325,8 +320,8 @@ def _compare(
     held = roles == "test" if (roles == "test").any() else roles == "val"
     old_slots = [i for i in range(len(model.camera_ids)) if i != slot]
     old_detected = data.detected[:, old_slots].any(dim=1).numpy()
-    common = _subset(data, held & old_detected)
-    everything = _subset(data, held & data.detected.any(dim=1).numpy())
+    common = subset_rows(data, held & old_detected)
+    everything = subset_rows(data, held & data.detected.any(dim=1).numpy())
     reports: dict[str, Any] = {}
     if len(common):
         old_frames = common.frames.select_cameras(old_model.camera_ids)

@@ -27,6 +27,13 @@ class TensorSet:
         return int(self.detected.shape[0])
 
 
+def subset_rows(data: TensorSet, rows: np.ndarray) -> TensorSet:
+    """The samples of `data` where `rows` (S,) bool is true, frames and tensors alike."""
+    index = np.flatnonzero(rows)
+    picked = torch.from_numpy(index)
+    return TensorSet(data.frames.take(index), data.boxes[picked], data.detected[picked], data.target[picked])
+
+
 def to_tensors(frames: FrameSets, model: PositionModel) -> TensorSet:
     """Frame-sets (already in the model's camera slots) -> tensors, targets normalised by the model's scaler."""
     if frames.camera_ids != model.camera_ids:

@@ -175,16 +175,14 @@ def fit_run_box_scale(run_dir: Path, out_run_dir: Path, recorded: Path | None = 
 
 def _recording_set(positioner: Any, recorded: Path, notify: Any) -> tuple[EvalSet, str]:
     from towerkit.evaluate.recorded import eval_set_of_recording
-    from towerkit.recorded import align_recording, load_recording
+    from towerkit.recorded import align_with_truth, load_recording
 
     recording = load_recording(recorded)
     airport = positioner.config.airport_descriptor()
     if (recording.meta.airport, recording.meta.runway) != (airport.icao, positioner.config.airport.runway):
         raise DataError(f"{recorded / 'recording.yaml'}: recording is for {recording.meta.airport} "
                         f"{recording.meta.runway}, the model for {airport.icao} {positioner.config.airport.runway}")
-    aligned = align_recording(recording, positioner.frame, notify)
-    if not len(aligned):
-        raise DataError(f"{recorded}: no frame-set has truth ({aligned.drops.describe(recording.meta.max_truth_gap_s)})")
+    aligned = align_with_truth(recording, positioner.frame, notify)
     samples = eval_set_of_recording(aligned)
     return samples, f"recording {recorded} ({len(samples)} frame-sets with truth)"
 

@@ -24,7 +24,7 @@ from towerkit.evaluate.output import write_report_dir
 from towerkit.evaluate.recorded import eval_set_of_recording
 from towerkit.evaluate.suite import Geometry, Progress, SuiteOptions, SuiteOutput, run_suite
 from towerkit.geo import RunwayFrame
-from towerkit.recorded import AlignedRecording, Recording, align_recording, load_recording
+from towerkit.recorded import AlignedRecording, Recording, align_with_truth, load_recording
 from towerkit.sim.flight.aircraft import aircraft_type
 from towerkit.sim.flight.profile import vertical_profile
 from towerkit.sim.flight.trajectory import ApproachConfig
@@ -104,9 +104,7 @@ def evaluate_recorded(
     if airport.icao != recording.meta.airport:
         raise ModelMismatchError(f"{bundle_path}: bundle is for {airport.icao}, the recording for {recording.meta.airport}")
     frame = RunwayFrame.of(airport, recording.meta.runway)
-    aligned = align_recording(recording, frame, notify)
-    if not len(aligned):
-        raise DataError(f"{recording.root}: no frame-set has truth ({aligned.drops.describe(recording.meta.max_truth_gap_s)})")
+    aligned = align_with_truth(recording, frame, notify)
     samples = eval_set_of_recording(aligned)
     geometry = recorded_geometry(recording, airport, cameras, aligned, options.baselines)
     positioners = {name: load_positioner(Path(run), geometry) for name, run in models.items()}
