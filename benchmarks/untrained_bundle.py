@@ -17,8 +17,9 @@ SMALL_NETWORK = {"calibration_hidden": (32, 32), "feature_dim": 32, "lstm_hidden
 
 
 def make_run(run_dir: Path, registry, camera_ids=("wsss-cam1", "wsss-cam2"), with_height: bool = False,
-             network: dict | None = None, seed: int = 0) -> Path:
-    """Write RUN_DIR (model.safetensors + config.json) for a random model over `camera_ids` of WSSS 02L."""
+             network: dict | None = None, seed: int = 0, dataset: dict | None = None) -> Path:
+    """Write RUN_DIR (model.safetensors + config.json) for a random model over `camera_ids` of WSSS 02L;
+    `dataset` is the summary its config records (default: a note that it is a random test model)."""
     import torch
 
     from towerkit.export import smoke_inputs
@@ -42,7 +43,8 @@ def make_run(run_dir: Path, registry, camera_ids=("wsss-cam1", "wsss-cam2"), wit
     run_config = RunConfig(
         cameras=tuple(camera_record(c) for c in sorted(cameras, key=lambda c: c.id)),
         airport=airport_record(airport, "02L"), with_height=with_height, network=config,
-        normalisation=model.standardisation(), dataset={"n_scenarios": 0, "note": "random test model"},
+        normalisation=model.standardisation(),
+        dataset=dataset if dataset is not None else {"n_scenarios": 0, "note": "random test model"},
         metrics={"test": {"euclidean_m_mean": 123.0}, "val": {"bins": VAL_BINS}},
     )
     save_run(run_dir, model, run_config)

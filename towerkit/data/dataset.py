@@ -141,6 +141,9 @@ class Dataset:
             "n_scenarios": int(len(self.scenarios)),
             "n_frame_sets": len(self.frames),
             "cameras": list(self.frames.camera_ids),
+            # what made the boxes the model learns from: the simulator's box-level noise model unless the dataset
+            # says a detector made them (towerkit.bundle.training_boxes reads it back to warn at run time)
+            "boxes": self.manifest.get("boxes") or {"source": "simulated", "noise_model": self.manifest.get("noise_model")},
         }
 
 

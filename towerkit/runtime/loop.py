@@ -50,6 +50,7 @@ from towerkit.runtime.rows import RowBuilder
 from towerkit.runtime.time_utc import UtcClock
 from towerkit.runtime.timing import StageTimes
 from towerkit.runtime.smoothing import SmoothingSink
+from towerkit.bundle.training_boxes import detector_mismatch
 from towerkit.runtime.box_ekf_stage import BoxEkfStage
 from towerkit.runtime.tracking import TrackStage
 from towerkit.runtime.volume import ApproachVolume, VolumeGate
@@ -202,6 +203,9 @@ def run_sources(bundle: Bundle, sources: Mapping[str, FrameSource], sinks: Seque
         fps = _camera_fps(bundle, list(sources))
         spec = config.detector_spec(bundle)
         require_trusted(bundle, config.onnx_threads)
+        mismatch = detector_mismatch(bundle.manifest.training, spec)
+        if mismatch is not None:
+            notify(mismatch)
         deadline = config.detector_deadline_s or default_deadline_s(fps)
         backends = {c: guarded_backend(spec, c, deadline, config.first_frame_timeout_s) for c in sorted(sources)}
         detectors = {c: DetectionStage(backend, spec) for c, backend in backends.items()}
