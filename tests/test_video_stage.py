@@ -196,3 +196,20 @@ def test_a_bin_over_the_box_level_ratio_gets_a_note_with_its_box_errors(staged):
     pooled = report.box_error("contrast", "(2,4]")
     assert note.startswith(f"4 NM: contrast per frame {mean:.1f} m against {mean / 2:.1f} m box level (2.00x")
     assert f"width {pooled.width_bias_median_px:+.2f} px median" in note and "the oracle on the same frames" in note
+
+
+def test_runs_are_compared_on_their_validation_scenarios_never_on_test(bench, tmp_path):
+    """`towerkit detect-errors compare`: the video path on the scenarios the run held out for validation."""
+    import pandas as pd
+
+    from towerkit.train import read_config
+    from towerkit.workflows.detector_errors import compare_on_validation
+
+    run = bench / "runs" / "learned"
+    result = compare_on_validation({"a": run, "b": run}, bench / "data", tmp_path / "cache", registry(), workers=1)
+    val = list(read_config(run).dataset["split"]["val"])
+    table = pd.read_csv(bench / "data" / "scenarios.csv", dtype={"scenario_id": str})
+    assert result["validation_scenarios"] == sorted(val) and not set(val) & set(table.loc[table["split"] == "test", "scenario_id"])
+    assert result["a"] == result["b"]  # the same run on the same rendered frames
+    located = [m for m in result["a"]["per_frame_m"] if m is not None]
+    assert len(located) == 1 and located[0] > 0  # every frame-set is (2, 4] NM

@@ -15,6 +15,7 @@ from towerkit.cli import airport, camera, demo, detect
 from towerkit.cli import bundle as bundle_cli
 from towerkit.cli import box_scale as box_scale_cli
 from towerkit.cli import bundle_build
+from towerkit.cli import detect_errors as detect_errors_cli
 from towerkit.cli import evaluate as evaluate_cli
 from towerkit.cli import render as render_cli
 from towerkit.cli import run as run_cli
@@ -49,6 +50,7 @@ app.command("evaluate")(train_side("evaluate", evaluate_cli.evaluate))
 evaluate_cli.benchmark_app.command("video")(video_cli.benchmark_video)
 app.add_typer(train_side_group(evaluate_cli.benchmark_app, "benchmark"), name="benchmark")
 app.add_typer(train_side_group(render_cli.app, "render"), name="render")
+app.add_typer(train_side_group(detect_errors_cli.app, "detect-errors"), name="detect-errors")
 
 
 def _version(value: bool) -> None:

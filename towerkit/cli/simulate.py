@@ -41,6 +41,10 @@ def simulate(
         None, "--approach", help="YAML or JSON of ApproachConfig fields (families, FTE, offsets, speeds, wind; "
         "docs/DATASET.md 'Approaches as flown'); aircraft and fps come from --aircraft and the cameras",
     ),
+    detector_errors: Path = typer.Option(
+        None, "--detector-errors", help="Draw the boxes from this detector error model (JSON of `towerkit detect-errors "
+        "fit`) instead of the default noise model: train on what that detector gives",
+    ),
 ) -> None:
     """Generate the dataset (docs/DATASET.md); prints rows written and frames with a detection per camera."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -81,9 +85,14 @@ def simulate(
             mix = parse_fleet(fleet)
         except ValueError as exc:
             raise DataError(f"--fleet: {str(exc).splitlines()[-1].strip()}") from None
+    errors = None
+    if detector_errors is not None:
+        from towerkit.detect.fitted_errors import read_fitted_errors
+
+        errors = read_fitted_errors(detector_errors)
     config = DatasetConfig(
         n_scenarios=scenarios, seed=seed, approach=approach, max_seconds=max_seconds if max_seconds else None, fleet=mix,
-        fleet_every_type=every_type,
+        fleet_every_type=every_type, detector_errors=errors,
     )
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, transient=True) as bar:

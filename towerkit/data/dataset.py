@@ -143,8 +143,14 @@ class Dataset:
             "cameras": list(self.frames.camera_ids),
             # what made the boxes the model learns from: the simulator's box-level noise model unless the dataset
             # says a detector made them (towerkit.bundle.training_boxes reads it back to warn at run time)
-            "boxes": self.manifest.get("boxes") or {"source": "simulated", "noise_model": self.manifest.get("noise_model")},
+            "boxes": _boxes_record(self.manifest),
         }
+
+
+def _boxes_record(manifest: dict) -> dict:
+    """The manifest's `boxes` without the fitted model's cells (a run's config keeps what and where, not the table)."""
+    boxes = manifest.get("boxes") or {"source": "simulated", "noise_model": manifest.get("noise_model")}
+    return {k: v for k, v in boxes.items() if k != "model"}
 
 
 def load_dataset(root: Path | str) -> Dataset:

@@ -21,7 +21,7 @@ import os
 import shutil
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -63,6 +63,9 @@ class VideoConfig(BaseModel):
     render: RenderConfig = RenderConfig()
     #: Test scenarios to render (empty: all).
     scenarios: tuple[str, ...] = ()
+    #: "val": render the named `scenarios` of the training split instead (choices are made on validation frames,
+    #: never on test: `towerkit detect-errors compare`).
+    split: Literal["test", "val"] = "test"
     #: Start where the approach is first this close to touchdown (None: its start) and render this long (None: to
     #: its end); for short checks only: Table II is the whole approach.
     start_nm: Annotated[float, Field(gt=0.0)] | None = None
@@ -93,11 +96,14 @@ def stream_jobs(dataset: Any, geometry: Any, config: VideoConfig) -> list[Stream
     """One job per (test scenario, camera) of the dataset, in (scenario, camera) order."""
     from towerkit.sim.observation.dataset import stored_trajectory
 
-    table = dataset.scenarios[dataset.scenarios["split"] == "test"]
+    if config.split == "val" and not config.scenarios:
+        raise DataError("the video stage on validation frames needs the run's validation scenario ids")
+    table = dataset.scenarios[(dataset.scenarios["split"] == "test") == (config.split == "test")]
     wanted = set(config.scenarios) or set(table["scenario_id"].astype(str))
     unknown = sorted(wanted - set(table["scenario_id"].astype(str)))
     if unknown:
-        raise DataError(f"{dataset.root / 'scenarios.csv'}: {unknown} are not test scenarios of this dataset")
+        kind = "test" if config.split == "test" else "training-split"
+        raise DataError(f"{dataset.root / 'scenarios.csv'}: {unknown} are not {kind} scenarios of this dataset")
     noise = NoiseConfig.model_validate(dataset.manifest["noise_model"]["config"])
     jobs = []
     for row in table.sort_values("scenario_id").itertuples(index=False):
@@ -171,7 +177,8 @@ def run_video_stage(run_dir: Path, data_dir: Path, cache_dir: Path, box_level: E
                                   "every camera frame")
     jobs = stream_jobs(dataset, geometry, config)
     results, wall_s = run_streams(jobs, cache_dir, config.workers or workers, config.reuse, progress)
-    video, by_detector, by_oracle = stream_sets(eval_set_of(dataset, "test"), results)
+    video, by_detector, by_oracle = stream_sets(eval_set_of(dataset, "test" if config.split == "test" else None),
+                                                results)
 
     timed: dict[str, float] = {}
     positioner = load_positioner(Path(run_dir), geometry)

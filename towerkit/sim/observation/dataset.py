@@ -34,6 +34,7 @@ from towerkit.descriptors import Airport, Camera, descriptor_sha256
 from towerkit.errors import DataError
 from towerkit.sim.flight.aircraft import KNOTS_PER_MPS, aircraft_type
 from towerkit.sim.flight.fleet import FleetMix
+from towerkit.detect.fitted_errors import FittedErrors, FittedNoise
 from towerkit.detect.noise import DetectorNoise, NoiseConfig
 from towerkit.sim.observation.observe import observe_boxes
 from towerkit.sim.flight.scenarios import PAPER_TIMES_OF_DAY, ScenarioSpec, noise_rng, scenario_grid, trajectory_rng, valid_time_of_day
@@ -59,6 +60,9 @@ class DatasetConfig(BaseModel):
     #: With a fleet: fly every scenario once per type of the mix instead of drawing one (a balanced training set:
     #: 17 training approaches drawn from six types leave some types with one or none). Ids become "<id>-<type>".
     fleet_every_type: bool = False
+    #: Draw the boxes from a detector error model fitted on rendered frames (towerkit.detect.fitted_errors,
+    #: `towerkit simulate --detector-errors FILE`) instead of `noise` (which still fills the cells without data).
+    detector_errors: FittedErrors | None = None
 
     def scenario_aircraft(self, scenario_seed: int) -> str:
         """The type code the scenario with this seed flies (drawn from the fleet, or the approach's)."""
@@ -127,7 +131,7 @@ def simulate_scenario(
 
 
 def _camera_rows(
-    trajectory: Trajectory, models: Sequence[CameraModel], noise: DetectorNoise, aircraft_code: str, seed: int,
+    trajectory: Trajectory, models: Sequence[CameraModel], noise: "DetectorNoise | FittedNoise", aircraft_code: str, seed: int,
     extra_seed: int | None = None,
 ) -> dict[str, np.ndarray]:
     """Box columns (N x C rows, frame-major, cameras in the given order) of one scenario."""
@@ -173,6 +177,12 @@ def _manifest(airport: Airport, runway: str, cameras: Sequence[Camera], config: 
         "times_of_day": list(config.times_of_day),
         "max_seconds": config.max_seconds,
         "noise_model": {"name": "DetectorNoise", "config": config.noise.model_dump(mode="json")},
+        # what made the boxes (towerkit.bundle.training_boxes): the noise model, or a fitted detector error model
+        "boxes": {"source": "simulated", "noise_model": {"name": "DetectorNoise",
+                                                         "config": config.noise.model_dump(mode="json")}}
+        if config.detector_errors is None else {
+            "source": "detector error model", "detector": config.detector_errors.detector,
+            "fitted_on": config.detector_errors.source, "model": config.detector_errors.model_dump(mode="json")},
         "approach": config.approach.model_dump(mode="json"),
         "box_convention": "centre x_px, y_px and size w_px, h_px of the tight box of the projected convex-hull "
         "vertices of the aircraft mesh, full-frame pixels, pixel (0, 0) = centre of the top-left pixel",
@@ -230,7 +240,8 @@ def generate_dataset(
         trajectory, parameters = simulate_scenario(airport, runway, spec, config, code)
         n = len(trajectory)
         truth_parts.append({"scenario_id": np.full(n, spec.scenario_id, dtype=object), "frame": np.arange(n), **trajectory.columns()})
-        rows = _camera_rows(trajectory, models, noise, code, spec.seed)
+        drawn = noise if config.detector_errors is None else config.detector_errors.noise_for(spec.time_of_day, config.noise)
+        rows = _camera_rows(trajectory, models, drawn, code, spec.seed)
         rows["scenario_id"] = np.full(n * len(models), spec.scenario_id, dtype=object)
         box_parts.append(rows)
         scenario_rows.append({
