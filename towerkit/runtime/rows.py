@@ -52,8 +52,11 @@ class RowBuilder:
             times.add("estimate", estimated - started)
         tracked = None
         if self.track is not None:
-            measured = self.positioner.measured_boxes(slots, detected, self.size_scale)
-            tracked = self.track.apply(frame_index, t_s, position, measured[0], detected[0])
+            if isinstance(self.track, BoxEkfStage):  # it measures the boxes as the model read them
+                measured = self.positioner.measured_boxes(slots, detected, self.size_scale)
+                tracked = self.track.apply(frame_index, t_s, position, measured[0], detected[0])
+            else:
+                tracked = self.track.apply(frame_index, t_s, position)
             times.add("track", time.perf_counter() - estimated)
         converting = time.perf_counter()
         row = self.row(frame_index, t_s, position, tracked)

@@ -11,7 +11,6 @@ measurement sigma table comes from the bundle's manifest (the training run's val
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
 
 from towerkit.bundle.load import Bundle
 from towerkit.positioning import RunwayPosition
@@ -56,10 +55,8 @@ class TrackStage:
         #: The id of the track of the latest `apply` (towerkit.runtime.track_ids); None while there is none.
         self.track_id: int | None = None
 
-    def apply(self, frame_index: int, t_s: float, position: RunwayPosition, boxes_px: Any = None,
-              detected: Any = None) -> TrackEstimate:
-        """The filter's estimate at `t_s` (runway metres) with this frame-set's position as the measurement (the
-        boxes are for the box EKF's stage, towerkit.runtime.box_ekf_stage; the track filter reads positions only)."""
+    def apply(self, frame_index: int, t_s: float, position: RunwayPosition) -> TrackEstimate:
+        """The filter's estimate at `t_s` (runway metres) with this frame-set's position as the measurement."""
         if self._last_t_s is not None and t_s < self._last_t_s:
             self.notify(f"frame {frame_index}: time {t_s:g} s is before the previous frame's; the track restarts")
             self.finish()
