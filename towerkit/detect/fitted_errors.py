@@ -60,16 +60,21 @@ class FittedErrors(BaseModel):
     source: str = ""
 
     def cell(self, time_of_day: str, width_px: float) -> ErrorCell | None:
-        k = int(np.clip(np.searchsorted(self.width_edges_px, width_px, side="right") - 1, 0,
-                        len(self.width_edges_px) - 2))
-        for key in (time_of_day, "all"):
-            cells = self.cells.get(key)
-            if cells is not None and cells[k] is not None:
-                return cells[k]
-        return None
+        return self.cells_for(time_of_day)[int(width_bins(self.width_edges_px, np.array([width_px]))[0])]
+
+    def cells_for(self, time_of_day: str) -> tuple[ErrorCell | None, ...]:
+        """One cell per width bin for this time of day, each falling back to every time's when it has none."""
+        own = self.cells.get(time_of_day) or (None,) * (len(self.width_edges_px) - 1)
+        pooled = self.cells.get("all") or (None,) * (len(self.width_edges_px) - 1)
+        return tuple(c if c is not None else p for c, p in zip(own, pooled))
 
     def noise_for(self, time_of_day: str, fallback: NoiseConfig = NoiseConfig()) -> "FittedNoise":
         return FittedNoise(self, time_of_day, fallback)
+
+
+def width_bins(edges_px: Sequence[float], widths_px: np.ndarray) -> np.ndarray:
+    """(N,) the width bin of each width (below the first edge: the first bin, beyond the last: the last)."""
+    return np.clip(np.searchsorted(edges_px, np.nan_to_num(widths_px), side="right") - 1, 0, len(edges_px) - 2)
 
 
 def _cell(truth: np.ndarray, chosen: np.ndarray, visible: np.ndarray, min_samples: int) -> ErrorCell | None:
@@ -95,8 +100,7 @@ def fit_errors(truth_xywh: np.ndarray, chosen_xywh: np.ndarray, visible: np.ndar
     chosen = np.asarray(chosen_xywh, np.float64)
     visible = np.asarray(visible, bool) & np.isfinite(truth).all(axis=1)
     tod = np.asarray(time_of_day, dtype=object)
-    index = np.clip(np.searchsorted(width_edges_px, np.nan_to_num(truth[:, 2]), side="right") - 1, 0,
-                    len(width_edges_px) - 2)
+    index = width_bins(width_edges_px, truth[:, 2])
     cells: dict[str, tuple[ErrorCell | None, ...]] = {}
     for key in ["all", *sorted(set(tod.tolist()))]:
         rows = np.ones(len(tod), bool) if key == "all" else tod == key
@@ -114,6 +118,14 @@ class FittedNoise:
 
         self.model, self.time_of_day = model, time_of_day
         self.fallback = DetectorNoise(fallback)
+        cells = model.cells_for(time_of_day)
+        #: Per width bin: whether it has a cell, and its recall, centre mean / std and size mean / std (zeros if none).
+        self._has = np.array([c is not None for c in cells])
+        def column(get) -> np.ndarray:
+            return np.array([get(c) if c is not None else np.zeros(2) for c in cells], np.float64)
+        self._recall = np.array([c.recall if c is not None else 0.0 for c in cells])
+        self._centre_mean, self._centre_std = column(lambda c: c.centre_mean_px), column(lambda c: c.centre_std_px)
+        self._size_mean, self._size_std = column(lambda c: c.size_rel_mean), column(lambda c: c.size_rel_std)
 
     def observe(self, true_xywh: np.ndarray, visible: np.ndarray, image_size_px: tuple[int, int],
                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -123,17 +135,14 @@ class FittedNoise:
         n = len(boxes)
         centre, size, draw = rng.normal(size=(n, 2)), rng.normal(size=(n, 2)), rng.random(n)
         detected, noisy = self.fallback.observe(boxes, visible, image_size_px, rng)
-        for i in np.flatnonzero(np.asarray(visible, bool) & np.isfinite(boxes).all(axis=1)):
-            cell = self.model.cell(self.time_of_day, float(boxes[i, 2]))
-            if cell is None:
-                continue
-            if draw[i] >= cell.recall:
-                detected[i], noisy[i] = False, np.nan
-                continue
-            detected[i] = True
-            noisy[i, :2] = boxes[i, :2] + np.asarray(cell.centre_mean_px) + centre[i] * np.asarray(cell.centre_std_px)
-            relative = np.asarray(cell.size_rel_mean) + size[i] * np.asarray(cell.size_rel_std)
-            noisy[i, 2:] = np.maximum(boxes[i, 2:] * (1.0 + relative), 1.0)
+        k = width_bins(self.model.width_edges_px, boxes[:, 2])
+        fitted = np.asarray(visible, bool) & np.isfinite(boxes).all(axis=1) & self._has[k]
+        found = fitted & (draw < self._recall[k])
+        detected[fitted] = found[fitted]
+        noisy[fitted & ~found] = np.nan
+        noisy[found, :2] = boxes[found, :2] + self._centre_mean[k[found]] + centre[found] * self._centre_std[k[found]]
+        relative = self._size_mean[k[found]] + size[found] * self._size_std[k[found]]
+        noisy[found, 2:] = np.maximum(boxes[found, 2:] * (1.0 + relative), 1.0)
         return detected, noisy
 
 
@@ -157,4 +166,4 @@ def read_fitted_errors(path: Path) -> FittedErrors:
         raise DataError(f"{path}: {where}: {first['msg']}") from None
 
 
-__all__ = ["ErrorCell", "FittedErrors", "FittedNoise", "WIDTH_EDGES_PX", "fit_errors", "read_fitted_errors"]
+__all__ = ["ErrorCell", "FittedErrors", "FittedNoise", "WIDTH_EDGES_PX", "fit_errors", "read_fitted_errors", "width_bins"]

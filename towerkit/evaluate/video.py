@@ -263,7 +263,8 @@ def _table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
 NOTE = (
     "{n} test approach(es) rendered for {cameras} ({frames}) and run through the detection stage of "
     "`towerkit run` (detector `{detector}`, mode {mode}: running mean, ROI, box selection), then the reference "
-    "model per frame-set and the causal track filter (sigma table from the run's validation metrics). The oracle "
+    "model per frame-set, the causal track filter (sigma table from the run's validation metrics) and (when on) the box EKF "
+    "seeded by it. The oracle "
     "reads the renderer's true boxes through the box-level noise model the model was trained on, on the same frames: "
     "its row is the estimator's own error, the gap to the detector's row is what the detector's boxes cost. Errors "
     "(m) are over the located frame-sets; rate = frame-sets with a position / frame-sets rendered."

@@ -33,9 +33,6 @@ from towerkit.track.derived import DerivedQuantities
 class BoxEkfStage:
     """One aircraft's box EKF over the bundle's cameras, in frame order."""
 
-    #: No fixed-lag smoother over the box EKF (`--smooth-s` runs with the track filter only).
-    smoother = None
-
     def __init__(self, bundle: Bundle, config: TrackerConfig = TrackerConfig(), notify: Callable[[str], None] = print,
                  ekf: BoxEkfConfig = BoxEkfConfig(), noise: NoiseConfig = NoiseConfig()) -> None:
         shape = bundle.manifest.aircraft_shape
@@ -59,7 +56,6 @@ class BoxEkfStage:
         self.dims = 3 if self.with_height else 2
         self.glide_path = DerivedQuantities(self.frame, 3)
         self.notify = notify
-        self.released: list[tuple[TrackEstimate, float]] = []
         self._last_t_s: float | None = None
         self.numbers = TrackNumbers()
         self.track_id: int | None = None
@@ -86,9 +82,6 @@ class BoxEkfStage:
         tracked = as_track_estimate(estimate, t_s, self.dims)
         self.track_id = self.numbers.number(tracked.status)
         return tracked
-
-    def finish(self) -> None:
-        """Nothing is held back: every estimate was written when its frame-set came."""
 
 
 __all__ = ["BoxEkfStage"]

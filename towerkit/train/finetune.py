@@ -16,6 +16,7 @@ figures), so held-out frames cover every distance yet are not neighbours of trai
 
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +28,7 @@ from pydantic import Field
 
 from towerkit.data import FrameSets
 from towerkit.errors import DataError, ModelMismatchError
+from towerkit.geo import RunwayFrame
 from towerkit.train.checkpoint import load_run, run_cameras, save_run
 from towerkit.train.config import PhaseConfig, PositiveInt, RunSettings
 from towerkit.train.history import read_history, write_history
@@ -75,7 +77,7 @@ def finetune_calibration(run_dir: Path | str, frames: FrameSets, roles: np.ndarr
     reporter = reporter or SilentReporter()
     set_threads_and_seed(config.threads, config.seed)
     old_model, old_config = load_run(run_dir)
-    model, _ = load_run(run_dir)
+    model = copy.deepcopy(old_model)  # the one that learns; old_model scores the "before"
     unknown = sorted(set(frames.camera_ids) - set(model.camera_ids))
     if unknown:
         raise ModelMismatchError(f"{source}: cameras {unknown} are not the model's ({list(model.camera_ids)}); add them "
@@ -101,7 +103,7 @@ def finetune_calibration(run_dir: Path | str, frames: FrameSets, roles: np.ndarr
     for parameter in trainable:
         parameter.requires_grad_(True)
     kind, beta = config.loss, config.huber_beta
-    frame = _runway_frame(old_config)
+    frame = RunwayFrame.of(old_config.airport_descriptor(), old_config.airport.runway)
 
     def step(index: torch.Tensor) -> torch.Tensor:
         boxes, detected, target = train_set.boxes[index], train_set.detected[index], train_set.target[index]
@@ -175,12 +177,6 @@ def _refit_geometry(model: Any, cameras: tuple[str, ...], train_set: Any, valida
                 front.span_m.fill_(span)
                 front.centre_offset_m.copy_(torch.as_tensor(offset))
     return {**out, "val_mean_error_m": [before, after]}
-
-
-def _runway_frame(config: Any) -> Any:
-    from towerkit.geo import RunwayFrame
-
-    return RunwayFrame.of(config.airport_descriptor(), config.airport.runway)
 
 
 def frames_of_recording(aligned: Any) -> FrameSets:

@@ -62,12 +62,12 @@ def error_jobs(dataset: Any, geometry: Any, scenarios: list[str], config: FitErr
         trajectory = stored_trajectory(dataset, scenario)
         frames = dataset.truth.loc[dataset.truth["scenario_id"] == scenario, "frame"].to_numpy(np.int64)
         length = max(1, int(round(config.window_seconds * dataset.fps)))
+        row = table.loc[scenario]
         for start_nm in config.window_starts_nm:
             if not (trajectory.dtt_nm <= start_nm).any() or trajectory.dtt_nm[0] < start_nm:
                 continue
             start = int(np.argmax(trajectory.dtt_nm <= start_nm))
             stop = min(len(trajectory), start + length)
-            row = table.loc[scenario]
             for camera in geometry.cameras:
                 jobs.append(StreamJob(scenario, camera, geometry.airport, dataset.aircraft_of(scenario),
                                       str(row["time_of_day"]), int(row["seed"]), frames[start:stop],
