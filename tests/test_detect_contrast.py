@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from towerkit.detect.backends.contrast import ContrastSettings
+from towerkit.detect.backends.contrast import CONTINUATION_SCORE, ContrastSettings
 from towerkit.detect.backends.horizon import estimate_horizon, horizon_rows
 from towerkit.detect.registry import DetectorRegistry
 from towerkit.detect.synthetic import SyntheticAircraft, sky_frame
@@ -20,6 +20,11 @@ from towerkit.errors import DetectorError
 @pytest.fixture(scope="module")
 def contrast():
     return DetectorRegistry().create("contrast")
+
+
+def acquirable(dets):
+    """The detections that may start a track (the sky's; blobs below the horizon only continue one)."""
+    return dets.filter(dets.score >= CONTINUATION_SCORE)
 
 
 def nearest(dets, xy):
@@ -38,7 +43,7 @@ def test_finds_small_aircraft_of_either_polarity_with_subpixel_centres(level):
         planes = [SyntheticAircraft(float(rng.uniform(100, 1800)), float(rng.uniform(80, 650)),
                                     float(rng.uniform(8, 40)), level) for _ in range(2)]
         frame, truth = sky_frame(aircraft=planes, seed=seed, noise_sigma=1.5)
-        dets = contrast(frame)
+        dets = acquirable(contrast(frame))
         assert len(dets) == 2, (seed, dets.xywh)
         for box in truth:
             i, err = nearest(dets, box[:2])
@@ -49,15 +54,22 @@ def test_finds_small_aircraft_of_either_polarity_with_subpixel_centres(level):
 
 
 def test_no_false_alarms_on_empty_noisy_frames_and_ground_texture_is_ignored(contrast):
-    found = 0
+    found, below = 0, 0
+    sky_only = DetectorRegistry().create("contrast", below_horizon_px=0)
     for seed, sigma in enumerate([0.5, 1.0, 2.0, 4.0, 8.0]):
         frame, _ = sky_frame(seed=seed, noise_sigma=sigma)  # textured ground below row 760
-        found += len(contrast(frame))
+        dets = contrast(frame)
+        found += len(acquirable(dets)) + len(sky_only(frame))
+        # ground texture in the band below the horizon may be reported, but only as a track's continuation
+        assert (dets.xywh[dets.score < CONTINUATION_SCORE, 1] > 760).all()
+        assert (dets.xywh[:, 1] <= 760 + ContrastSettings().below_horizon_px).all()
+        below += int((dets.score < CONTINUATION_SCORE).sum())
     assert found == 0
-    # without the horizon mask the same ground texture is full of "targets": the mask is what removes them
+    assert below > 0  # this texture is clutter: what the score keeps from ever starting a track
+    # without the horizon mask the same ground texture is full of "targets" that could start one
     unmasked = DetectorRegistry().create("contrast", horizon="none")
     frame, _ = sky_frame(seed=1, noise_sigma=2.0)
-    assert (unmasked(frame).xywh[:, 1] > 760).sum() > 0
+    assert (acquirable(unmasked(frame)).xywh[:, 1] > 760).sum() > 0
 
 
 def test_works_the_same_on_a_640_tile(contrast):
@@ -187,3 +199,63 @@ def test_resolved_landing_lights_give_the_span(contrast, separation):
 def test_contrast_asks_for_tiles_and_a_running_mean(contrast):
     assert contrast.info.wants_tiling and contrast.info.temporal_frames == 6
     assert DetectorRegistry().create("contrast", temporal_frames=1).info.temporal_frames == 1
+
+
+def _horizon_frame(aircraft_row: float | None, seed: int = 5, width: int = 40, sky: float = 170.0,
+                   ground: float = 70.0, horizon: int = 500) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+    """Sky with a gradient above row `horizon`, flat dark ground below it (the renderer's, and a sea's), noise 1.5;
+    a dark head-on airliner drawn as wings `width` px x 3 px, a body 6 x 8 px and a fin 2 x 5 px, its box centred on
+    (700, aircraft_row) (None: no aircraft). Returns the BGR frame and the aircraft's true box."""
+    rng = np.random.default_rng(seed)
+    rows = np.arange(1080, dtype=np.float64)[:, None]
+    gray = np.where(rows < horizon, sky - 20.0 * (horizon - rows) / horizon, ground) + np.zeros((1080, 1920))
+    box = (700.0, float(aircraft_row or 0.0), float(width), 13.0)
+    if aircraft_row is not None:
+        top = int(round(aircraft_row - 6.5))
+        gray[top:top + 5, 699:701] = 35.0  # fin
+        gray[top + 5:top + 13, 697:703] = 35.0  # body
+        gray[top + 7:top + 10, 700 - width // 2:700 + width // 2] = 35.0  # wings
+        box = (699.5 + 0.5, top + 6.0, float(width), 13.0)
+    gray += rng.normal(0.0, 1.5, gray.shape)
+    image = np.clip(np.round(gray), 0, 255).astype(np.uint8)
+    return np.repeat(image[..., None], 3, axis=2), box
+
+
+def test_no_false_alarm_on_a_flat_horizon():
+    # the flattening removes the sky -> ground step itself: a sharp horizon is not a target
+    contrast = DetectorRegistry().create("contrast")
+    for seed in range(3):
+        frame, _ = _horizon_frame(None, seed=seed)
+        assert len(contrast(frame)) == 0
+
+
+@pytest.mark.parametrize("row", [492.0, 500.0, 530.0], ids=["above", "on", "below"])
+def test_an_aircraft_at_or_below_the_horizon_is_found(row):
+    # near the threshold an aircraft is lower than the tower's camera: it crosses the horizon and is then seen
+    # against the ground; the sky-only mask (below_horizon_px = 0) loses it there
+    contrast = DetectorRegistry().create("contrast", size_offset_px=(0.0, 0.0))
+    frame, (x, y, w, h) = _horizon_frame(row)
+    dets = contrast(frame)
+    assert len(dets) == 1, dets.xywh
+    bx, by, bw, bh = dets.xywh[0]
+    assert abs(bx - x) < 1.0 and abs(by - y) < 2.0 and abs(bw - w) < 0.15 * w, (dets.xywh, (x, y, w, h))
+    if abs(y - 500) > 5:  # clearly in the sky, or on the ground, where it may only continue a track
+        assert (dets.score[0] < CONTINUATION_SCORE) == (y > 500)
+    sky_only = DetectorRegistry().create("contrast", below_horizon_px=0)
+    assert len(sky_only(frame)) == (1 if row + h / 2 < 500 - ContrastSettings().horizon_margin_px else 0)
+
+
+def test_the_stage_follows_an_aircraft_onto_the_ground_but_never_acquires_there():
+    from towerkit.detect.spec import DetectorSpec
+    from towerkit.detect.stage import DetectionStage
+
+    spec = DetectorSpec(backend="contrast", mode="roi", temporal_frames=1)
+    stage = DetectionStage(DetectorRegistry().create("contrast"), spec)
+    assert stage.selector.acquire_min_score == CONTINUATION_SCORE
+    for k, row in enumerate(np.arange(470.0, 541.0, 5.0)):  # descending through the horizon at row 500
+        result = stage(_horizon_frame(float(row), seed=k)[0])
+        assert result.chosen is not None, row
+        assert abs(result.chosen_xywh[1] - row) < 2.5
+    fresh = DetectionStage(DetectorRegistry().create("contrast"), spec)
+    result = fresh(_horizon_frame(530.0)[0])
+    assert len(result.detections) == 1 and result.chosen is None  # seen, but a ground blob starts no track

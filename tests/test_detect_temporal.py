@@ -48,9 +48,12 @@ def test_averaging_finds_a_faint_aircraft_one_frame_misses():
     planes = [SyntheticAircraft(900.0, 400.0, 14.0, 200.0 - 10.0)]
     frames = [sky_frame(aircraft=planes, seed=s, noise_sigma=3.0, sky_top=200.0, sky_bottom=200.0)[0]
               for s in range(8)]
-    single = [len(contrast(f)) for f in frames]
+    # only what may start a track: the textured ground below the horizon is clutter that can only continue one
+    sky = contrast.info.continuation_score
+    single = [int((contrast(f).score >= sky).sum()) for f in frames]
     mean = DetectionStage(contrast, DetectorSpec(mode="direct", temporal_frames=8))
     found = [mean(f).detections for f in frames][-1]
+    found = found.filter(found.score >= sky)
     assert sum(single) == 0
     assert len(found) == 1 and np.linalg.norm(found.xywh[0, :2] - [900.0, 400.0]) < 1.5  # faint fin: ~1 px low
 

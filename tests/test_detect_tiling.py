@@ -185,6 +185,21 @@ def test_roi_mode_runs_only_small_tiles_around_hints():
     np.testing.assert_array_equal(sorted(found.xywh.tolist()), sorted(extent_box(*r) for r in rects))
 
 
+def test_a_large_box_gets_a_window_it_fills_at_most_one_percent_of():
+    # a backend's adaptive threshold reads its window's statistics, so a window must stay mostly sky: the hint
+    # of a 60 x 20 aircraft (1.8 % of a 256-px window) is looked for in a 640-px tile, a 110 x 40 one (1.1 % of it)
+    # in the 2x downsampled 1280-px window, a 30 x 10 one in the ROI tile
+    for (w, h), calls in (((30, 10), [(256, 256)]), ((60, 20), [(640, 640)]), ((110, 40), [(640, 640)])):
+        frame = frame_with([(900, 500, w, h)])
+        detector = BlobDetector()
+        tiled = TiledDetector(detector, TilingConfig())
+        found = tiled.detect(frame, hints=[(900 + w / 2, 500 + h / 2, w, h)])
+        assert tiled.last_pass == "roi" and detector.calls == calls, (w, h, detector.calls)
+        scale = 2 if w == 110 else 1
+        np.testing.assert_allclose(found.xywh[0, 2:], [w, h], atol=scale)
+    assert TilingConfig().max_box_area_fraction == 0.01
+
+
 def test_roi_mode_falls_back_to_full_tiling_after_a_miss():
     frame = frame_with([(700, 400, 12, 6)])
     detector = BlobDetector()

@@ -35,6 +35,10 @@ class DetectorInfo(BaseModel):
     #: the stage averages grey frames and the video readers decode to grey (`towerkit.detect.decode`), which saves
     #: the decoder's colour conversion and all full-frame work in tracking mode.
     accepts_grey: bool = False
+    #: Detections scored below this may continue an aircraft the stage is following but never start one
+    #: (`towerkit.detect.roi.BoxSelector`): the contrast detector scores its blobs below the horizon so, because
+    #: the ground is where the false alarms are, while an aircraft in its last NM is seen against it. 0 = any.
+    continuation_score: float = Field(0.0, ge=0.0, le=1.0)
 
 
 @runtime_checkable

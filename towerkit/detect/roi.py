@@ -2,7 +2,8 @@
 
 towerkit positions one aircraft per camera, so every frame one box is chosen among the detections: the one nearest
 where the aircraft should be (the previous choice moved by its last displacement) when it lies within `gate_px`
-(growing with each frame the aircraft was missed), otherwise the highest score. That prediction is also ROI mode's
+(growing with each frame the aircraft was missed), otherwise the highest score among those the backend lets start
+a track (`DetectorInfo.continuation_score`: the contrast detector's blobs below the horizon only continue one). That prediction is also ROI mode's
 hint: an aircraft on final moves a few pixels per frame, so after one full tiled pass the next frames need only a
 small tile around it (`TilingConfig.roi_tile_px`, 256 px by default). Every other blob (a bird, a cloud edge, sensor
 noise) is ignored, so false detections never keep a camera in slow full passes; when the hint finds nothing the
@@ -41,8 +42,11 @@ class BoxSelector:
     """Chooses the aircraft among one camera's detections and predicts its next box (the ROI hint); one per
     camera stream."""
 
-    def __init__(self, gate_px: float = 60.0) -> None:
+    def __init__(self, gate_px: float = 60.0, acquire_min_score: float = 0.0) -> None:
         self.gate_px = float(gate_px)
+        #: Without a box within the gate, only a detection scored at least this starts (or restarts) the aircraft
+        #: (the backend's `DetectorInfo.continuation_score`).
+        self.acquire_min_score = float(acquire_min_score)
         self.reset()
 
     def reset(self) -> None:
@@ -60,18 +64,23 @@ class BoxSelector:
         return predicted
 
     def choose(self, boxes_xywh: np.ndarray, scores: np.ndarray) -> int | None:
-        """(k, 4) boxes and (k,) scores -> the index of the aircraft's box, or None when k == 0."""
+        """(k, 4) boxes and (k,) scores -> the index of the aircraft's box, or None (no box, or none within the
+        gate and none allowed to start a track)."""
         boxes = np.asarray(boxes_xywh, dtype=np.float64).reshape(-1, 4)
-        if len(boxes) == 0:
-            self._missed += 1
-            return None
-        choice, continued = int(np.argmax(np.asarray(scores))), False
+        scores = np.asarray(scores, dtype=np.float64).reshape(-1)
+        choice, continued = None, False
         predicted = self.predict()
-        if predicted is not None:
+        if predicted is not None and len(boxes):
             distance = np.linalg.norm(boxes[:, :2] - predicted[:2], axis=1)
             nearest = int(np.argmin(distance))
             if distance[nearest] <= self.gate_px * (1 + self._missed):
                 choice, continued = nearest, True
+        if choice is None:
+            eligible = np.flatnonzero(scores >= self.acquire_min_score)
+            if len(eligible) == 0:
+                self._missed += 1
+                return None
+            choice = int(eligible[np.argmax(scores[eligible])])
         chosen = boxes[choice].copy()
         if continued and self._last is not None:
             self._velocity = (chosen[:2] - self._last[:2]) / (1 + self._missed)

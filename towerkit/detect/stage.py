@@ -82,7 +82,8 @@ class DetectionStage:
         #: The backend reads grey: the readers may decode to grey, and the running mean is of grey frames.
         self.accepts_grey = bool(getattr(getattr(backend, "info", None), "accepts_grey", False))
         self.temporal = RunningMean(frames, grey=self.accepts_grey) if frames > 1 else None
-        self.selector = BoxSelector(spec.roi.gate_px)
+        info = getattr(backend, "info", None)
+        self.selector = BoxSelector(spec.roi.gate_px, float(getattr(info, "continuation_score", 0.0) or 0.0))
         self.last_pass = "none"  # "direct", "full" or "roi": what the latest frame ran
         self._frames = 0
 

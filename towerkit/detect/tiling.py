@@ -58,6 +58,13 @@ class TilingConfig(BaseModel):
     class_agnostic_nms: bool = True
     roi_tile_px: int = Field(256, ge=32)  # ROI-mode tile side (smaller than tile_px: ROI mode must be cheap)
     large_box_fraction: float = Field(0.5, gt=0.0, le=1.0)  # boxes >= this x tile go to a 2x downsampled tile
+    #: A window (ROI or second pass) holds a box of at most this fraction of its area, else the next larger one is
+    #: used: a backend's adaptive threshold reads the window's own statistics (contrast: the 99th percentile of
+    #: its response), and an aircraft near the threshold that fills a few per cent of a 256-px window raises it
+    #: into the aircraft, whose box then shrinks to its strongest parts (rendered noon approach of the development
+    #: seed: -38 % width, std 15 %, at 70-100 px; 1 %: +7 %, std 2.5 %; 0.5 % sent those boxes to the 2x
+    #: downsampled window: -9 %, std 11 %).
+    max_box_area_fraction: float = Field(0.01, gt=0.0, le=1.0)
     edge_margin_px: float = Field(1.5, ge=0.0)  # a box this close to an inner tile edge counts as cut by it
     #: Second-pass windows per frame: the strongest coarse hits only (cost stays bounded on cluttered frames:
     #: every window is one more detector call); the other hits are kept as found unless a tile edge cut them.
@@ -266,7 +273,7 @@ class TiledDetector:
         window ends on the frame's edge there) at the scale `box` would get, or None."""
         h, w = image.shape[:2]
         size = float(max(box[2], box[3]))
-        scale = self._window_for(size, side)[1]
+        scale = self._window_for(box, side)[1]
         room = size + self.config.edge_margin_px * scale
         low, high = box[:2] - box[2:] / 2, box[:2] + box[2:] / 2
         for (x0, y0, extent, window_scale), found in opened:
@@ -283,7 +290,7 @@ class TiledDetector:
         `box`'s own object it is looked at again on the next larger window (tile, then 2 x tile downsampled),
         centred on the cut box. Returns the boxes and the window looked at last (x0, y0, extent px, scale)."""
         cfg, (h, w) = self.config, image.shape[:2]
-        window_side, scale = self._window_for(max(box[2], box[3]), side)
+        window_side, scale = self._window_for(box, side)
         centre = box[:2]
         while True:
             x0, y0 = centred_origin(centre[0], centre[1], window_side, w, h)
@@ -301,14 +308,15 @@ class TiledDetector:
             centre = local.xywh[largest, :2]
             window_side, scale = (cfg.tile_px, 1) if window_side < cfg.tile_px else (2 * cfg.tile_px, 2)
 
-    def _window_for(self, size_px: float, side: int) -> tuple[int, int]:
-        """(window side, downsample factor) for a box of `size_px`: the smallest of side, tile, 2 x tile
-        (downsampled to tile) that holds the box with room around it."""
+    def _window_for(self, box: np.ndarray, side: int) -> tuple[int, int]:
+        """(window side, downsample factor) for a box (x, y, w, h): the smallest of side, tile, 2 x tile
+        (downsampled to tile) that holds the box with room around it (its longer side under `large_box_fraction`
+        of the window's) and keeps it a small part of the window (`max_box_area_fraction` of its area)."""
         cfg = self.config
-        if size_px < cfg.large_box_fraction * side:
-            return side, 1
-        if size_px < cfg.large_box_fraction * cfg.tile_px:
-            return cfg.tile_px, 1
+        size, area = float(max(box[2], box[3])), float(box[2]) * float(box[3])
+        for window in (side, cfg.tile_px):
+            if size < cfg.large_box_fraction * window and area <= cfg.max_box_area_fraction * window * window:
+                return window, 1
         return 2 * cfg.tile_px, 2
 
     def _merge(self, dets: Detections) -> Detections:

@@ -7,7 +7,11 @@ Pipeline per image (a whole frame or a 640-px tile):
 2. the contrast averaged over short box filters, the max kept: a 5 x 1 line (a distant airliner seen head-on is
    mostly a 1-px line of wing), 1 x 3 (the fin), 3 x 2 (lights, blobs). Averaging before thresholding lifts a
    thin target over the noise ~2x, where smoothing the grey image would cancel a half-bright, half-dark wing;
-3. sky mask: rows above the horizon (`horizon="auto"` estimates it, see `horizon.py`; or a row, or "none");
+3. sky mask: rows above the horizon (`horizon="auto"` estimates it, see `horizon.py`; or a row, or "none"),
+   and a band of `below_horizon_px` rows below it: near the threshold an aircraft is lower than a tower camera and
+   is seen against the ground. Around the horizon the grey image is first flattened by its own per-row background
+   (`_flatten_horizon`: the median of each row over 128-px blocks), so the sky -> ground step itself gives no
+   contrast while an aircraft crossing it keeps all of its own;
 4. threshold adaptive to the image: median + `k_sigma` x the spread of the sky's response, the spread read off
    its 99th percentile (the tail decides false alarms), never below `min_contrast` grey levels;
 5. `cv2.findContours` on the (slightly dilated) binary image; side-by-side parts of one aircraft (landing
@@ -16,7 +20,7 @@ Pipeline per image (a whole frame or a 640-px tile):
    response filter: the faint wing tips the threshold cut off (box width is the position model's range cue);
    sub-pixel box edges where the contrast falls to `edge_fraction` of its local plateau (linear interpolation
    between pixel centres): the width from the grown blob, the centre and the height from the core; score from
-   contrast over spread; size and aspect filters;
+   contrast over spread (halved below the horizon: such a blob only continues a track); size and aspect filters;
 7. lights: a blob far brighter than a dark sky with nothing above it is the landing lights alone (at dawn the
    fin and body are lost in the noise), so the box centre moves up `lights_lift` x its width, where the
    aircraft's tight box has its centre (measured on rendered B737-800s); once the two landing lights are
@@ -42,6 +46,11 @@ from towerkit.detect.protocol import DetectorInfo, check_image
 __all__ = ["ContrastDetector", "ContrastSettings", "create"]
 
 VERSION = "1"
+#: Scores are snr / (snr + k_sigma) > 0.5 for blobs above the threshold; those whose centre lies below the horizon
+#: are halved, under CONTINUATION_SCORE, so the detection stage follows an aircraft onto the ground but never
+#: acquires one there (`DetectorInfo.continuation_score`).
+GROUND_SCORE_FACTOR = 0.5
+CONTINUATION_SCORE = 0.5
 
 
 class ContrastSettings(BaseModel):
@@ -80,7 +89,12 @@ class ContrastSettings(BaseModel):
     max_aspect: float = Field(24.0, gt=1)  # longer / shorter side at most (a row of lights at dusk is ~12)
     wing_gap_fraction: float = Field(1.0, ge=0)  # side-by-side parts this close (x their width) are one aircraft
     horizon: Literal["auto", "none"] | int = "auto"  # "auto", "none" (all sky), or the first ground row
-    horizon_margin_px: int = Field(8, ge=0)  # sky ends this far above the horizon (the background box sees past)
+    horizon_margin_px: int = Field(8, ge=0)  # sky ends this far above the horizon (the background box sees past);
+    # only with below_horizon_px = 0
+    below_horizon_px: int = Field(96, ge=0)  # blobs may lie this far below the horizon line, where the image is
+    # flattened by its per-row background first (an aircraft in its last ~1 NM is lower than the tower's camera:
+    # measured on rendered WSSS approaches, wsss-cam2 lost every aircraft in its last NM with a sky-only mask);
+    # 0 = the sky only, ending horizon_margin_px above the horizon
     band_px: int = Field(64, ge=8)
     horizon_min_step: float = Field(8.0, gt=0)
     max_candidates: int = Field(64, ge=1)  # strongest blobs refined per image
@@ -97,7 +111,8 @@ class ContrastDetector:
 
         self.settings = settings
         self.info = DetectorInfo(name="contrast", version=VERSION, input_size_px=None, wants_tiling=True,
-                                 temporal_frames=settings.temporal_frames, accepts_grey=True)
+                                 temporal_frames=settings.temporal_frames, accepts_grey=True,
+                                 continuation_score=CONTINUATION_SCORE if settings.below_horizon_px > 0 else 0.0)
         self._kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (settings.kernel_px, settings.kernel_px))
         # box filters as separable kernels: sepFilter2D (uint8 -> float32) is the fastest OpenCV path for them
         self._smoothing = [(np.full(w, 1.0 / w, np.float32), np.full(h, 1.0 / h, np.float32))
@@ -108,20 +123,25 @@ class ContrastDetector:
     def __call__(self, image: np.ndarray) -> Detections:
         import cv2
 
+        from towerkit.detect.backends.horizon import horizon_rows
+
         s = self.settings
         check_image(image, grey=True)
         gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         h, w = gray.shape
-        sky_end = self._sky_rows(gray)  # first ground row per band
+        line = self._horizon(gray)
+        sky_end = self._sky_rows(line, h, w)  # first row per band where no blob may lie
         if sky_end.max() <= 0:
             return Detections.empty()
         rows = int(min(h, sky_end.max() + s.kernel_px))  # nothing further down can reach a sky pixel
         g = gray[:rows]
+        if line is not None and s.below_horizon_px > 0:
+            g = _flatten_horizon(g, line, s.kernel_px + s.horizon_margin_px)
         if s.smooth_px != (1, 1):
             g = cv2.blur(g, s.smooth_px)
         response = self._smooth(self._local_contrast(g))
         sky = self._sky_mask(sky_end, rows, w)
-        threshold, centre, spread = self._threshold(response, sky)
+        threshold, centre, spread = self._threshold(response, self._statistics_mask(sky, line, rows, w))
         binary = cv2.compare(response, threshold, cv2.CMP_GT) & sky
         if self._dilate is not None:
             binary = cv2.dilate(binary, self._dilate)
@@ -129,7 +149,8 @@ class ContrastDetector:
         if not contours:
             return Detections.empty()
         rects = np.array([cv2.boundingRect(c) for c in contours], dtype=np.int64).reshape(-1, 4)
-        return self._boxes(rects, g, response, threshold, centre, spread, sky_end)
+        horizon = horizon_rows(line, w, s.band_px, h)
+        return self._boxes(rects, g, response, threshold, centre, spread, sky_end, horizon)
 
     # stages -------------------------------------------------------------------------------------------------
     def _smooth(self, contrast: np.ndarray) -> np.ndarray:
@@ -195,18 +216,43 @@ class ContrastDetector:
         bright = cv2.morphologyEx(g, cv2.MORPH_TOPHAT, self._kernel) if s.polarity != "dark" else None
         return dark if bright is None else bright if dark is None else cv2.max(dark, bright)
 
-    def _sky_rows(self, gray: np.ndarray) -> np.ndarray:
-        from towerkit.detect.backends.horizon import estimate_horizon, horizon_rows
+    def _horizon(self, gray: np.ndarray) -> tuple[float, float] | None:
+        """The horizon line (row = intercept + slope x column) as `horizon` says, or None: all sky."""
+        from towerkit.detect.backends.horizon import estimate_horizon
 
-        s, (h, w) = self.settings, gray.shape
+        s = self.settings
         if s.horizon == "none":
-            line = None
-        elif s.horizon == "auto":
-            line = estimate_horizon(gray, s.band_px, s.horizon_min_step)
-        else:
-            line = (float(s.horizon), 0.0)
-        margin = s.horizon_margin_px if line is not None else 0
-        return np.maximum(horizon_rows(line, w, s.band_px, h) - margin, 0)
+            return None
+        if s.horizon == "auto":
+            return estimate_horizon(gray, s.band_px, s.horizon_min_step)
+        return float(s.horizon), 0.0
+
+    def _sky_rows(self, line: tuple[float, float] | None, height: int, width: int) -> np.ndarray:
+        """Per band of columns, the first row where no blob may lie: below_horizon_px under the horizon (or
+        horizon_margin_px above it when that is 0); the image's height without a horizon."""
+        from towerkit.detect.backends.horizon import horizon_rows
+
+        s = self.settings
+        rows = horizon_rows(line, width, s.band_px, height)
+        if line is None:
+            return rows
+        if s.below_horizon_px > 0:
+            return np.minimum(rows + s.below_horizon_px, height)
+        return np.maximum(rows - s.horizon_margin_px, 0)
+
+    def _statistics_mask(self, mask: np.ndarray, line: tuple[float, float] | None, rows: int, width: int
+                         ) -> np.ndarray:
+        """Where the threshold's statistics are read: the sky only, ending horizon_margin_px above the horizon
+        (ground texture in the band below it would raise the threshold for the sky's faint aircraft), or the whole
+        detection `mask` when that leaves too little sky (a window mostly below the horizon)."""
+        from towerkit.detect.backends.horizon import horizon_rows
+
+        s = self.settings
+        if line is None or s.below_horizon_px == 0:
+            return mask
+        sky_end = np.maximum(horizon_rows(line, width, s.band_px, rows) - s.horizon_margin_px, 0)
+        sky = self._sky_mask(sky_end, rows, width)
+        return sky if int(np.count_nonzero(sky)) >= 256 * 64 else mask
 
     def _sky_mask(self, sky_end: np.ndarray, rows: int, width: int) -> np.ndarray:
         band = self.settings.band_px
@@ -232,11 +278,15 @@ class ContrastDetector:
         return max(centre + s.k_sigma * spread, s.min_contrast), centre, spread
 
     def _boxes(self, rects: np.ndarray, g: np.ndarray, response: np.ndarray, threshold: float, centre: float,
-               spread: float, sky_end: np.ndarray) -> Detections:
+               spread: float, sky_end: np.ndarray, horizon: np.ndarray) -> Detections:
         s = self.settings
         peaks = [float(response[y:y + h, x:x + w].max()) for x, y, w, h in rects]
-        # strongest candidates first (ties by position), at most max_candidates of them
-        order = sorted(range(len(rects)), key=lambda i: (-peaks[i], tuple(rects[i])))[:s.max_candidates]
+        bands = np.clip((rects[:, 0] + rects[:, 2] // 2) // s.band_px, 0, len(horizon) - 1)
+        below = rects[:, 1] + rects[:, 3] / 2 > horizon[bands]
+        # strongest candidates first (ties by position), those in the sky before those below the horizon (ground
+        # clutter never crowds a faint aircraft out), at most max_candidates of them
+        order = sorted(range(len(rects)), key=lambda i: (bool(below[i]), -peaks[i], tuple(rects[i])))
+        order = order[:s.max_candidates]
         boxes, snrs = [], []
         for i in order:
             patch, x0, y0 = self._patch(g, response, rects[i], threshold)
@@ -269,10 +319,54 @@ class ContrastDetector:
             if by + bh / 2 > sky_end[band] + s.merge_gap_px:  # reaches into the ground
                 continue
             out.append((bx, by, max(bw + dw, 0.5), max(bh + dh, 0.5)))
-            scores.append(snr / (snr + s.k_sigma))
+            ground = by > horizon[band]  # seen against the ground: may continue a track, never start one
+            scores.append(snr / (snr + s.k_sigma) * (GROUND_SCORE_FACTOR if ground else 1.0))
         if not out:
             return Detections.empty()
         return Detections(np.array(out), np.array(scores), np.full(len(out), s.class_id))
+
+
+#: Columns over which `_flatten_horizon` takes each row's median (blocks at half this stride): wider than an
+#: aircraft in the image a detector reads (tiling sends boxes wider than 64 px to a 2x downsampled window), so the
+#: median is the background's, narrow enough that a slightly tilted horizon stays within a pixel in a block.
+FLATTEN_BLOCK_PX = 128
+
+
+def _row_background(zone: np.ndarray, block_px: int = FLATTEN_BLOCK_PX) -> np.ndarray:
+    """(rows, width) float32: each row's median over blocks of `block_px` columns at half that stride, linearly
+    interpolated between the blocks' centres (the background as the row's own pixels show it)."""
+    rows, width = zone.shape
+    if width <= block_px:
+        return np.repeat(np.median(zone, axis=1, keepdims=True).astype(np.float32), width, axis=1)
+    step = block_px // 2
+    starts = list(range(0, width - block_px + 1, step))
+    if starts[-1] != width - block_px:
+        starts.append(width - block_px)
+    medians = np.stack([np.median(zone[:, a:a + block_px], axis=1) for a in starts], axis=1).astype(np.float32)
+    centres = np.asarray(starts, np.float64) + (block_px - 1) / 2.0
+    columns = np.arange(width, dtype=np.float64)
+    right = np.clip(np.searchsorted(centres, columns), 1, len(centres) - 1)
+    t = np.clip((columns - centres[right - 1]) / (centres[right] - centres[right - 1]), 0.0, 1.0).astype(np.float32)
+    return medians[:, right - 1] * (1.0 - t) + medians[:, right] * t
+
+
+def _flatten_horizon(gray: np.ndarray, line: tuple[float, float], above_px: int) -> np.ndarray:
+    """`gray` with the rows from `above_px` over the horizon's highest point down to its last row flattened: each
+    pixel minus its row's background (`_row_background`) plus the background of the zone's first row, so the sky's
+    gradient and the sky -> ground step vanish while whatever is not background (an aircraft crossing the horizon)
+    keeps its contrast; the rows above are unchanged, and the zone joins them without a step."""
+    height, width = gray.shape
+    intercept, slope = line
+    top = int(np.floor(min(intercept, intercept + slope * (width - 1)))) - above_px
+    top = min(max(top, 0), height)
+    if top >= height:
+        return gray
+    zone = gray[top:].astype(np.float32)
+    background = _row_background(zone)
+    flat = zone - background + background[:1]
+    out = gray.copy()
+    out[top:] = np.clip(np.rint(flat), 0, 255).astype(np.uint8)
+    return out
 
 
 def _merge_wing_parts(boxes: list[tuple[float, float, float, float]], snrs: list[float], gap_fraction: float,
