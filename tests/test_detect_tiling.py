@@ -229,6 +229,19 @@ def test_roi_stage_follows_a_moving_aircraft_and_reacquires_after_a_jump():
     np.testing.assert_array_equal(jumped.chosen_xywh, extent_box(1500, 800, 10, 5))  # nothing else: a new track
 
 
+def test_a_box_the_frame_edge_cuts_is_followed_but_not_handed_on():
+    # an aircraft leaving the frame: its box is the frame's edge, not its span, so the stage reports no box
+    # (StageResult.cut) while it keeps following it, and hands it on again once it is whole
+    stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", tiling=TilingConfig(roi_tile_px=96)))
+    whole = stage(frame_with([(1890, 400, 20, 6)]))
+    np.testing.assert_array_equal(whole.chosen_xywh, extent_box(1890, 400, 20, 6))
+    cut = stage(frame_with([(1905, 400, 15, 6)]))  # the frame ends at column 1919
+    assert cut.chosen is None and cut.cut and len(cut.detections) == 1
+    assert stage.selector.predict() is not None  # still followed
+    back = stage(frame_with([(1890, 400, 20, 6)]))
+    assert not back.cut and back.chosen is not None
+
+
 def test_roi_stage_looks_only_around_the_aircraft_not_at_other_blobs():
     """A second blob seen in the acquiring full pass is not followed: the ROI tile is the chosen aircraft's only."""
     stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", tiling=TilingConfig(roi_tile_px=96)))

@@ -10,7 +10,9 @@ detected on the command line and the same clip run through a bundle give the sam
    (tiles to acquire, then one small tile around the aircraft's predicted box, a full pass in the same call on a
    miss, `roi.full_every_n_frames` for periodic full passes); `auto` is resolved here, once;
 3. chooses the aircraft's box among the detections (`BoxSelector`, gate `roi.gate_px`), whose prediction is the
-   next frame's ROI.
+   next frame's ROI. A chosen box the frame's edge cuts (within `tiling.edge_margin_px` of it) is followed but not
+   handed on (`StageResult.cut`): its width and centre are the frame's, not the aircraft's, and a box 30 % narrow
+   reads 40 % too far.
 
 Example::
 
@@ -45,6 +47,8 @@ class StageResult:
 
     detections: Detections
     chosen: int | None
+    #: The aircraft's box was found but the frame's edge cuts it, so `chosen` is None (no measurement this frame).
+    cut: bool = False
 
     @property
     def chosen_xywh(self) -> np.ndarray | None:
@@ -112,7 +116,18 @@ class DetectionStage:
             found = self.tiled.detect(frame, hints=None if hint is None or periodic else [tuple(hint)])
             self.last_pass = self.tiled.last_pass
         self._frames += 1
-        return StageResult(found, self.selector.choose(found.xywh, found.score))
+        choice = self.selector.choose(found.xywh, found.score)
+        if choice is not None and _cut_by_frame(found.xywh[choice], image.shape, self.spec.tiling.edge_margin_px):
+            return StageResult(found, None, cut=True)
+        return StageResult(found, choice)
+
+
+def _cut_by_frame(xywh: np.ndarray, shape: tuple[int, ...], margin_px: float) -> bool:
+    """True when the box reaches within `margin_px` of the frame's edge (pixel centres 0 .. size - 1)."""
+    height, width = shape[:2]
+    x, y, w, h = (float(v) for v in xywh)
+    return (x - w / 2 <= -0.5 + margin_px or y - h / 2 <= -0.5 + margin_px
+            or x + w / 2 >= width - 0.5 - margin_px or y + h / 2 >= height - 0.5 - margin_px)
 
 
 def detection_stage(spec: DetectorSpec, camera_id: str) -> DetectionStage:
