@@ -259,3 +259,15 @@ def test_the_stage_follows_an_aircraft_onto_the_ground_but_never_acquires_there(
     fresh = DetectionStage(DetectorRegistry().create("contrast"), spec)
     result = fresh(_horizon_frame(530.0)[0])
     assert len(result.detections) == 1 and result.chosen is None  # seen, but a ground blob starts no track
+
+
+def test_ground_clutter_continues_a_track_only_inside_the_plain_gate():
+    from towerkit.detect.roi import BoxSelector
+
+    selector = BoxSelector(gate_px=60.0, acquire_min_score=CONTINUATION_SCORE)
+    assert selector.choose(np.array([[500.0, 400.0, 20.0, 6.0]]), np.array([0.9])) == 0
+    for _ in range(3):
+        assert selector.choose(np.zeros((0, 4)), np.zeros(0)) is None  # missed 3 times: the gate is 4 x 60 px
+    clutter = np.array([[650.0, 420.0, 10.0, 4.0]])  # 150 px away, scored as ground
+    assert selector.choose(clutter, np.array([0.4])) is None
+    assert selector.choose(clutter, np.array([0.9])) == 0  # the same box from the sky would continue it

@@ -70,3 +70,29 @@ def test_stage_modes():
     assert DetectionStage(recorder, DetectorSpec(mode="tiled", temporal_frames=4)).description == "tiled, mean of 4 frames"
     with pytest.raises(DetectorError, match="unknown detection mode"):
         resolve_mode(recorder, "sideways")
+
+
+def test_the_mean_of_only_the_latest_frames_on_request():
+    mean = RunningMean(frames=4, grey=True)
+    for value in (10, 20, 30, 40, 50, 60):  # the ring now holds 30, 40, 50, 60 (wrapped)
+        got = mean.push(np.full((2, 2), value, np.uint8), latest=2)
+    assert int(got.full()[0, 0]) == 55  # (50 + 60) / 2
+    assert int(mean.push(np.full((2, 2), 70, np.uint8)).full()[0, 0]) == 55  # all four: 40..70
+    assert int(mean.push(np.full((2, 2), 80, np.uint8), latest=1).window(0, 0, 2)[0, 0]) == 80
+    assert int(mean.push(np.full((2, 2), 90, np.uint8), latest=99).full()[0, 0]) == 75  # at most what it holds
+
+
+def test_a_fast_aircraft_is_not_smeared_by_the_running_mean():
+    from tests.test_detect_tiling import BlobDetector, extent_box, frame_with
+
+    # near the threshold an aircraft crosses pixels a frame: the mean of 6 frames would draw its box 15 px wide
+    # and 7 px behind; the stage averages only as many frames as keep the smear within 1 px
+    stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", temporal_frames=6))
+    for k in range(20):
+        result = stage(frame_with([(500 + 3 * k, 400, 12, 6)]))
+    assert stage.mean_frames == 1
+    np.testing.assert_allclose(result.chosen_xywh, extent_box(500 + 3 * 19, 400, 12, 6))
+    slow = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", temporal_frames=6))
+    for k in range(20):
+        slow(frame_with([(500 + k // 10, 400, 12, 6)]))  # 0.1 px a frame: the whole mean
+    assert slow.mean_frames == 6

@@ -235,11 +235,21 @@ def test_a_box_the_frame_edge_cuts_is_followed_but_not_handed_on():
     stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", tiling=TilingConfig(roi_tile_px=96)))
     whole = stage(frame_with([(1890, 400, 20, 6)]))
     np.testing.assert_array_equal(whole.chosen_xywh, extent_box(1890, 400, 20, 6))
-    cut = stage(frame_with([(1905, 400, 15, 6)]))  # the frame ends at column 1919
+    cut = stage(frame_with([(1903, 400, 15, 6)]))  # the frame ends at column 1919: 2 px short of it
     assert cut.chosen is None and cut.cut and len(cut.detections) == 1
     assert stage.selector.predict() is not None  # still followed
     back = stage(frame_with([(1890, 400, 20, 6)]))
     assert not back.cut and back.chosen is not None
+
+
+def test_once_the_aircraft_has_left_the_frame_no_clutter_continues_it():
+    stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", tiling=TilingConfig(roi_tile_px=96)))
+    for x in (1860, 1880, 1900):  # leaving to the right at 20 px a frame
+        stage(frame_with([(x, 400, 12, 6)]))
+    assert stage.selector.predict()[0] > 1919.5  # next: its centre past the frame's edge
+    stage(frame_with([(1860, 420, 12, 6)]))  # something near where it left, within its gate
+    # the aircraft was forgotten when its prediction left the frame, so that blob started a new track
+    np.testing.assert_allclose(stage.selector.predict()[:2], extent_box(1860, 420, 12, 6)[:2])
 
 
 def test_roi_stage_looks_only_around_the_aircraft_not_at_other_blobs():

@@ -54,6 +54,15 @@ class BoxSelector:
         self._last: np.ndarray | None = None
         self._velocity = np.zeros(2)
         self._missed = 0
+        self._path: list[np.ndarray] = []  # the latest continued centres (speed_px)
+
+    def speed_px(self, frames: int = 8) -> float:
+        """The followed aircraft's mean image speed (px a frame) over its latest `frames` continued frames, 0 when
+        it has fewer than 2 (none followed, or just acquired)."""
+        path = self._path[-(frames + 1):]
+        if len(path) < 2:
+            return 0.0
+        return float(np.linalg.norm(path[-1] - path[0]) / (len(path) - 1))
 
     def predict(self) -> np.ndarray | None:
         """Where the aircraft's box (x, y, w, h) should be in the next frame, or None without a track."""
@@ -72,9 +81,12 @@ class BoxSelector:
         predicted = self.predict()
         if predicted is not None and len(boxes):
             distance = np.linalg.norm(boxes[:, :2] - predicted[:2], axis=1)
-            nearest = int(np.argmin(distance))
-            if distance[nearest] <= self.gate_px * (1 + self._missed):
-                choice, continued = nearest, True
+            # the gate grows while the aircraft is missed, but a detection that may not start a track (ground
+            # clutter) continues one only within the plain gate: a grown gate would reach whatever clutter is near
+            gate = np.where(scores >= self.acquire_min_score, self.gate_px * (1 + self._missed), self.gate_px)
+            inside = np.flatnonzero(distance <= gate)
+            if len(inside):
+                choice, continued = int(inside[np.argmin(distance[inside])]), True
         if choice is None:
             eligible = np.flatnonzero(scores >= self.acquire_min_score)
             if len(eligible) == 0:
@@ -84,7 +96,9 @@ class BoxSelector:
         chosen = boxes[choice].copy()
         if continued and self._last is not None:
             self._velocity = (chosen[:2] - self._last[:2]) / (1 + self._missed)
+            self._path = self._path[-64:] + [chosen[:2].copy()] if self._missed == 0 else [chosen[:2].copy()]
         else:
             self._velocity = np.zeros(2)
+            self._path = [chosen[:2].copy()]
         self._last, self._missed = chosen, 0
         return choice

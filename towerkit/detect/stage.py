@@ -3,16 +3,18 @@
 One stage, built from a `DetectorSpec`, serves `towerkit detect`, the detector benchmark and the runtime, so a clip
 detected on the command line and the same clip run through a bundle give the same boxes. Per frame it
 1. folds the frame into the running mean the spec (or the backend's info) asks for (`RunningMean`; 6 frames for
-   `contrast`): a distant aircraft keeps its contrast while the sensor noise averages down; the mean is evaluated
+   `contrast`): a distant aircraft keeps its contrast while the sensor noise averages down; once the aircraft it
+   follows moves fast (near the threshold), only so many of the latest frames that it smears by at most 1 px; the mean is evaluated
    only over the windows the backend reads (an ROI pass: one 256-px window), of grey frames when the backend
    reads grey (`DetectorInfo.accepts_grey`; frames may then be H x W grey, as `towerkit.detect.decode` reads them);
 2. detects as the mode says: `direct` (whole frame), `tiled` (the paper's six tiles plus second pass) or `roi`
    (tiles to acquire, then one small tile around the aircraft's predicted box, a full pass in the same call on a
    miss, `roi.full_every_n_frames` for periodic full passes); `auto` is resolved here, once;
 3. chooses the aircraft's box among the detections (`BoxSelector`, gate `roi.gate_px`), whose prediction is the
-   next frame's ROI. A chosen box the frame's edge cuts (within `tiling.edge_margin_px` of it) is followed but not
+   next frame's ROI. A chosen box the frame's edge cuts (within `FRAME_EDGE_MARGIN_PX` of it) is followed but not
    handed on (`StageResult.cut`): its width and centre are the frame's, not the aircraft's, and a box 30 % narrow
-   reads 40 % too far.
+   reads 40 % too far; once the predicted centre has left the frame the aircraft is forgotten, so no clutter near
+   the edge continues it.
 
 Example::
 
@@ -90,6 +92,7 @@ class DetectionStage:
         self.selector = BoxSelector(spec.roi.gate_px, float(getattr(info, "continuation_score", 0.0) or 0.0))
         self.last_pass = "none"  # "direct", "full" or "roi": what the latest frame ran
         self._frames = 0
+        self._speed = 0.0  # the followed aircraft's image speed, px a frame (0: none followed)
 
     @property
     def description(self) -> str:
@@ -102,10 +105,28 @@ class DetectionStage:
             self.temporal.reset()
         self.selector.reset()
         self._frames = 0
+        self._speed = 0.0
+
+    def _mean_frames(self) -> int | None:
+        """How many of the latest frames the running mean averages: all of them, unless the followed aircraft
+        moves so fast that they would smear it by more than MAX_SMEAR_PX (near the threshold it crosses 1-2 px a
+        frame: the mean of 6 drew its box 5-10 % wide and 2-4 px behind, and the triangulation 20 m off; there it
+        is bright, and needs no averaging)."""
+        if self.temporal is None or self._speed <= 0.0:
+            return None
+        return max(1, min(self.temporal.frames, 1 + int(MAX_SMEAR_PX / self._speed)))
+
+    @property
+    def mean_frames(self) -> int:
+        """The frames the latest running mean averaged (1 without one)."""
+        return 1 if self.temporal is None else (self._mean_frames() or self.temporal.frames)
 
     def __call__(self, image: np.ndarray) -> StageResult:
         check_image(image, grey=self.accepts_grey)
-        frame = image if self.temporal is None else self.temporal.push(image)
+        frame = image if self.temporal is None else self.temporal.push(image, self._mean_frames())
+        predicted = self.selector.predict()
+        if predicted is not None and not _centre_on_frame(predicted, image.shape):
+            self.selector.reset()  # the aircraft has left the view: look for one, do not follow a ghost
         if self.tiled is None:
             found = self.backend(frame if isinstance(frame, np.ndarray) else frame.full())
             self.last_pass = "direct"
@@ -117,9 +138,26 @@ class DetectionStage:
             self.last_pass = self.tiled.last_pass
         self._frames += 1
         choice = self.selector.choose(found.xywh, found.score)
-        if choice is not None and _cut_by_frame(found.xywh[choice], image.shape, self.spec.tiling.edge_margin_px):
+        self._speed = self.selector.speed_px(MOTION_FRAMES)
+        if choice is not None and _cut_by_frame(found.xywh[choice], image.shape, FRAME_EDGE_MARGIN_PX):
             return StageResult(found, None, cut=True)
         return StageResult(found, choice)
+
+
+#: The running mean may smear the followed aircraft by at most this (px: frames averaged x its speed a frame).
+MAX_SMEAR_PX = 1.0
+#: Its speed is its mean displacement over this many frames (one displacement is a detection's noise).
+MOTION_FRAMES = 8
+
+#: A chosen box this close to the frame's edge is taken as cut by it: a detector's own box edges fall a few pixels
+#: short of an edge that cuts the aircraft (rendered approaches leaving wsss-cam2: the contrast box stopped 3 px
+#: before it, 43 px wide for a 60 px aircraft).
+FRAME_EDGE_MARGIN_PX = 4.0
+
+
+def _centre_on_frame(xywh: np.ndarray, shape: tuple[int, ...]) -> bool:
+    height, width = shape[:2]
+    return bool(-0.5 <= xywh[0] <= width - 0.5 and -0.5 <= xywh[1] <= height - 0.5)
 
 
 def _cut_by_frame(xywh: np.ndarray, shape: tuple[int, ...], margin_px: float) -> bool:

@@ -28,8 +28,12 @@ __all__ = ["MeanFrame", "RunningMean"]
 class MeanFrame:
     """The mean of a `RunningMean`'s latest frames, evaluated on demand (valid until the next `push`)."""
 
-    def __init__(self, ring: np.ndarray, count: int, grey: bool, full_out: np.ndarray) -> None:
+    def __init__(self, ring: np.ndarray, count: int, grey: bool, full_out: np.ndarray,
+                 index: tuple[int, ...] | None = None) -> None:
         self._ring, self._count, self._grey = ring, count, grey
+        #: The ring slots averaged (the latest `count` frames; any order, the sum is exact).
+        self._index = tuple(range(count)) if index is None else tuple(index)
+        self._count = len(self._index)
         self._frame_grey = ring.ndim == 3  # (N, H, W): the ring already holds grey frames
         self._full_out = full_out
         self._full: np.ndarray | None = None
@@ -40,7 +44,7 @@ class MeanFrame:
 
     def region(self, x0: int, y0: int, x1: int, y1: int, out: np.ndarray | None = None) -> np.ndarray:
         """The mean over rows y0:y1, columns x0:x1 (inside the frame), uint8."""
-        frames = self._ring[:self._count, y0:y1, x0:x1]
+        frames = [self._ring[i, y0:y1, x0:x1] for i in self._index]
         if self._grey and not self._frame_grey:
             import cv2
 
@@ -96,8 +100,9 @@ class RunningMean:
         self._count = 0
         self._next = 0
 
-    def push(self, image: np.ndarray) -> MeanFrame:
-        """Add `image` (H x W x 3 BGR, or H x W grey when `grey`) and return the mean of the latest frames."""
+    def push(self, image: np.ndarray, latest: int | None = None) -> MeanFrame:
+        """Add `image` (H x W x 3 BGR, or H x W grey when `grey`) and return the mean of the latest frames (at most
+        `latest` of them: the stage asks for fewer when the aircraft moves fast, see `towerkit.detect.stage`)."""
         check_image(image, grey=self.grey)
         if self._ring is None or self._ring.shape[1:] != image.shape:
             self._ring = np.empty((self.frames, *image.shape), np.uint8)
@@ -108,9 +113,14 @@ class RunningMean:
         elif self._full_out.flags.writeable is False:
             self._full_out = np.empty_like(self._full_out)  # the previous mean may still be read by a caller
         np.copyto(self._ring[self._next], image)
+        newest = self._next
         self._next = (self._next + 1) % self.frames
         self._count = min(self._count + 1, self.frames)
-        return MeanFrame(self._ring, self._count, self.grey, self._full_out)
+        count = self._count if latest is None else max(1, min(int(latest), self._count))
+        if count == self._count:
+            return MeanFrame(self._ring, self._count, self.grey, self._full_out)
+        index = tuple((newest - k) % self.frames for k in range(count))
+        return MeanFrame(self._ring, count, self.grey, self._full_out, index)
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
         """Fold `image` in and return the whole mean frame (uint8, a new array)."""
