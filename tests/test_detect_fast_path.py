@@ -90,7 +90,8 @@ def test_grey_source_leaves_other_sources_alone(clip):
 
 def test_roi_fast_path_gives_the_boxes_of_the_full_mean_path_on_a_real_video(clip):
     """The stage's lazy mean (ROI windows only; grey decode) against the same stage fed the whole mean frame of
-    every frame (temporal off, so nothing is lazy): the same boxes, bit for bit, and the aircraft followed."""
+    every frame (temporal off, so nothing is lazy; the mean of as many latest frames as the lazy stage averaged,
+    fewer once the aircraft moves fast): the same boxes, bit for bit, and the aircraft followed."""
     import cv2
 
     frames = _read_all(grey_source(cv2.VideoCapture(str(clip))))
@@ -100,7 +101,9 @@ def test_roi_fast_path_gives_the_boxes_of_the_full_mean_path_on_a_real_video(cli
     mean = RunningMean(6, grey=True)
     passes = []
     for frame in frames:
-        a, b = fast(frame), plain(mean(frame))
+        latest = fast.mean_frames if fast._speed > 0 else None
+        a = fast(frame)
+        b = plain(mean.push(frame, latest).full().copy())
         passes.append(fast.last_pass)
         assert fast.last_pass == plain.last_pass
         assert np.array_equal(a.detections.xywh, b.detections.xywh) and a.chosen == b.chosen

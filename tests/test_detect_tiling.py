@@ -13,11 +13,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from towerkit.detect import Detections, TiledDetector, TilingConfig
+from towerkit.detect.roi import RoiConfig
 from towerkit.detect.spec import DetectorSpec
 from towerkit.detect.stage import DetectionStage
 from towerkit.detect.tiling import centred_origin, crop_window, downsample, pad_to_multiple, tile_origins, tiles
 
 SKY = 200
+#: Hand an aircraft on in the frame it is first seen (the default waits for a second one): these tests follow
+#: boxes frame by frame.
+AT_ONCE = RoiConfig(confirm_frames=1)
 
 
 class BlobDetector:
@@ -211,7 +215,7 @@ def test_roi_mode_falls_back_to_full_tiling_after_a_miss():
 
 
 def test_roi_stage_follows_a_moving_aircraft_and_reacquires_after_a_jump():
-    stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", tiling=TilingConfig(roi_tile_px=96)))
+    stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", tiling=TilingConfig(roi_tile_px=96), roi=AT_ONCE))
     passes, boxes = [], []
     for i in range(6):
         x = 500 + 9 * i  # 9 px per frame: the constant-velocity prediction keeps it centred
@@ -232,7 +236,7 @@ def test_roi_stage_follows_a_moving_aircraft_and_reacquires_after_a_jump():
 def test_a_box_the_frame_edge_cuts_is_followed_but_not_handed_on():
     # an aircraft leaving the frame: its box is the frame's edge, not its span, so the stage reports no box
     # (StageResult.cut) while it keeps following it, and hands it on again once it is whole
-    stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", tiling=TilingConfig(roi_tile_px=96)))
+    stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", tiling=TilingConfig(roi_tile_px=96), roi=AT_ONCE))
     whole = stage(frame_with([(1890, 400, 20, 6)]))
     np.testing.assert_array_equal(whole.chosen_xywh, extent_box(1890, 400, 20, 6))
     cut = stage(frame_with([(1903, 400, 15, 6)]))  # the frame ends at column 1919: 2 px short of it
@@ -243,7 +247,7 @@ def test_a_box_the_frame_edge_cuts_is_followed_but_not_handed_on():
 
 
 def test_once_the_aircraft_has_left_the_frame_no_clutter_continues_it():
-    stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", tiling=TilingConfig(roi_tile_px=96)))
+    stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", tiling=TilingConfig(roi_tile_px=96), roi=AT_ONCE))
     for x in (1860, 1880, 1900):  # leaving to the right at 20 px a frame
         stage(frame_with([(x, 400, 12, 6)]))
     assert stage.selector.predict()[0] > 1919.5  # next: its centre past the frame's edge
@@ -252,9 +256,25 @@ def test_once_the_aircraft_has_left_the_frame_no_clutter_continues_it():
     np.testing.assert_allclose(stage.selector.predict()[:2], extent_box(1860, 420, 12, 6)[:2])
 
 
+def test_after_an_aircraft_has_left_a_new_one_needs_two_frames_and_a_lone_blob_never_counts():
+    # what the contrast backend asks for (DetectorInfo.confirm_frames); the blob detector asks for nothing
+    assert DetectionStage(BlobDetector(), DetectorSpec(mode="roi")).selector.confirm_frames == 1
+    twice = RoiConfig(confirm_frames=2)
+    stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", tiling=TilingConfig(roi_tile_px=96), roi=twice))
+    assert stage(frame_with([(1880, 400, 12, 6)])).chosen is not None  # the stream's first aircraft: at once
+    for x in (1895, 1910):
+        stage(frame_with([(x, 400, 12, 6)]))  # leaving the view to the right
+    stage(frame_with([]))  # its predicted centre is past the edge: forgotten
+    assert stage(frame_with([(900, 200, 6, 4)])).chosen is None  # a stray blob: a candidate only
+    assert stage(frame_with([])).chosen is None and stage.selector.predict() is None  # dropped at its first miss
+    assert stage(frame_with([(500, 400, 12, 6)])).chosen is None  # a new aircraft: seen once
+    second = stage(frame_with([(503, 400, 12, 6)]))
+    np.testing.assert_array_equal(second.chosen_xywh, extent_box(503, 400, 12, 6))  # and again: handed on
+
+
 def test_roi_stage_looks_only_around_the_aircraft_not_at_other_blobs():
     """A second blob seen in the acquiring full pass is not followed: the ROI tile is the chosen aircraft's only."""
-    stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", tiling=TilingConfig(roi_tile_px=96)))
+    stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", tiling=TilingConfig(roi_tile_px=96), roi=AT_ONCE))
     blobs = [(500, 400, 12, 6), (1500, 300, 10, 5)]  # equal scores: the first box is chosen
     first = stage(frame_with(blobs))
     assert stage.last_pass == "full" and len(first.detections) == 2

@@ -171,3 +171,20 @@ def test_agreeing_rejected_estimates_restart_the_track_and_lone_outliers_do_not(
 def test_m_of_n_initiation_config_is_checked():
     with pytest.raises(ValueError, match="confirm_hits"):
         TrackerConfig(confirm_hits=6, confirm_window=5)
+
+
+def test_a_lone_false_detection_is_dropped_not_coasted_on():
+    """After the aircraft has left the view a detector may report one stray blob: its provisional track counts
+    each miss against M of N (3 of 5) and is dropped at the third, while a confirmed track coasts for
+    max_coast_s as before."""
+    t = np.arange(0.0, 3.0, 1.0 / FPS)
+    z = np.full((len(t), 2), np.nan)
+    z[10] = [-15_000.0, 300.0]  # one stray estimate, then nothing
+    tracked = track_positions(t, z, CONFIG, TOUCHDOWN_M)
+    assert list(tracked.status[10:15]) == ["init", "coast", "coast", "lost", "lost"]
+    assert np.isnan(tracked.position_m[13:]).all()
+    _, truth = straight_approach(3.0)
+    confirmed = noisy(truth)
+    confirmed[30:] = np.nan  # a confirmed track loses its aircraft: it coasts on for max_coast_s
+    coasting = track_positions(t, confirmed, CONFIG, TOUCHDOWN_M)
+    assert set(coasting.status[30:30 + int(CONFIG.max_coast_s * FPS) - 1]) == {"coast"}

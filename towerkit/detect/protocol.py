@@ -39,6 +39,10 @@ class DetectorInfo(BaseModel):
     #: (`towerkit.detect.roi.BoxSelector`): the contrast detector scores its blobs below the horizon so, because
     #: the ground is where the false alarms are, while an aircraft in its last NM is seen against it. 0 = any.
     continuation_score: float = Field(0.0, ge=0.0, le=1.0)
+    #: Consecutive frames a new aircraft must be seen in before the stage hands it on once an aircraft has left
+    #: the view (`RoiConfig.confirm_frames` overrides it): a backend with isolated false alarms (the contrast
+    #: detector's sensor-noise blobs) asks for 2.
+    confirm_frames: int = Field(1, ge=1, le=30)
 
 
 @runtime_checkable

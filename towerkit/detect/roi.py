@@ -26,6 +26,11 @@ class RoiConfig(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     gate_px: float = Field(60.0, gt=0)  # a box this close to the prediction continues the aircraft (any mode)
+    #: After an aircraft has left the view, a new one is handed on once it has been seen in this many consecutive
+    #: frames (within the gate): a lone false detection (sensor noise, a compression block) never is; the stream's
+    #: first aircraft is handed on at once. 1 = always at once; None = what the backend's info asks for
+    #: (`DetectorInfo.confirm_frames`: 2 for `contrast`).
+    confirm_frames: int | None = Field(None, ge=1, le=30)
     full_every_n_frames: int = Field(0, ge=0)  # roi mode: a periodic full pass; 0: only at start and after a miss
 
     @model_validator(mode="before")
@@ -42,8 +47,9 @@ class BoxSelector:
     """Chooses the aircraft among one camera's detections and predicts its next box (the ROI hint); one per
     camera stream."""
 
-    def __init__(self, gate_px: float = 60.0, acquire_min_score: float = 0.0) -> None:
+    def __init__(self, gate_px: float = 60.0, acquire_min_score: float = 0.0, confirm_frames: int = 1) -> None:
         self.gate_px = float(gate_px)
+        self.confirm_frames = int(confirm_frames)
         #: Without a box within the gate, only a detection scored at least this starts (or restarts) the aircraft
         #: (the backend's `DetectorInfo.continuation_score`).
         self.acquire_min_score = float(acquire_min_score)
@@ -51,9 +57,17 @@ class BoxSelector:
 
     def reset(self) -> None:
         """Forget the aircraft (a new clip, a camera move): the next choice is the highest score."""
+        self.forget()
+        self._followed = False  # an aircraft was handed on in this stream (re-acquisition then needs confirming)
+
+    def forget(self) -> None:
+        """Forget the followed aircraft (it has left the view) but not that there was one: right after an aircraft
+        has gone, a new box is more likely a false alarm than another aircraft, so it is handed on only once it
+        has been seen in `confirm_frames` consecutive frames (the stream's first acquisition at once)."""
         self._last: np.ndarray | None = None
         self._velocity = np.zeros(2)
         self._missed = 0
+        self._seen = 0  # consecutive frames the followed box was seen (handed on from confirm_frames)
         self._path: list[np.ndarray] = []  # the latest continued centres (speed_px)
 
     def speed_px(self, frames: int = 8) -> float:
@@ -90,7 +104,10 @@ class BoxSelector:
         if choice is None:
             eligible = np.flatnonzero(scores >= self.acquire_min_score)
             if len(eligible) == 0:
-                self._missed += 1
+                if self._seen < self._needed():
+                    self.forget()  # a candidate not yet confirmed is dropped at its first miss
+                else:
+                    self._missed += 1
                 return None
             choice = int(eligible[np.argmax(scores[eligible])])
         chosen = boxes[choice].copy()
@@ -101,4 +118,11 @@ class BoxSelector:
             self._velocity = np.zeros(2)
             self._path = [chosen[:2].copy()]
         self._last, self._missed = chosen, 0
+        self._seen = self._seen + 1 if continued else 1
+        if self._seen < self._needed():
+            return None
+        self._followed = True
         return choice
+
+    def _needed(self) -> int:
+        return self.confirm_frames if self._followed else 1

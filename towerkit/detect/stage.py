@@ -89,7 +89,8 @@ class DetectionStage:
         self.accepts_grey = bool(getattr(getattr(backend, "info", None), "accepts_grey", False))
         self.temporal = RunningMean(frames, grey=self.accepts_grey) if frames > 1 else None
         info = getattr(backend, "info", None)
-        self.selector = BoxSelector(spec.roi.gate_px, float(getattr(info, "continuation_score", 0.0) or 0.0))
+        confirm = spec.roi.confirm_frames or int(getattr(info, "confirm_frames", 1) or 1)
+        self.selector = BoxSelector(spec.roi.gate_px, float(getattr(info, "continuation_score", 0.0) or 0.0), confirm)
         self.last_pass = "none"  # "direct", "full" or "roi": what the latest frame ran
         self._frames = 0
         self._speed = 0.0  # the followed aircraft's image speed, px a frame (0: none followed)
@@ -106,6 +107,19 @@ class DetectionStage:
         self.selector.reset()
         self._frames = 0
         self._speed = 0.0
+
+    def _without_stray_continuations(self, found: Detections) -> Detections:
+        """`found` less the detections that may only continue a track (below `continuation_score`: the contrast
+        detector's ground blobs) and are not within the gate of the followed aircraft: ground clutter is no
+        detection of anything, so it is neither chosen nor reported."""
+        floor = self.selector.acquire_min_score
+        weak = found.score < floor
+        if floor <= 0.0 or not weak.any():
+            return found
+        predicted = self.selector.predict()
+        near = np.zeros(len(found), bool) if predicted is None else (
+            np.linalg.norm(found.xywh[:, :2] - predicted[:2], axis=1) <= self.selector.gate_px)
+        return found.filter(~weak | near)
 
     def _mean_frames(self) -> int | None:
         """How many of the latest frames the running mean averages: all of them, unless the followed aircraft
@@ -126,7 +140,7 @@ class DetectionStage:
         frame = image if self.temporal is None else self.temporal.push(image, self._mean_frames())
         predicted = self.selector.predict()
         if predicted is not None and not _centre_on_frame(predicted, image.shape):
-            self.selector.reset()  # the aircraft has left the view: look for one, do not follow a ghost
+            self.selector.forget()  # the aircraft has left the view: look for one, do not follow a ghost
         if self.tiled is None:
             found = self.backend(frame if isinstance(frame, np.ndarray) else frame.full())
             self.last_pass = "direct"
@@ -137,6 +151,7 @@ class DetectionStage:
             found = self.tiled.detect(frame, hints=None if hint is None or periodic else [tuple(hint)])
             self.last_pass = self.tiled.last_pass
         self._frames += 1
+        found = self._without_stray_continuations(found)
         choice = self.selector.choose(found.xywh, found.score)
         self._speed = self.selector.speed_px(MOTION_FRAMES)
         if choice is not None and _cut_by_frame(found.xywh[choice], image.shape, FRAME_EDGE_MARGIN_PX):

@@ -8,7 +8,9 @@ that frame and earlier ones, so the same filter runs live (`Tracker.step`) and i
 Per step: predict to the frame's time; drop the track when no measurement was accepted for `max_coast_s`; then
 - no track, a measurement: start one at it ("init"); it is *provisional* until M of its first N measurements
   (`confirm_hits` of `confirm_window`) passed its gate;
-- no measurement: report the prediction ("coast"); no track and no measurement: no position ("lost");
+- no measurement: report the prediction ("coast"); no track and no measurement: no position ("lost"); a
+  provisional track's miss counts against its M of N, and once M is out of reach it is dropped ("lost"): a lone
+  false detection (after the aircraft has left the view, say) is not coasted on for `max_coast_s`;
 - a measurement outside the chi-square gate: ignore it, report the prediction ("rejected");
 - otherwise the Kalman update ("tracking");
 - "restart": a provisional track that can no longer reach M of N, or `restart_after_rejected` rejected
@@ -182,6 +184,12 @@ class Tracker:
             state, status = self._start(t_s, measured), "init"
         elif measured is None:
             status = "coast"
+            if not state.confirmed:  # a miss counts against M of N: a lone false detection is not coasted on
+                state = replace(state, seen=state.seen + 1)
+                if state.seen - state.hits > self.config.confirm_window - self.config.confirm_hits:
+                    self._state, self._rejected = None, []
+                    self.last_record = StepRecord(t_s, None, None, None, None, "lost", False)
+                    return self._estimate(t_s, None, "lost")
         else:
             state = replace(state, seen=state.seen + 1)
             gated = self._gated(state, measured)

@@ -46,8 +46,8 @@ from towerkit.detect.protocol import DetectorInfo, check_image
 __all__ = ["ContrastDetector", "ContrastSettings", "create"]
 
 VERSION = "1"
-#: Scores are snr / (snr + k_sigma) > 0.5 for blobs above the threshold; those whose centre lies below the horizon
-#: are halved, under CONTINUATION_SCORE, so the detection stage follows an aircraft onto the ground but never
+#: Scores are snr / (snr + k_sigma) > 0.5 for blobs above the threshold; those not wholly in the sky above the
+#: horizon (the sky-only mask's: below_horizon_px = 0) are halved, under CONTINUATION_SCORE, so the detection stage follows an aircraft onto the ground but never
 #: acquires one there (`DetectorInfo.continuation_score`).
 GROUND_SCORE_FACTOR = 0.5
 CONTINUATION_SCORE = 0.5
@@ -112,7 +112,8 @@ class ContrastDetector:
         self.settings = settings
         self.info = DetectorInfo(name="contrast", version=VERSION, input_size_px=None, wants_tiling=True,
                                  temporal_frames=settings.temporal_frames, accepts_grey=True,
-                                 continuation_score=CONTINUATION_SCORE if settings.below_horizon_px > 0 else 0.0)
+                                 continuation_score=CONTINUATION_SCORE if settings.below_horizon_px > 0 else 0.0,
+                                 confirm_frames=2)
         self._kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (settings.kernel_px, settings.kernel_px))
         # box filters as separable kernels: sepFilter2D (uint8 -> float32) is the fastest OpenCV path for them
         self._smoothing = [(np.full(w, 1.0 / w, np.float32), np.full(h, 1.0 / h, np.float32))
@@ -282,7 +283,7 @@ class ContrastDetector:
         s = self.settings
         peaks = [float(response[y:y + h, x:x + w].max()) for x, y, w, h in rects]
         bands = np.clip((rects[:, 0] + rects[:, 2] // 2) // s.band_px, 0, len(horizon) - 1)
-        below = rects[:, 1] + rects[:, 3] / 2 > horizon[bands]
+        below = rects[:, 1] + rects[:, 3] > horizon[bands] - s.horizon_margin_px
         # strongest candidates first (ties by position), those in the sky before those below the horizon (ground
         # clutter never crowds a faint aircraft out), at most max_candidates of them
         order = sorted(range(len(rects)), key=lambda i: (bool(below[i]), -peaks[i], tuple(rects[i])))
@@ -319,7 +320,9 @@ class ContrastDetector:
             if by + bh / 2 > sky_end[band] + s.merge_gap_px:  # reaches into the ground
                 continue
             out.append((bx, by, max(bw + dw, 0.5), max(bh + dh, 0.5)))
-            ground = by > horizon[band]  # seen against the ground: may continue a track, never start one
+            # not wholly in the sky the sky-only mask reads (its bottom over horizon_margin_px above the horizon,
+            # where the horizon's haze and the ground's texture are): may continue a track, never start one
+            ground = by + bh / 2 > horizon[band] - s.horizon_margin_px + s.merge_gap_px
             scores.append(snr / (snr + s.k_sigma) * (GROUND_SCORE_FACTOR if ground else 1.0))
         if not out:
             return Detections.empty()
