@@ -56,11 +56,11 @@ def trajectory(seed: int, fps: float = 2.0) -> Trajectory:
 
 
 def eval_set(seeds: tuple[int, ...] = (1, 2), noise: NoiseConfig | None = NoiseConfig(), noise_seed: int = 0,
-             times: tuple[str, ...] = ("06:00", "12:00")) -> EvalSet:
+             times: tuple[str, ...] = ("06:00", "12:00"), aircraft_code: str = "B738") -> EvalSet:
     """EvalSet of simulated approaches: true boxes from the simulator's observe_boxes, detections from the noise
-    model (noise None: detections = true boxes wherever visible)."""
+    model (noise None: detections = true boxes wherever visible); `aircraft_code`: the type flown."""
     models = camera_models()
-    aircraft = aircraft_type("B738")
+    aircraft = aircraft_type(aircraft_code)
     rng = np.random.default_rng(noise_seed)
     parts = []
     for k, seed in enumerate(seeds):

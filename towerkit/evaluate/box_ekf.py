@@ -3,6 +3,7 @@ model's per-frame positions, one test approach at a time in time order, scored o
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -17,6 +18,15 @@ if TYPE_CHECKING:
     from towerkit.evaluate.suite import Geometry
 
 BOX_EKF = "box EKF (coordinated turn, seeded by learned)"
+
+
+def with_size_state(config: BoxEkfConfig, hull_span_m: float, prior_mean_log_span: float,
+                    prior_sigma: float) -> BoxEkfConfig:
+    """`config` with the size state (issue 17 item 4): the hull of a type whose span is `hull_span_m`, scaled from a
+    prior of mean log span `prior_mean_log_span` (log m) and one-sigma `prior_sigma` (the fleet mix's log-span
+    mean and spread: towerkit.evaluate.size_bound.fleet_size_prior)."""
+    return config.model_copy(update={"size_state": True, "size_prior_log": prior_mean_log_span - math.log(hull_span_m),
+                                     "size_prior_sigma": prior_sigma})
 
 
 def box_ekf_positions(geometry: "Geometry", samples: EvalSet, learned: MethodResult, seed_noise: MeasurementNoise,
@@ -48,11 +58,13 @@ def box_ekf_positions(geometry: "Geometry", samples: EvalSet, learned: MethodRes
 
 
 def box_ekf_result(geometry: "Geometry", samples: EvalSet, learned: MethodResult, seed_noise: MeasurementNoise,
-                   config: BoxEkfConfig = BoxEkfConfig()) -> tuple[MethodResult, np.ndarray]:
+                   config: BoxEkfConfig = BoxEkfConfig(), name: str = BOX_EKF) -> tuple[MethodResult, np.ndarray]:
     positions, status = box_ekf_positions(geometry, samples, learned, seed_noise, config)
-    description = (f"EKF on every camera's box (centre, width, height) through the camera model and the type's shape, "
+    size = (f"; size estimated (log scale of the {geometry.aircraft.code} hull, prior {config.size_prior_log:+.3f} "
+            f"+- {config.size_prior_sigma:.3f})" if config.size_state else "")
+    description = (f"EKF on every camera's box (centre, width, height) through the camera model and the type's shape{size}, "
                    f"coordinated-turn motion (q V {config.speed_psd:g}, omega {config.turn_psd:g}, vz "
                    f"{config.vertical_psd:g}, position {config.position_psd:g}), started and restarted at the learned "
                    "per-frame estimate")
-    return score(BOX_EKF, geometry.frame, samples, positions, description), status
+    return score(name, geometry.frame, samples, positions, description), status
 

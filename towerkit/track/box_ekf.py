@@ -18,6 +18,14 @@ the model leaves out: crab, wind, shape). The box is predicted at heading = cour
 know the wind aloft), the approach pitch, and the bank of a coordinated turn, atan(V omega / g). Measurement noise is
 the detector noise model (centre sigma, size sigma + fraction of the size). The Jacobian of the boxes is taken with
 respect to position only (attitude held at the prediction: its effect on a box is second order against position).
+
+Size state (`BoxEkfConfig.size_state`, issue 17 item 4): a tower told nothing about the type does not know the
+aircraft's size, and one box's width is range times size. With it the state gains lambda = the log of a uniform
+scale of the projector's hull (span, length and height together), constant over the approach (random walk
+`size_psd`), started at `size_prior_log` +- `size_prior_sigma` (the fleet mix's log-span mean and spread relative to
+the hull's type); the boxes are predicted from the hull scaled by exp(lambda). Two cameras fix the range by
+triangulation, so the filter learns the size over the seconds both see the aircraft and then reads range from
+one camera's width too. The shape (the hull's proportions, pitch) stays the hull type's.
 """
 
 from __future__ import annotations
@@ -34,6 +42,8 @@ from towerkit.track.kalman import chi2_quantile
 from towerkit.track.tracker import TrackEstimate, TrackStatus
 
 G_MPS2 = 9.80665
+#: Forward-difference step of the log size for the measurement Jacobian (the box size is linear in it).
+SIZE_STEP = 1e-3
 PositiveFloat = Annotated[float, Field(gt=0.0)]
 
 
@@ -77,18 +87,32 @@ class BoxEkfConfig(BaseModel):
     initial_course_sigma_deg: PositiveFloat = 10.0
     initial_turn_sigma_deg_s: PositiveFloat = 1.5
     initial_vertical_sigma_mps: PositiveFloat = 3.0
+    #: Estimate the aircraft's size: an eighth state, the log scale of the hull (see the module docstring).
+    size_state: bool = False
+    #: Its prior at every track start: mean log(size / hull's size) and one-sigma (the fleet mix's log-span spread).
+    size_prior_log: float = 0.0
+    size_prior_sigma: PositiveFloat = 0.30
+    #: Random-walk density of the log size (1/s). An airframe's size is constant; the only change a box shows is
+    #: how the hull's proportions fit another type's from a slowly changing aspect. 1e-7 lets it drift 0.5 % over a
+    #: 300 s approach (sqrt(3e-5)), small against the prior and the per-frame size information.
+    size_psd: PositiveFloat = 1e-7
 
 
 @dataclass(frozen=True)
 class BoxEkfEstimate:
     """One step's output: position (3,) m (NaN when lost), its one-sigma (3,), status (init, tracking, coast,
-    rejected, reseed, lost), and the full state (7,) and covariance (7, 7) (None when lost)."""
+    rejected, reseed, lost), and the full state (7,; 8, with the log size) and covariance (None when lost)."""
 
     position_m: np.ndarray
     sigma_m: np.ndarray
     status: str
     state: np.ndarray | None = None
     covariance: np.ndarray | None = None
+
+    @property
+    def size_scale(self) -> float | None:
+        """exp(log size) of a filter with the size state: the aircraft's size over the hull's (None without)."""
+        return None if self.state is None or len(self.state) < 8 else float(np.exp(self.state[7]))
 
 
 #: The box EKF's statuses as the track filter's (`reseed` is its `restart`: a new track at the learned estimate).
@@ -104,9 +128,9 @@ def as_track_estimate(estimate: BoxEkfEstimate, t_s: float, dims: int) -> TrackE
     if estimate.state is None or estimate.covariance is None:
         nan = np.full(dims, np.nan)
         return TrackEstimate(t_s, nan, nan.copy(), nan.copy(), status)
-    _, _, _, v, chi, _, vz = estimate.state
+    _, _, _, v, chi, _, vz = estimate.state[:7]
     velocity = np.array([v * math.cos(chi), v * math.sin(chi), vz])
-    jac = np.zeros((6, 7))
+    jac = np.zeros((6, len(estimate.state)))
     jac[0, 0] = jac[1, 1] = jac[2, 2] = 1.0
     jac[3, 3], jac[3, 4] = math.cos(chi), -v * math.sin(chi)
     jac[4, 3], jac[4, 4] = math.sin(chi), v * math.cos(chi)
@@ -118,8 +142,8 @@ def as_track_estimate(estimate: BoxEkfEstimate, t_s: float, dims: int) -> TrackE
 
 
 def coordinated_turn(x: np.ndarray, dt_s: float) -> np.ndarray:
-    """The state `dt_s` seconds later under the coordinated-turn model (no noise)."""
-    a, c, u, v, chi, omega, vz = x
+    """The state `dt_s` seconds later under the coordinated-turn model (no noise; a log size, x[7], is constant)."""
+    a, c, u, v, chi, omega, vz = x[:7]
     out = x.copy()
     if abs(omega) < 1e-7:
         out[0], out[1] = a + v * dt_s * math.cos(chi), c + v * dt_s * math.sin(chi)
@@ -133,8 +157,8 @@ def coordinated_turn(x: np.ndarray, dt_s: float) -> np.ndarray:
 
 def _transition_jacobian(x: np.ndarray, dt_s: float) -> np.ndarray:
     """d coordinated_turn / d x by central differences (the closed form has a removable singularity at omega 0)."""
-    steps = np.array([1.0, 1.0, 1.0, 1e-3, 1e-6, 1e-6, 1e-3])
-    jac = np.empty((7, 7))
+    steps = np.array([1.0, 1.0, 1.0, 1e-3, 1e-6, 1e-6, 1e-3, 1e-3])[: len(x)]
+    jac = np.empty((len(x), len(x)))
     for i, step in enumerate(steps):
         plus, minus = x.copy(), x.copy()
         plus[i] += step
@@ -159,6 +183,8 @@ class BoxEkf:
         self._accepted_t: float | None = None
         self._disagree = 0
         self._gates: dict[int, float] = {}
+        self._n = 8 if config.size_state else 7
+        self._scaled: tuple[float, BoxProjector] | None = None
 
     def reset(self) -> None:
         self._x = self._p = self._t = self._accepted_t = None
@@ -170,20 +196,27 @@ class BoxEkf:
 
     def _process_noise(self, dt: float) -> np.ndarray:
         c = self.config
-        q = np.zeros((7, 7))
+        q = np.zeros((self._n, self._n))
         q[0, 0] = q[1, 1] = q[2, 2] = c.position_psd * dt
         q[3, 3] = c.speed_psd * dt
         q[4, 4], q[4, 5], q[5, 4], q[5, 5] = (c.turn_psd * dt**3 / 3.0, c.turn_psd * dt**2 / 2.0,
                                               c.turn_psd * dt**2 / 2.0, c.turn_psd * dt)
         q[6, 6] = c.vertical_psd * dt
+        if self._n == 8:
+            q[7, 7] = c.size_psd * dt
         return q
 
     def _seed(self, seed_m: np.ndarray, seed_sigma_m: np.ndarray, up_m: float) -> None:
         c = self.config
-        self._x = np.array([seed_m[0], seed_m[1], up_m, c.initial_speed_mps, 0.0, 0.0, 0.0])
-        self._p = np.diag(np.square([seed_sigma_m[0], seed_sigma_m[1], c.initial_up_sigma_m, c.initial_speed_sigma_mps,
-                                     math.radians(c.initial_course_sigma_deg), math.radians(c.initial_turn_sigma_deg_s),
-                                     c.initial_vertical_sigma_mps]))
+        mean = [seed_m[0], seed_m[1], up_m, c.initial_speed_mps, 0.0, 0.0, 0.0]
+        sigma = [seed_sigma_m[0], seed_sigma_m[1], c.initial_up_sigma_m, c.initial_speed_sigma_mps,
+                 math.radians(c.initial_course_sigma_deg), math.radians(c.initial_turn_sigma_deg_s),
+                 c.initial_vertical_sigma_mps]
+        if self._n == 8:  # a new track knows only the fleet's size spread
+            mean.append(c.size_prior_log)
+            sigma.append(c.size_prior_sigma)
+        self._x = np.array(mean, np.float64)
+        self._p = np.diag(np.square(np.asarray(sigma, np.float64)))
         self._disagree = 0
 
     def _estimate(self, status: str) -> BoxEkfEstimate:
@@ -238,17 +271,33 @@ class BoxEkf:
         spread = np.diag(self._p)[:2] + np.square(seed_sigma_m[:2])
         return bool(np.sum(gap * gap / spread) > self.config.reseed_sigma**2)
 
+    def _projector(self, log_scale: float) -> BoxProjector:
+        """The projector of the hull scaled by exp(log_scale) (the last one kept: one build per step)."""
+        if self._scaled is None or self._scaled[0] != log_scale:
+            points = self.projector.points_body * math.exp(log_scale)
+            self._scaled = (log_scale, BoxProjector(self.projector.frame, self.projector.cameras, points))
+        return self._scaled[1]
+
     def _update(self, boxes_px: np.ndarray, seen: np.ndarray) -> str:
         assert self._x is not None and self._p is not None
+        n = self._n
+        projector = self.projector if n == 7 else self._projector(float(self._x[7]))
         # the box at the prediction and at a step along each axis, in one projection call (forward differences)
         positions = self._x[None, :3] + np.vstack([np.zeros(3), np.diag(JACOBIAN_STEPS_M)])
-        boxes = self.projector.project(positions, self.attitude(self._x, 4)).boxes[:, seen]  # (4, n, 4)
+        boxes = projector.project(positions, self.attitude(self._x, 4)).boxes[:, seen]  # (4, n, 4)
         predicted = boxes[0]
         if not np.isfinite(boxes).all():
             return "coast"
         jac = np.moveaxis((boxes[1:] - predicted[None]) / np.asarray(JACOBIAN_STEPS_M)[:, None, None], 0, -1)  # (n, 4, 3)
-        h = np.zeros((4 * seen.size, 7))
+        h = np.zeros((4 * seen.size, n))
         h[:, :3] = jac.reshape(-1, 3)
+        if n == 8:  # d box / d log size: the hull a step larger (forward difference)
+            step = SIZE_STEP
+            larger = BoxProjector(projector.frame, projector.cameras, projector.points_body * math.exp(step))
+            grown = larger.project(self._x[None, :3], self.attitude(self._x, 1)).boxes[0, seen]
+            if not np.isfinite(grown).all():
+                return "coast"
+            h[:, 7] = ((grown - predicted) / step).reshape(-1)
         z = np.asarray(boxes_px, np.float64)[seen].reshape(-1)
         sigma = np.empty_like(predicted)
         sigma[:, :2] = self.noise.centre_sigma_px
@@ -264,6 +313,6 @@ class BoxEkf:
             return "rejected"
         gain = self._p @ h.T @ s_inv
         self._x = self._x + gain @ y
-        identity_minus = np.eye(7) - gain @ h
+        identity_minus = np.eye(n) - gain @ h
         self._p = identity_minus @ self._p @ identity_minus.T + gain @ r @ gain.T  # Joseph form: stays symmetric PSD
         return "tracking"

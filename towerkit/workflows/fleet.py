@@ -12,6 +12,7 @@ guard runs on every test set as on the nominal one.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -24,6 +25,7 @@ from towerkit.evaluate.bootstrap import MethodIntervals, method_intervals
 from towerkit.evaluate.fleet import FleetReport, fleet_report, fleet_type_result, two_camera_means
 from towerkit.evaluate.samples import load_eval_set
 from towerkit.evaluate.suite import GEOMETRIC, Progress, SuiteOptions, SuiteOutput, geometric_result, learned_result
+from towerkit.sim.flight.aircraft import aircraft_type
 from towerkit.sim.flight.fleet import DEFAULT_FLEET, TYPE_CLASSES, FleetMix
 from towerkit.train.config import TrainConfig
 
@@ -44,7 +46,68 @@ class FleetConfig(BaseModel):
 
 def method_names(reference: str) -> dict[str, str]:
     return {"with_type": f"{reference} + type input", "without_type": f"{reference}, no type input",
-            "fleet": "learned on the fleet mix, no type input", "geometric": f"{GEOMETRIC} (type known)"}
+            "fleet": "learned on the fleet mix, no type input", "geometric": f"{GEOMETRIC} (type known)",
+            "tracked_with_type": f"box EKF with the type (seeded by {reference} + type input)",
+            "tracked_without_type": "box EKF, size estimated, no type input (seeded by the fleet model)"}
+
+
+def size_prior_of(fleet_data: Path, fleet_run: Path) -> tuple[float, float]:
+    """(mean log span, log-span sigma) of the types the fleet run trained on (its training split, as
+    towerkit/train/fit.py widens its spreads): the size prior of a track told nothing about the type."""
+    from collections import Counter
+
+    from towerkit.data import load_dataset
+    from towerkit.evaluate.size_bound import fleet_size_prior
+    from towerkit.train import read_config
+
+    dataset = load_dataset(fleet_data)
+    train = (read_config(fleet_run).dataset.get("split") or {}).get("train")
+    if not train:  # a run that did not record its split: every scenario of the dataset
+        train = [str(s) for s in dataset.scenarios["scenario_id"]]
+    return fleet_size_prior(Counter(dataset.aircraft_of(str(s)) for s in train))
+
+
+def seed_noise_of(run_dir: Path, tracker: Any) -> Any:
+    """The box EKF's seed sigma for a run's per-frame estimates: its validation table at full RMS (as the suite)."""
+    from towerkit.track.config import WHITE_FRACTION
+    from towerkit.workflows.evaluate_runs import tracker_for_run
+
+    table = tracker_for_run(Path(run_dir), tracker)[0].measurement
+    return table.scaled(1.0 / WHITE_FRACTION, f"{table.source} / {WHITE_FRACTION:g} (full RMS)")
+
+
+def tracked_rows(names: Mapping[str, str], typed_geometry: Any, hull: Any, samples: Any, with_type: Any,
+                 fleet_estimate: Any, seed_noise: tuple[Any, Any], ekf: Any, size_prior: tuple[float, float],
+                 ) -> dict[str, Any]:
+    """The two box EKF rows of one type: with the type (its hull, seeded by the reference + type input) and
+    without it (the `hull` type's hull with the size state, prior `size_prior` = (mean log span, sigma), seeded by
+    the fleet model); `seed_noise` = (reference's, fleet run's) seed sigma tables."""
+    from dataclasses import replace
+
+    from towerkit.evaluate.box_ekf import box_ekf_result, with_size_state
+
+    untyped_geometry = replace(typed_geometry, aircraft=hull)
+    sized = with_size_state(ekf, hull.span_m, *size_prior)
+    return {
+        names["tracked_with_type"]: box_ekf_result(typed_geometry, samples, with_type, seed_noise[0], ekf,
+                                                   names["tracked_with_type"])[0],
+        names["tracked_without_type"]: box_ekf_result(untyped_geometry, samples, fleet_estimate, seed_noise[1], sized,
+                                                      names["tracked_without_type"])[0],
+    }
+
+
+def type_bounds(typed_geometry: Any, samples: Any, prior_sigma: float, tracker: Any) -> dict[str, Any]:
+    """towerkit.evaluate.size_bound.type_bound_bins of one type's test frames (its true hull, the fleet prior)."""
+    from towerkit.camera.box_projection import Attitude
+    from towerkit.evaluate.posterior_bound import motion_psd_from_trajectories
+    from towerkit.evaluate.size_bound import size_bound, type_bound_bins
+
+    attitude = Attitude(samples.heading_deg, samples.pitch_deg, samples.bank_deg)
+    size = size_bound(typed_geometry.projector(), samples.runway_m, attitude, samples.true_boxes_px, samples.detected,
+                      typed_geometry.noise, prior_sigma, typed_geometry.profile_slope(samples.runway_m[:, 0]))
+    psd = (motion_psd_from_trajectories(samples.t_s, samples.runway_m, samples.scenario_id)
+           if samples.t_s is not None else (0.0, 0.0, 0.0))
+    return type_bound_bins(size, samples, psd, tracker.initial_velocity_sigma_mps)
 
 
 def run_fleet(
@@ -87,6 +150,13 @@ def run_fleet(
     single_row = next((r for r in nominal_rows if r.method == single_type), None)
     single_two = (two_camera_means(nominal.nominal[single_type].errors.euclidean_m, nominal.samples.n_cameras,
                                    nominal.samples.dtt_nm) if single_type in nominal.nominal else {})
+    size_prior = size_prior_of(fleet_data, fleet_run)
+    tracked = options.tracks() and options.box_ekf is not None
+    seeds = ((seed_noise_of(Path(models[reference]), options.tracker), seed_noise_of(fleet_run, options.tracker))
+             if tracked else None)
+    hull = aircraft_type(trained)
+    if not tracked:
+        names = {k: v for k, v in names.items() if not k.startswith("tracked_")}
     results = []
     for done, code in enumerate(config.mix.codes, start=1):
         if progress is not None:
@@ -107,27 +177,34 @@ def run_fleet(
             names["geometric"]: geometric_result(names["geometric"], typed_geometry, samples, options.least_squares,
                                                  description=code),
         }
+        if seeds is not None and samples.t_s is not None and typed_geometry.profile_up_m is not None:
+            scored.update(tracked_rows(names, typed_geometry, hull, samples, scored[names["with_type"]],
+                                       scored[names["fleet"]], seeds, options.box_ekf, size_prior))
+        bounds = type_bounds(typed_geometry, samples, size_prior[1], options.tracker) if options.bound else None
         rows: list[MethodIntervals] = [method_intervals(name, r.errors.euclidean_m, samples.scenario_id, samples.dtt_nm, code)
                                        for name, r in scored.items()]
         fleet_two = two_camera_means(scored[names["fleet"]].errors.euclidean_m, samples.n_cameras, samples.dtt_nm)
         two = {label: (mean, single_two.get(label, (None, None))[0], share) for label, (mean, share) in fleet_two.items()}
         results.append(fleet_type_result(code, TYPE_CLASSES.get(code, ""), typed_geometry.aircraft.span_m, scale,
                                          str(data), rows, names["fleet"], names["with_type"], single_row,
-                                         time.perf_counter() - t0, two))
+                                         time.perf_counter() - t0, two,
+                                         (names["tracked_without_type"], names["tracked_with_type"]) if seeds else None,
+                                         bounds))
     if progress is not None:
         progress("done", len(config.mix.codes) + 1, len(config.mix.codes) + 1)
     return fleet_report(config.mix.types, trained, str(fleet_data), str(fleet_run), names, nominal_rows, results,
-                        time.perf_counter() - started)
+                        time.perf_counter() - started, (math.exp(size_prior[0]), size_prior[1]))
 
 
 def with_fleet(output: SuiteOutput, fleet: FleetReport) -> SuiteOutput:
     """The suite output whose report carries the fleet section and its check."""
     from dataclasses import replace
 
-    from towerkit.evaluate.fleet import fleet_check
+    from towerkit.evaluate.fleet import fleet_check, fleet_tracked_check
 
-    check = fleet_check(fleet)
-    checks = (*(c for c in output.report.checks if c.name != check.name), check)
+    new = [c for c in (fleet_check(fleet), fleet_tracked_check(fleet)) if c is not None]
+    names = {c.name for c in new}
+    checks = (*(c for c in output.report.checks if c.name not in names), *new)
     report = output.report.model_copy(update={"fleet": fleet, "checks": checks,
                                               "timings_s": {**output.report.timings_s, "fleet": fleet.seconds}})
     return replace(output, report=report)

@@ -1,0 +1,157 @@
+"""The aircraft's size as an unknown (issue 17 item 4): the Cramer-Rao bound with a nuisance size (Schur complement,
+the fleet prior, over time) and the box EKF's size state."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from towerkit.camera.box_projection import BoxProjector
+from towerkit.evaluate.bound import cramer_rao_bound
+from towerkit.evaluate.fleet import FleetReport, fleet_bins, fleet_report, fleet_tracked_check, fleet_type_result
+from towerkit.evaluate.posterior_bound import posterior_covariance
+from towerkit.evaluate.size_bound import (expected_error_bins, fleet_size_prior, posterior_covariance_with_size,
+                                          schur_position_information, size_bound)
+from towerkit.evaluate.bootstrap import method_intervals
+from towerkit.evaluate.stats import distance_bin_index
+from towerkit.sim.flight.fleet import fleet_size_spread
+from towerkit.track.box_ekf import BoxEkf, BoxEkfConfig
+
+from .evaluate_helpers import eval_set, true_attitude, wsss_geometry
+
+
+def _spd(rng: np.random.Generator, n: int = 4) -> np.ndarray:
+    a = rng.normal(size=(n, n))
+    return a @ a.T + 0.1 * np.eye(n)
+
+
+def test_schur_complement_is_the_inverse_of_the_position_block_of_the_inverse():
+    rng = np.random.default_rng(3)
+    f = np.stack([_spd(rng) for _ in range(5)])
+    for prior in (0.0, 1.0 / 0.3**2):
+        eff = schur_position_information(f, prior)
+        full = f + np.diag([0.0, 0.0, 0.0, prior])
+        for k in range(len(f)):
+            np.testing.assert_allclose(eff[k], np.linalg.inv(np.linalg.inv(full[k])[:3, :3]), rtol=1e-9, atol=1e-12)
+            # a nuisance never adds information: F_pp - F_eff is positive semi-definite
+            assert np.linalg.eigvalsh(f[k, :3, :3] - eff[k]).min() > -1e-9
+    uncoupled = np.zeros((1, 4, 4))
+    uncoupled[0, :3, :3] = np.eye(3)
+    np.testing.assert_array_equal(schur_position_information(uncoupled)[0], np.eye(3))  # no size information: F_pp
+
+
+def test_fleet_size_prior_is_fit_s_spread_around_the_weighted_mean_log_span():
+    counts = {"B738": 3, "A359": 1}
+    mean, sigma = fleet_size_prior(counts)
+    assert sigma == fleet_size_spread(counts)
+    from towerkit.sim.flight.aircraft import aircraft_type
+    expected = (3 * math.log(aircraft_type("B738").span_m) + math.log(aircraft_type("A359").span_m)) / 4
+    assert mean == pytest.approx(expected)
+
+
+@pytest.fixture(scope="module")
+def one_approach():
+    geometry = wsss_geometry()
+    samples = eval_set(seeds=(1,)).with_any_detection()
+    return geometry, samples
+
+
+def test_the_bound_with_the_size_unknown_is_never_below_the_bound_with_it_known(one_approach):
+    geometry, samples = one_approach
+    attitude = true_attitude(samples)
+    slope = geometry.profile_slope(samples.runway_m[:, 0])
+    size = size_bound(geometry.projector(), samples.runway_m, attitude, samples.true_boxes_px, samples.detected,
+                      geometry.noise, 0.3, slope)
+    reference = cramer_rao_bound(geometry.projector(), samples.runway_m, attitude, samples.true_boxes_px,
+                                 samples.detected, geometry.noise, slope)
+    np.testing.assert_allclose(size.known.covariance_m2, reference.covariance_m2, rtol=1e-9)
+    two = samples.n_cameras >= 2
+    known = size.known.horizontal_var_m2
+    prior = size.fleet_prior.horizontal_var_m2
+    none = size.no_prior.horizontal_var_m2
+    assert np.all(prior[two] >= known[two] * (1 - 1e-9)) and np.all(none[two] >= prior[two] * (1 - 1e-9))
+    # one camera, size unknown, no prior: range and size are one unknown -> unbounded; with the prior it is finite
+    one = samples.n_cameras == 1
+    assert one.any() and np.all(size.unbounded_no_prior[one]) and not size.unbounded_no_prior[two].any()
+    assert np.all(np.isfinite(prior[one])) and np.all(prior[one] > 4.0 * known[one])
+    bins = expected_error_bins(size.no_prior, samples.dtt_nm, samples.n_cameras)
+    assert any(b["mean_m"] == float("inf") and b["unbounded_share"] > 0 for b in bins.values())
+    # over time: a constant size is learned from the two views, so the fleet prior costs little; known = the
+    # project's posterior bound
+    psd, v0 = (0.05, 0.02, 0.06), (15.0, 5.0, 3.0)
+    over_known = posterior_covariance_with_size(samples.t_s, samples.scenario_id, size.information4, psd, v0, None)
+    np.testing.assert_allclose(over_known, posterior_covariance(samples.t_s, samples.scenario_id,
+                                                                size.known.information_m2inv, psd, v0), rtol=1e-9)
+    over_prior = posterior_covariance_with_size(samples.t_s, samples.scenario_id, size.information4, psd, v0, 0.3)
+    h_known = over_known[:, 0, 0] + over_known[:, 1, 1]
+    h_prior = over_prior[:, 0, 0] + over_prior[:, 1, 1]
+    assert np.all(h_prior >= h_known * (1 - 1e-6))
+    late = samples.t_s > samples.t_s[0] + 60.0
+    assert np.median(h_prior[late] / h_known[late]) < 1.2
+
+
+def _run(projector: BoxProjector, geometry, samples, seeds: np.ndarray, config: BoxEkfConfig):
+    ekf = BoxEkf(projector, geometry.frame.runway.course_deg, geometry.assumed_pitch_deg, geometry.noise, config)
+    positions, scales = np.full((len(samples), 3), np.nan), np.full(len(samples), np.nan)
+    for i in range(len(samples)):
+        up = float(geometry.profile_up_m(np.array([seeds[i, 0]]))[0])
+        estimate = ekf.step(float(samples.t_s[i]), samples.boxes_px[i], samples.detected[i], seeds[i],
+                            np.array([40.0, 4.0]), up)
+        positions[i] = estimate.position_m
+        scales[i] = estimate.size_scale if estimate.size_scale is not None else np.nan
+    return positions, scales
+
+
+def test_the_size_state_learns_an_a320_seen_through_a_hull_30_percent_too_small():
+    from dataclasses import replace
+
+    from towerkit.sim.flight.aircraft import aircraft_type
+
+    geometry = replace(wsss_geometry(), aircraft=aircraft_type("A320"))
+    samples = eval_set(seeds=(1,), aircraft_code="A320").with_any_detection()
+    rng = np.random.default_rng(0)
+    seeds = samples.runway_m[:, :2] + rng.normal(size=(len(samples), 2)) * np.array([40.0, 4.0])
+    base = geometry.projector()
+    small = BoxProjector(base.frame, base.cameras, base.points_body * 0.7)
+    fixed, _ = _run(small, geometry, samples, seeds, BoxEkfConfig())
+    sized, scales = _run(small, geometry, samples, seeds, BoxEkfConfig(size_state=True, size_prior_sigma=0.3))
+    assert scales[-1] * 0.7 == pytest.approx(1.0, abs=0.03)  # the true size within 3 %
+    late = samples.t_s > samples.t_s[0] + 60.0
+    assert np.nanmedian(np.abs(scales[late] * 0.7 - 1.0)) < 0.03
+    error = {name: np.hypot(*(p[:, :2] - samples.runway_m[:, :2]).T) for name, p in (("fixed", fixed), ("sized", sized))}
+    bins = distance_bin_index(samples.dtt_nm)
+    for b in range(3):  # 0-6 NM: the learned size beats the wrong fixed one
+        inside = bins == b
+        assert np.nanmean(error["sized"][inside]) < 0.5 * np.nanmean(error["fixed"][inside]), b
+    # with the size state off the filter is the 7-state one (its estimates carry no size)
+    assert BoxEkf(small, 0.0, 0.0, geometry.noise).step(0.0, samples.boxes_px[0], samples.detected[0], seeds[0],
+                                                        np.array([40.0, 4.0]), 300.0).size_scale is None
+
+
+def test_tracked_fleet_bins_and_their_check_follow_from_the_numbers():
+    scenario = np.repeat(["s1", "s2"], 50)
+    dtt = np.tile(np.linspace(0.5, 9.5, 50), 2)
+    single = method_intervals("single", np.full(100, 10.0), scenario, dtt)
+    per_frame = method_intervals("fleet", np.full(100, 15.0), scenario, dtt)
+    typed = method_intervals("with type", np.full(100, 12.0), scenario, dtt)
+    t_with = method_intervals("ekf typed", np.full(100, 2.0), scenario, dtt)
+    t_without = method_intervals("ekf sized", np.where(dtt > 8.0, 5.0, 3.0), scenario, dtt)
+    bounds = {"(0,2]": {"known_m": 1.0, "no_prior_m": None, "fleet_prior_m": 30.0, "no_prior_unbounded_share": 0.1}}
+    result = fleet_type_result("A320", "narrow-body", 35.8, (1.0, 1.0), "x",
+                               [per_frame, typed, t_with, t_without], "fleet", "with type", single, 0.0,
+                               tracked=("ekf sized", "ekf typed"), bounds=bounds)
+    first = result.bins[0]
+    assert first.tracked_ratio == pytest.approx(1.5) and first.tracked_within_limit
+    assert first.bound_fleet_prior_ratio_to_single_type == pytest.approx(3.0) and first.bound_no_prior_m is None
+    assert result.bins[-1].tracked_ratio == pytest.approx(2.5) and result.bins[-1].tracked_within_limit is False
+    assert result.tracked_within_limit is False and result.within_limit is True
+    names = {"with_type": "with type", "without_type": "no type", "fleet": "fleet", "geometric": "geo",
+             "single_type": "single", "tracked_with_type": "ekf typed", "tracked_without_type": "ekf sized"}
+    report = fleet_report({"A320": 1.0}, "B738", "d", "r", names, [single], [result], 0.0, (45.0, 0.32))
+    check = fleet_tracked_check(report)
+    assert check is not None and check.passed is False and "A320 (10 NM x2.50)" in check.detail
+    assert FleetReport.model_validate_json(report.model_dump_json()) == report
+    assert fleet_tracked_check(report.model_copy(update={"tracked_without_type_method": None})) is None
+    assert fleet_bins(per_frame, typed, single)[0].tracked_ratio is None
