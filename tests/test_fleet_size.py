@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from towerkit.camera.box_projection import BoxProjector
+from towerkit.evaluate.accuracy import score
 from towerkit.evaluate.bound import cramer_rao_bound
 from towerkit.evaluate.fleet import FleetReport, fleet_bins, fleet_report, fleet_tracked_check, fleet_type_result
 from towerkit.evaluate.posterior_bound import posterior_covariance
@@ -155,3 +156,73 @@ def test_tracked_fleet_bins_and_their_check_follow_from_the_numbers():
     assert FleetReport.model_validate_json(report.model_dump_json()) == report
     assert fleet_tracked_check(report.model_copy(update={"tracked_without_type_method": None})) is None
     assert fleet_bins(per_frame, typed, single)[0].tracked_ratio is None
+
+
+def test_a_wide_body_seen_through_a_narrow_body_hull_needs_the_height_state():
+    """An A333 through the B738 hull: one uniform scale cannot give it the flatter proportions (h/w 0.28 against
+    0.36); the span-height state with the fleet's joint prior learns both and locates it near the typed filter."""
+    from dataclasses import replace
+
+    from towerkit.evaluate.box_ekf import with_size_state, with_span_height_state
+    from towerkit.evaluate.size_bound import fleet_span_height_prior
+    from towerkit.sim.flight.aircraft import aircraft_type
+    from towerkit.sim.flight.fleet import DEFAULT_FLEET
+
+    wide, hull = aircraft_type("A333"), aircraft_type("B738")
+    geometry = replace(wsss_geometry(), aircraft=hull)
+    samples = eval_set(seeds=(1,), aircraft_code="A333").with_any_detection()
+    rng = np.random.default_rng(0)
+    seeds = samples.runway_m[:, :2] + rng.normal(size=(len(samples), 2)) * np.array([40.0, 4.0])
+    counts = {c: 1 for c in DEFAULT_FLEET.codes}
+    joint = fleet_span_height_prior(counts)
+    assert joint[4] > 0.9  # across the mix, height grows with span
+    uniform = with_size_state(BoxEkfConfig(), hull.span_m, joint[0], joint[1])
+    both = with_span_height_state(BoxEkfConfig(), hull.span_m, hull.height_m, joint)
+    projector = geometry.projector()
+    ekf = BoxEkf(projector, geometry.frame.runway.course_deg, geometry.assumed_pitch_deg, geometry.noise, both)
+    positions = np.full((len(samples), 3), np.nan)
+    last = None
+    for i in range(len(samples)):
+        up = float(geometry.profile_up_m(np.array([seeds[i, 0]]))[0])
+        last = ekf.step(float(samples.t_s[i]), samples.boxes_px[i], samples.detected[i], seeds[i], np.array([40.0, 4.0]), up)
+        positions[i] = last.position_m
+    assert last.size_scale == pytest.approx(wide.span_m / hull.span_m, rel=0.08)
+    assert last.height_scale == pytest.approx(wide.height_m / hull.height_m, rel=0.08)
+    flat, _ = _run(projector, geometry, samples, seeds, uniform)
+    bins = distance_bin_index(samples.dtt_nm)
+    near = bins == 0
+    error = np.hypot(*(positions[:, :2] - samples.runway_m[:, :2]).T)
+    error_uniform = np.hypot(*(flat[:, :2] - samples.runway_m[:, :2]).T)
+    assert np.nanmean(error[near]) < 0.5 * np.nanmean(error_uniform[near])
+
+
+def test_the_fleet_stage_s_tracked_rows_and_bound_fields_on_one_approach():
+    from dataclasses import replace
+
+    from towerkit.evaluate.size_bound import fleet_span_height_prior
+    from towerkit.sim.flight.aircraft import aircraft_type
+    from towerkit.track import MeasurementNoise, TrackerConfig
+    from towerkit.track.box_ekf import BoxEkfConfig
+    from towerkit.workflows.fleet import method_names, size_state_words, tracked_rows, type_bounds
+
+    geometry = replace(wsss_geometry(), aircraft=aircraft_type("E190"))
+    samples = eval_set(seeds=(1,), aircraft_code="E190").with_any_detection()
+    rng = np.random.default_rng(1)
+    seeds = np.hstack([samples.runway_m[:, :2] + rng.normal(size=(len(samples), 2)) * np.array([40.0, 4.0]),
+                       samples.runway_m[:, 2:]])
+    estimate = score("seeds", geometry.frame, samples, seeds)
+    noise = MeasurementNoise(bins_nm=(10.0,), along_sigma_m=(40.0,), cross_sigma_m=(4.0,), source="test")
+    names = method_names("learned")
+    prior = fleet_span_height_prior({"B738": 1, "E190": 1, "A359": 1})
+    rows = tracked_rows(names, geometry, aircraft_type("B738"), samples, estimate, estimate, (noise, noise),
+                        BoxEkfConfig(), prior)
+    assert set(rows) == {names["tracked_with_type"], names["tracked_without_type"]}
+    assert "span and length" in rows[names["tracked_without_type"]].metrics.description
+    near = distance_bin_index(samples.dtt_nm) <= 1
+    for result in rows.values():  # both far below the 40 m seeds inside 4 NM
+        error = np.hypot(*(result.pred_runway_m[near, :2] - samples.runway_m[near, :2]).T)
+        assert np.nanmean(error) < 10.0
+    bounds = type_bounds(geometry, samples, 0.3, TrackerConfig())
+    first = bounds["(0,2]"]
+    assert first["fleet_prior_m"] >= first["known_m"] and first["posterior_fleet_prior_m"] >= 0.99 * first["posterior_known_m"]
+    assert "span-height" in size_state_words(prior)

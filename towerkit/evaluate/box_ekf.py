@@ -29,6 +29,17 @@ def with_size_state(config: BoxEkfConfig, hull_span_m: float, prior_mean_log_spa
                                      "size_prior_sigma": prior_sigma})
 
 
+def with_span_height_state(config: BoxEkfConfig, hull_span_m: float, hull_height_m: float,
+                           prior: tuple[float, float, float, float, float]) -> BoxEkfConfig:
+    """`config` with the "span-height" size state: `prior` = (mean log span, sigma, mean log height, sigma,
+    correlation) of the fleet (towerkit.evaluate.size_bound.fleet_span_height_prior), relative to the hull's."""
+    ms, ss, mh, sh, rho = prior
+    return config.model_copy(update={
+        "size_state": True, "size_axes": "span-height", "size_prior_log": ms - math.log(hull_span_m),
+        "size_prior_sigma": ss, "size_height_prior_log": mh - math.log(hull_height_m), "size_height_prior_sigma": sh,
+        "size_prior_correlation": rho})
+
+
 def box_ekf_positions(geometry: "Geometry", samples: EvalSet, learned: MethodResult, seed_noise: MeasurementNoise,
                       config: BoxEkfConfig = BoxEkfConfig()) -> tuple[np.ndarray, np.ndarray]:
     """(S, 3) positions and (S,) statuses. The seed sigma per frame comes from `seed_noise` (the learned model's
@@ -60,8 +71,13 @@ def box_ekf_positions(geometry: "Geometry", samples: EvalSet, learned: MethodRes
 def box_ekf_result(geometry: "Geometry", samples: EvalSet, learned: MethodResult, seed_noise: MeasurementNoise,
                    config: BoxEkfConfig = BoxEkfConfig(), name: str = BOX_EKF) -> tuple[MethodResult, np.ndarray]:
     positions, status = box_ekf_positions(geometry, samples, learned, seed_noise, config)
-    size = (f"; size estimated (log scale of the {geometry.aircraft.code} hull, prior {config.size_prior_log:+.3f} "
-            f"+- {config.size_prior_sigma:.3f})" if config.size_state else "")
+    size = "" if not config.size_state else (
+        f"; size estimated (log scale of the {geometry.aircraft.code} hull, prior {config.size_prior_log:+.3f} "
+        f"+- {config.size_prior_sigma:.3f})" if config.size_axes == "uniform" else
+        f"; size estimated (log scales of the {geometry.aircraft.code} hull's span and length, prior "
+        f"{config.size_prior_log:+.3f} +- {config.size_prior_sigma:.3f}, and height, prior "
+        f"{config.size_height_prior_log:+.3f} +- {config.size_height_prior_sigma:.3f}, correlation "
+        f"{config.size_prior_correlation:.3f})")
     description = (f"EKF on every camera's box (centre, width, height) through the camera model and the type's shape{size}, "
                    f"coordinated-turn motion (q V {config.speed_psd:g}, omega {config.turn_psd:g}, vz "
                    f"{config.vertical_psd:g}, position {config.position_psd:g}), started and restarted at the learned "

@@ -133,6 +133,8 @@ class FleetReport(_Frozen):
     #: training split (train/fit.py's fleet_size_spread)
     size_prior_span_m: float | None = None
     size_prior_sigma: float | None = None
+    #: the no-type track's size state and its prior, in words
+    tracked_size_state: str | None = None
 
     def type_result(self, code: str) -> FleetTypeResult | None:
         return next((t for t in self.types if t.aircraft == code), None)
@@ -221,7 +223,8 @@ def fleet_type_result(aircraft: str, type_class: str, span_m: float, size_scale:
 
 def fleet_report(mix: Mapping[str, float], trained_aircraft: str, training_data_dir: str, fleet_run_dir: str,
                  names: Mapping[str, str], single_type: Sequence[MethodIntervals], types: Sequence[FleetTypeResult],
-                 seconds: float, size_prior: tuple[float, float] | None = None) -> FleetReport:
+                 seconds: float, size_prior: tuple[float, float] | None = None,
+                 tracked_size_state: str | None = None) -> FleetReport:
     """`names`: with_type, without_type, fleet, geometric, single_type -> method name (and, when tracked,
     tracked_with_type, tracked_without_type); `size_prior`: (mean span m, log-span sigma)."""
     return FleetReport(
@@ -233,7 +236,8 @@ def fleet_report(mix: Mapping[str, float], trained_aircraft: str, training_data_
         tracked_without_type_method=names.get("tracked_without_type"),
         tracked_within_limit=_all([t.tracked_within_limit for t in types]),
         size_prior_span_m=None if size_prior is None else float(size_prior[0]),
-        size_prior_sigma=None if size_prior is None else float(size_prior[1]))
+        size_prior_sigma=None if size_prior is None else float(size_prior[1]),
+        tracked_size_state=tracked_size_state if names.get("tracked_without_type") else None)
 
 
 def fleet_check(report: FleetReport) -> "Check":
@@ -320,8 +324,9 @@ def fleet_section(report: "Any") -> list[str]:
     if fleet.tracked_without_type_method is not None:
         rows_t = [[t.aircraft] + [f"{_f(b.tracked_without_type_m)} / {_f(b.tracked_with_type_m)} (x{_f(b.tracked_ratio, 2)})"
                                   for b in t.bins] + [mark[t.tracked_within_limit]] for t in fleet.types]
-        lines += [f"Over time: '{fleet.tracked_without_type_method}' (hull of {fleet.trained_aircraft}, size prior "
-                  f"{_f(fleet.size_prior_span_m)} m span, log-span sigma {_f(fleet.size_prior_sigma, 3)}) / "
+        state = fleet.tracked_size_state or (f"size prior {_f(fleet.size_prior_span_m)} m span, log-span sigma "
+                                             f"{_f(fleet.size_prior_sigma, 3)}")
+        lines += [f"Over time: '{fleet.tracked_without_type_method}' (hull of {fleet.trained_aircraft}; {state}) / "
                   f"'{fleet.tracked_with_type_method}', mean Euclidean error (m):", "", _table(check_head, rows_t), ""]
     if fleet.types and fleet.types[0].bins and fleet.types[0].bins[0].bound_known_m is not None:
         def bound(b: FleetBin) -> str:

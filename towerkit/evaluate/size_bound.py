@@ -236,7 +236,25 @@ def fleet_size_prior(counts: Mapping[str, int]) -> tuple[float, float]:
     return mean, fleet_size_spread(counts)
 
 
-__all__ = ["SizeBound", "expected_error_bins", "fleet_size_prior", "full_information", "posterior_bins_with_size",
+def fleet_span_height_prior(counts: Mapping[str, int]) -> tuple[float, float, float, float, float]:
+    """(mean log span, its sigma, mean log height, its sigma, their correlation) over the types flown, weighted by
+    their number of approaches: the joint size prior of the box EKF's "span-height" size state."""
+    from towerkit.sim.flight.aircraft import aircraft_type
+
+    codes = [c for c, n in counts.items() if n > 0]
+    if not codes:
+        raise ValueError("no aircraft type flown")
+    w = np.array([counts[c] for c in codes], np.float64)
+    span = np.log([aircraft_type(c).span_m for c in codes])
+    height = np.log([aircraft_type(c).height_m for c in codes])
+    ms, mh = float(np.average(span, weights=w)), float(np.average(height, weights=w))
+    ss = float(np.sqrt(np.average((span - ms) ** 2, weights=w)))
+    sh = float(np.sqrt(np.average((height - mh) ** 2, weights=w)))
+    rho = float(np.average((span - ms) * (height - mh), weights=w) / (ss * sh)) if ss > 0 and sh > 0 else 0.0
+    return ms, ss, mh, sh, float(np.clip(rho, -0.999, 0.999))
+
+
+__all__ = ["SizeBound", "expected_error_bins", "fleet_size_prior", "fleet_span_height_prior", "full_information", "posterior_bins_with_size",
            "posterior_covariance_with_size", "schur_position_information", "size_bound", "size_jacobian", "type_bound_bins"]
 
 

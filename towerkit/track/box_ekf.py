@@ -25,14 +25,17 @@ scale of the projector's hull (span, length and height together), constant over 
 `size_psd`), started at `size_prior_log` +- `size_prior_sigma` (the fleet mix's log-span mean and spread relative to
 the hull's type); the boxes are predicted from the hull scaled by exp(lambda). Two cameras fix the range by
 triangulation, so the filter learns the size over the seconds both see the aircraft and then reads range from
-one camera's width too. The shape (the hull's proportions, pitch) stays the hull type's.
+one camera's width too. The shape (the hull's proportions, pitch) stays the hull type's, unless `size_axes` is
+"span-height": then two states scale the hull, one its horizontal extents (body x and y: length and span) and one
+its vertical (body z: height), with a joint prior (the fleet's log span and log height: means, sigmas and their
+correlation), so a narrow-body hull can take a wide-body's flatter proportions.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Annotated, Protocol
+from typing import Annotated, Literal, Protocol
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -96,6 +99,13 @@ class BoxEkfConfig(BaseModel):
     #: how the hull's proportions fit another type's from a slowly changing aspect. 1e-7 lets it drift 0.5 % over a
     #: 300 s approach (sqrt(3e-5)), small against the prior and the per-frame size information.
     size_psd: PositiveFloat = 1e-7
+    #: "uniform": one scale of the whole hull; "span-height": a second state scales the hull's height (body z) apart
+    #: from its length and span, prior `size_height_prior_log` +- `size_height_prior_sigma`, correlation
+    #: `size_prior_correlation` with the span state.
+    size_axes: Literal["uniform", "span-height"] = "uniform"
+    size_height_prior_log: float = 0.0
+    size_height_prior_sigma: PositiveFloat = 0.30
+    size_prior_correlation: Annotated[float, Field(gt=-1.0, lt=1.0)] = 0.0
 
 
 @dataclass(frozen=True)
@@ -111,8 +121,13 @@ class BoxEkfEstimate:
 
     @property
     def size_scale(self) -> float | None:
-        """exp(log size) of a filter with the size state: the aircraft's size over the hull's (None without)."""
+        """exp(log size) of a filter with the size state: the aircraft's size (span) over the hull's (None without)."""
         return None if self.state is None or len(self.state) < 8 else float(np.exp(self.state[7]))
+
+    @property
+    def height_scale(self) -> float | None:
+        """The height's scale over the hull's ("span-height" size state; the uniform one: the size scale)."""
+        return None if self.state is None or len(self.state) < 8 else float(np.exp(self.state[-1]))
 
 
 #: The box EKF's statuses as the track filter's (`reseed` is its `restart`: a new track at the learned estimate).
@@ -157,7 +172,7 @@ def coordinated_turn(x: np.ndarray, dt_s: float) -> np.ndarray:
 
 def _transition_jacobian(x: np.ndarray, dt_s: float) -> np.ndarray:
     """d coordinated_turn / d x by central differences (the closed form has a removable singularity at omega 0)."""
-    steps = np.array([1.0, 1.0, 1.0, 1e-3, 1e-6, 1e-6, 1e-3, 1e-3])[: len(x)]
+    steps = np.array([1.0, 1.0, 1.0, 1e-3, 1e-6, 1e-6, 1e-3, 1e-3, 1e-3])[: len(x)]
     jac = np.empty((len(x), len(x)))
     for i, step in enumerate(steps):
         plus, minus = x.copy(), x.copy()
@@ -183,8 +198,9 @@ class BoxEkf:
         self._accepted_t: float | None = None
         self._disagree = 0
         self._gates: dict[int, float] = {}
-        self._n = 8 if config.size_state else 7
-        self._scaled: tuple[float, BoxProjector] | None = None
+        self._sizes = 0 if not config.size_state else (2 if config.size_axes == "span-height" else 1)
+        self._n = 7 + self._sizes
+        self._scaled: tuple[tuple[float, ...], BoxProjector] | None = None
 
     def reset(self) -> None:
         self._x = self._p = self._t = self._accepted_t = None
@@ -202,8 +218,8 @@ class BoxEkf:
         q[4, 4], q[4, 5], q[5, 4], q[5, 5] = (c.turn_psd * dt**3 / 3.0, c.turn_psd * dt**2 / 2.0,
                                               c.turn_psd * dt**2 / 2.0, c.turn_psd * dt)
         q[6, 6] = c.vertical_psd * dt
-        if self._n == 8:
-            q[7, 7] = c.size_psd * dt
+        for k in range(7, self._n):
+            q[k, k] = c.size_psd * dt
         return q
 
     def _seed(self, seed_m: np.ndarray, seed_sigma_m: np.ndarray, up_m: float) -> None:
@@ -212,11 +228,16 @@ class BoxEkf:
         sigma = [seed_sigma_m[0], seed_sigma_m[1], c.initial_up_sigma_m, c.initial_speed_sigma_mps,
                  math.radians(c.initial_course_sigma_deg), math.radians(c.initial_turn_sigma_deg_s),
                  c.initial_vertical_sigma_mps]
-        if self._n == 8:  # a new track knows only the fleet's size spread
+        if self._sizes:  # a new track knows only the fleet's size spread
             mean.append(c.size_prior_log)
             sigma.append(c.size_prior_sigma)
+        if self._sizes == 2:
+            mean.append(c.size_height_prior_log)
+            sigma.append(c.size_height_prior_sigma)
         self._x = np.array(mean, np.float64)
         self._p = np.diag(np.square(np.asarray(sigma, np.float64)))
+        if self._sizes == 2:
+            self._p[7, 8] = self._p[8, 7] = c.size_prior_correlation * c.size_prior_sigma * c.size_height_prior_sigma
         self._disagree = 0
 
     def _estimate(self, status: str) -> BoxEkfEstimate:
@@ -271,17 +292,27 @@ class BoxEkf:
         spread = np.diag(self._p)[:2] + np.square(seed_sigma_m[:2])
         return bool(np.sum(gap * gap / spread) > self.config.reseed_sigma**2)
 
-    def _projector(self, log_scale: float) -> BoxProjector:
-        """The projector of the hull scaled by exp(log_scale) (the last one kept: one build per step)."""
-        if self._scaled is None or self._scaled[0] != log_scale:
-            points = self.projector.points_body * math.exp(log_scale)
-            self._scaled = (log_scale, BoxProjector(self.projector.frame, self.projector.cameras, points))
+    def _axis_scales(self, log_scales: np.ndarray) -> np.ndarray:
+        """(3,) factors on body x, y, z of the size states' log scales (uniform: one; span-height: x, y and z)."""
+        if len(log_scales) == 1:
+            return np.full(3, math.exp(float(log_scales[0])))
+        return np.exp(np.array([log_scales[0], log_scales[0], log_scales[1]], np.float64))
+
+    def _projector(self, log_scales: np.ndarray, cache: bool = True) -> BoxProjector:
+        """The projector of the hull scaled by the size states (the last one kept: one build per step)."""
+        key = tuple(float(v) for v in log_scales)
+        if not cache or self._scaled is None or self._scaled[0] != key:
+            points = self.projector.points_body * self._axis_scales(np.asarray(log_scales, np.float64))[None, :]
+            built = BoxProjector(self.projector.frame, self.projector.cameras, points)
+            if not cache:
+                return built
+            self._scaled = (key, built)
         return self._scaled[1]
 
     def _update(self, boxes_px: np.ndarray, seen: np.ndarray) -> str:
         assert self._x is not None and self._p is not None
         n = self._n
-        projector = self.projector if n == 7 else self._projector(float(self._x[7]))
+        projector = self.projector if n == 7 else self._projector(self._x[7:])
         # the box at the prediction and at a step along each axis, in one projection call (forward differences)
         positions = self._x[None, :3] + np.vstack([np.zeros(3), np.diag(JACOBIAN_STEPS_M)])
         boxes = projector.project(positions, self.attitude(self._x, 4)).boxes[:, seen]  # (4, n, 4)
@@ -291,13 +322,13 @@ class BoxEkf:
         jac = np.moveaxis((boxes[1:] - predicted[None]) / np.asarray(JACOBIAN_STEPS_M)[:, None, None], 0, -1)  # (n, 4, 3)
         h = np.zeros((4 * seen.size, n))
         h[:, :3] = jac.reshape(-1, 3)
-        if n == 8:  # d box / d log size: the hull a step larger (forward difference)
-            step = SIZE_STEP
-            larger = BoxProjector(projector.frame, projector.cameras, projector.points_body * math.exp(step))
-            grown = larger.project(self._x[None, :3], self.attitude(self._x, 1)).boxes[0, seen]
+        for k in range(7, n):  # d box / d log size: the hull a step larger along that state (forward difference)
+            larger = self._x[7:].copy()
+            larger[k - 7] += SIZE_STEP
+            grown = self._projector(larger, cache=False).project(self._x[None, :3], self.attitude(self._x, 1)).boxes[0, seen]
             if not np.isfinite(grown).all():
                 return "coast"
-            h[:, 7] = ((grown - predicted) / step).reshape(-1)
+            h[:, k] = ((grown - predicted) / SIZE_STEP).reshape(-1)
         z = np.asarray(boxes_px, np.float64)[seen].reshape(-1)
         sigma = np.empty_like(predicted)
         sigma[:, :2] = self.noise.centre_sigma_px

@@ -24,6 +24,7 @@ from towerkit.descriptors import Registry
 from towerkit.evaluate.bootstrap import MethodIntervals, method_intervals
 from towerkit.evaluate.fleet import FleetReport, fleet_report, fleet_type_result, two_camera_means
 from towerkit.evaluate.samples import load_eval_set
+from towerkit.evaluate.size_bound import fleet_size_prior, fleet_span_height_prior
 from towerkit.evaluate.suite import GEOMETRIC, Progress, SuiteOptions, SuiteOutput, geometric_result, learned_result
 from towerkit.sim.flight.aircraft import aircraft_type
 from towerkit.sim.flight.fleet import DEFAULT_FLEET, TYPE_CLASSES, FleetMix
@@ -51,20 +52,26 @@ def method_names(reference: str) -> dict[str, str]:
             "tracked_without_type": "box EKF, size estimated, no type input (seeded by the fleet model)"}
 
 
-def size_prior_of(fleet_data: Path, fleet_run: Path) -> tuple[float, float]:
-    """(mean log span, log-span sigma) of the types the fleet run trained on (its training split, as
-    towerkit/train/fit.py widens its spreads): the size prior of a track told nothing about the type."""
+def size_prior_counts(fleet_data: Path, fleet_run: Path) -> dict[str, int]:
+    """Type -> approaches of the fleet run's training split (towerkit/train/fit.py widens its spreads by these)."""
     from collections import Counter
 
     from towerkit.data import load_dataset
-    from towerkit.evaluate.size_bound import fleet_size_prior
     from towerkit.train import read_config
 
     dataset = load_dataset(fleet_data)
     train = (read_config(fleet_run).dataset.get("split") or {}).get("train")
     if not train:  # a run that did not record its split: every scenario of the dataset
         train = [str(s) for s in dataset.scenarios["scenario_id"]]
-    return fleet_size_prior(Counter(dataset.aircraft_of(str(s)) for s in train))
+    return dict(Counter(dataset.aircraft_of(str(s)) for s in train))
+
+
+def size_prior_of(fleet_data: Path, fleet_run: Path) -> tuple[float, float]:
+    """(mean log span, log-span sigma) of the types the fleet run trained on: the size prior of a track told
+    nothing about the type (the sigma is fit.py's fleet_size_spread)."""
+    from towerkit.evaluate.size_bound import fleet_size_prior
+
+    return fleet_size_prior(size_prior_counts(fleet_data, fleet_run))
 
 
 def seed_noise_of(run_dir: Path, tracker: Any) -> Any:
@@ -77,17 +84,21 @@ def seed_noise_of(run_dir: Path, tracker: Any) -> Any:
 
 
 def tracked_rows(names: Mapping[str, str], typed_geometry: Any, hull: Any, samples: Any, with_type: Any,
-                 fleet_estimate: Any, seed_noise: tuple[Any, Any], ekf: Any, size_prior: tuple[float, float],
+                 fleet_estimate: Any, seed_noise: tuple[Any, Any], ekf: Any,
+                 size_prior: tuple[float, float] | tuple[float, float, float, float, float],
                  ) -> dict[str, Any]:
     """The two box EKF rows of one type: with the type (its hull, seeded by the reference + type input) and
-    without it (the `hull` type's hull with the size state, prior `size_prior` = (mean log span, sigma), seeded by
-    the fleet model); `seed_noise` = (reference's, fleet run's) seed sigma tables."""
+    without it (the `hull` type's hull with the size state, seeded by the fleet model); `size_prior` = (mean log
+    span, sigma): the uniform size state, or (mean log span, sigma, mean log height, sigma, correlation): the
+    span-height one (the fleet stage's, chosen on the development seed: docs/TRAINING.md); `seed_noise` =
+    (reference's, fleet run's) seed sigma tables."""
     from dataclasses import replace
 
-    from towerkit.evaluate.box_ekf import box_ekf_result, with_size_state
+    from towerkit.evaluate.box_ekf import box_ekf_result, with_size_state, with_span_height_state
 
     untyped_geometry = replace(typed_geometry, aircraft=hull)
-    sized = with_size_state(ekf, hull.span_m, *size_prior)
+    sized = (with_size_state(ekf, hull.span_m, *size_prior) if len(size_prior) == 2
+             else with_span_height_state(ekf, hull.span_m, hull.height_m, size_prior))
     return {
         names["tracked_with_type"]: box_ekf_result(typed_geometry, samples, with_type, seed_noise[0], ekf,
                                                    names["tracked_with_type"])[0],
@@ -150,7 +161,9 @@ def run_fleet(
     single_row = next((r for r in nominal_rows if r.method == single_type), None)
     single_two = (two_camera_means(nominal.nominal[single_type].errors.euclidean_m, nominal.samples.n_cameras,
                                    nominal.samples.dtt_nm) if single_type in nominal.nominal else {})
-    size_prior = size_prior_of(fleet_data, fleet_run)
+    counts = size_prior_counts(fleet_data, fleet_run)
+    size_prior = fleet_size_prior(counts)
+    shape_prior = fleet_span_height_prior(counts)  # the tracked row's span-height size state
     tracked = options.tracks() and options.box_ekf is not None
     seeds = ((seed_noise_of(Path(models[reference]), options.tracker), seed_noise_of(fleet_run, options.tracker))
              if tracked else None)
@@ -179,7 +192,7 @@ def run_fleet(
         }
         if seeds is not None and samples.t_s is not None and typed_geometry.profile_up_m is not None:
             scored.update(tracked_rows(names, typed_geometry, hull, samples, scored[names["with_type"]],
-                                       scored[names["fleet"]], seeds, options.box_ekf, size_prior))
+                                       scored[names["fleet"]], seeds, options.box_ekf, shape_prior))
         bounds = type_bounds(typed_geometry, samples, size_prior[1], options.tracker) if options.bound else None
         rows: list[MethodIntervals] = [method_intervals(name, r.errors.euclidean_m, samples.scenario_id, samples.dtt_nm, code)
                                        for name, r in scored.items()]
@@ -193,7 +206,15 @@ def run_fleet(
     if progress is not None:
         progress("done", len(config.mix.codes) + 1, len(config.mix.codes) + 1)
     return fleet_report(config.mix.types, trained, str(fleet_data), str(fleet_run), names, nominal_rows, results,
-                        time.perf_counter() - started, (math.exp(size_prior[0]), size_prior[1]))
+                        time.perf_counter() - started, (math.exp(size_prior[0]), size_prior[1]),
+                        size_state_words(shape_prior))
+
+
+def size_state_words(prior: tuple[float, float, float, float, float]) -> str:
+    """The fleet report's words for the no-type track's span-height size state and its prior."""
+    ms, ss, mh, sh, rho = prior
+    return (f"span-height size state, prior span {math.exp(ms):.1f} m (log sigma {ss:.3f}), height {math.exp(mh):.1f} m "
+            f"(log sigma {sh:.3f}), correlation {rho:.3f}, from the fleet run's training split")
 
 
 def with_fleet(output: SuiteOutput, fleet: FleetReport) -> SuiteOutput:
