@@ -189,6 +189,21 @@ def test_fleet_stage_scores_every_type_and_the_type_input_undoes_the_size_error(
     again = run_fleet(models, REFERENCE, dataset, out, nominal, config.model_copy(update={"reuse": True}), trainer,
                       suite, reg)
     assert trained == [out / "runs" / "fleet"] and [t.methods for t in again.types] == [t.methods for t in report.types]
+    # tracked and with the bound: the two box EKF rows, their check and the size-unknown bound beside each bin
+    tracked = run_fleet(models, REFERENCE, dataset, out, nominal, config.model_copy(update={"reuse": True}), trainer,
+                        suite.model_copy(update={"track": True, "bound": True}), reg)
+    assert trained == [out / "runs" / "fleet"] and tracked.tracked_without_type_method is not None
+    assert tracked.tracked_size_state is not None and "span-height" in tracked.tracked_size_state
+    for t in tracked.types:
+        assert t.method(tracked.tracked_without_type_method) is not None and t.method(tracked.tracked_with_type_method)
+        for b in t.bins:
+            if b.tracked_ratio is not None:
+                assert b.tracked_within_limit == (b.tracked_without_type_m <= FLEET_RATIO_LIMIT * b.tracked_with_type_m)
+            if b.bound_fleet_prior_m is not None:
+                assert b.bound_fleet_prior_m >= b.bound_known_m
+    checks = with_fleet(nominal, tracked).report.checks
+    assert sum(c.name.startswith("mixed fleet") for c in checks) == 2
+    assert report.tracked_without_type_method is None and report.types[0].bins[0].bound_known_m is None
     # another mix: the reused directory no longer matches, so it is flown and trained again
     other = FleetMix(types={"B738": 1.0, "E190": 1.0})
     third = run_fleet(models, REFERENCE, dataset, out, nominal, FleetConfig(mix=other, training=tiny, reuse=True),

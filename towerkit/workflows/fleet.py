@@ -164,7 +164,8 @@ def run_fleet(
     counts = size_prior_counts(fleet_data, fleet_run)
     size_prior = fleet_size_prior(counts)
     shape_prior = fleet_span_height_prior(counts)  # the tracked row's span-height size state
-    tracked = options.tracks() and options.box_ekf is not None
+    # each run's own validation table seeds its track (seed_noise_of), so no sigma table is needed in `options`
+    tracked = options.track and options.box_ekf is not None
     seeds = ((seed_noise_of(Path(models[reference]), options.tracker), seed_noise_of(fleet_run, options.tracker))
              if tracked else None)
     hull = aircraft_type(trained)
