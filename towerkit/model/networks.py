@@ -16,6 +16,7 @@ from torch import nn
 from towerkit.model.config import NetworkConfig
 from towerkit.model.geometry import GEOMETRIC_DIMS, CameraPose, GeometricFront, fuse_views, fused_spread
 from towerkit.model.normalize import MIN_SIDE_PX
+from towerkit.model.recurrence import lstm_last_output, supports
 
 #: Width of the per-view description the "relative" anchored estimator feeds its LSTM.
 RELATIVE_DIM = 64
@@ -126,9 +127,15 @@ class CoordinateEstimator(nn.Module):
         self.lstm = nn.LSTM(lstm_input, config.lstm_hidden, config.lstm_layers, batch_first=True)
         head_input = config.lstm_hidden + (3 if config.anchor == "geometric" else 0)
         self.head = nn.Linear(head_input, config.n_outputs)
+        #: Set by the trainer (towerkit.model.recurrence.fast_recurrence): the LSTM's output at each sample's last
+        #: used step computed without the padded steps (same weights, same numbers to float rounding). Not a
+        #: parameter or buffer: the checkpoint and the exported graph (nn.LSTM) are unchanged.
+        self.fast_recurrence = False
 
     def _last_hidden(self, sequence: torch.Tensor, used: torch.Tensor) -> torch.Tensor:
         compacted, lengths = compact_used(sequence, used)
+        if self.fast_recurrence and supports(self.lstm):
+            return lstm_last_output(self.lstm, compacted, lengths)
         outputs, _ = self.lstm(compacted)
         positions = torch.arange(sequence.shape[1], device=sequence.device, dtype=sequence.dtype)
         last = (positions.view(1, -1) == (lengths.clamp_min(1.0) - 1.0).unsqueeze(1)).to(sequence.dtype)
