@@ -80,9 +80,11 @@ def add_virtual_camera(
     source = scores.argmax(dim=1)
     jittered = jitter.apply(boxes_px[torch.arange(batch), source], generator)
     extra = torch.zeros(batch, features.shape[-1], dtype=features.dtype)
+    # Only the samples that get a virtual view go through their source camera's net (an inactive slot is unused
+    # and its content never read).
     for i, camera_id in enumerate(model.camera_ids):
-        chosen = source == i
-        if bool(chosen.any()):
-            extra = torch.where(chosen.unsqueeze(-1), model.calibration[camera_id](jittered), extra)
+        rows = torch.nonzero(active & (source == i)).squeeze(1)
+        if len(rows):
+            extra = extra.index_put((rows,), model.calibration[camera_id](jittered.index_select(0, rows)))
     position = torch.floor(torch.rand(batch, generator=generator) * (n_slots + 1)).long().clamp_max(n_slots)
     return insert_slot(features, used, extra, active, position)

@@ -18,6 +18,7 @@ from towerkit.errors import DataError, ModelMismatchError
 from towerkit.geo import RunwayFrame
 from towerkit.model import CameraShape, PositionModel, with_cameras
 from towerkit.model.geometry import CameraPose
+from towerkit.model.recurrence import fast_recurrence
 from towerkit.train.checkpoint import RunConfig, camera_record, load_run, run_cameras, save_run
 from towerkit.train.config import AddCameraConfig
 from towerkit.train.validation import error_summary, head_row
@@ -27,7 +28,9 @@ from towerkit.train.losses import calibration_loss, elementwise_loss, estimator_
 from towerkit.train.observations import block_roles, load_observations
 from towerkit.train.progress import Reporter, SilentReporter
 from towerkit.train.split import split_scenarios
-from towerkit.train.tensors import TensorSet, fit_normalisation, predict, subset_rows, to_tensors
+from towerkit.train.tensors import (
+    TensorSet, epoch_subset, fit_normalisation, predict_estimate, predict_features, subset_rows, to_tensors,
+)
 
 
 @dataclass
@@ -163,14 +166,25 @@ def add_camera(
     train_set = subset_rows(data, train_rows)
     val_rows = (roles == "val") & new_detected
     val_set = subset_rows(data, val_rows if val_rows.any() else train_rows)
+    val_set = epoch_subset(val_set, config.epoch_val_frames)  # the per-epoch validation (config.epoch_val_frames)
     kind, beta = config.loss, config.huber_beta
     alone = torch.zeros(1, len(model.camera_ids), dtype=torch.bool)
     alone[0, slot] = True
     subset_generator = torch.Generator().manual_seed(config.seed + 1)
 
+    # The frozen cameras' features never change: computed once (the new slot's column is recomputed in each step).
+    with torch.no_grad():
+        frozen_features = predict_features(model, train_set.boxes, train_set.detected, config.eval_batch_size)
+        val_frozen = predict_features(model, val_set.boxes, val_set.detected, config.eval_batch_size)
+
+    def with_new(frozen: torch.Tensor, boxes: torch.Tensor, detected: torch.Tensor) -> torch.Tensor:
+        """`model.features(boxes, detected)`, the frozen cameras' columns taken from `frozen`."""
+        live = model.camera_features(camera.id, boxes[:, slot], detected[:, slot])
+        return torch.cat([frozen[:, :slot], live.unsqueeze(1), frozen[:, slot + 1:]], dim=1)
+
     def step(index: torch.Tensor) -> torch.Tensor:
         boxes, detected, target = train_set.boxes[index], train_set.detected[index], train_set.target[index]
-        features = model.features(boxes, detected)
+        features = with_new(frozen_features[index], boxes, detected)
         aux = model.aux_predictions(features)
         loss = calibration_loss(aux, target, detected, kind, beta, config.consistency_weight, cameras=[slot])[0]
         if config.estimator_weight > 0.0:
@@ -184,8 +198,10 @@ def add_camera(
 
     def validate() -> tuple[float, list[dict[str, Any]]]:
         rows = []
+        with torch.no_grad():
+            features = with_new(val_frozen, val_set.boxes, val_set.detected)
         for head, detected in (("estimator", val_set.detected), (f"estimator:{camera.id}", val_set.detected & alone)):
-            estimate, _ = predict(model, val_set.boxes, detected, config.eval_batch_size)
+            estimate = predict_estimate(model, val_set.boxes, detected, config.eval_batch_size, features)
             loss = float(estimator_loss(estimate, val_set.target, detected, kind, beta))
             pred_m = model.target_scaler.to_metres(estimate).numpy()
             rows.append(head_row(head, pred_m, val_set, detected.any(dim=1).numpy(), frame, loss))
@@ -202,11 +218,8 @@ def add_camera(
     frozen_aux = torch.zeros(0)
     if config.calibration.epochs > 0:
         with torch.no_grad():
-            frozen_aux = torch.cat([
-                model.aux_predictions(model.features(train_set.boxes[i:i + config.eval_batch_size],
-                                                     train_set.detected[i:i + config.eval_batch_size]))
-                for i in range(0, len(train_set), config.eval_batch_size)
-            ])
+            frozen_aux = torch.cat([model.aux_predictions(frozen_features[i:i + config.eval_batch_size])
+                                    for i in range(0, len(train_set), config.eval_batch_size)])
     reporter.advance()
     reporter.end_phase("prepare")
 
@@ -231,20 +244,24 @@ def add_camera(
         len(train_set), config.batch_size, config.calibration_samples_per_epoch,
         np.random.default_rng(config.seed + 2), reporter, deadline=stage_one_deadline, grad_clip=config.grad_clip,
     )
-    outcome = run_phase(
-        f"add {camera.id}", model, trainable, step, validate, config.phase, len(train_set), config.batch_size,
-        config.samples_per_epoch, np.random.default_rng(config.seed), reporter, deadline=deadline,
-        grad_clip=config.grad_clip, validate_first=True,
-    )
-    for parameter in model.parameters():
-        parameter.requires_grad_(True)
-    model.eval()
-    gate = _choose_min_box_width(old_model, model, camera.id, data, roles, config, reporter) if config.usable_range else 0.0
-    model.set_min_box_width(camera.id, gate)
-    reporter.start_phase("score", 1, 1)
-    reports = _compare(old_model, model, data, roles, slot, config.eval_batch_size)
-    reporter.advance()
-    reporter.end_phase("score")
+    # The frozen estimator's LSTM runs without its padded steps from here on (towerkit.model.recurrence: same
+    # numbers); the model written below runs nn.LSTM.
+    with fast_recurrence(model.estimator, old_model.estimator):
+        outcome = run_phase(
+            f"add {camera.id}", model, trainable, step, validate, config.phase, len(train_set), config.batch_size,
+            config.samples_per_epoch, np.random.default_rng(config.seed), reporter, deadline=deadline,
+            grad_clip=config.grad_clip, validate_first=True,
+        )
+        for parameter in model.parameters():
+            parameter.requires_grad_(True)
+        model.eval()
+        gate = (_choose_min_box_width(old_model, model, camera.id, data, roles, config, reporter)
+                if config.usable_range else 0.0)
+        model.set_min_box_width(camera.id, gate)
+        reporter.start_phase("score", 1, 1)
+        reports = _compare(old_model, model, data, roles, slot, config.eval_batch_size)
+        reporter.advance()
+        reporter.end_phase("score")
     reports["min_box_width_px"] = gate
     record = camera_record(camera).model_copy(update={"min_box_width_px": gate})
     new_config = old_config.model_copy(update={
@@ -291,10 +308,11 @@ def _choose_min_box_width(
                                                          config.usable_bin_tolerance_frac * b["euclidean_m_mean"])
              for b in before["bins"]}
     admissible: dict[float, float] = {}
+    features = predict_features(model, common.boxes, common.detected, config.eval_batch_size)  # the same for each width
     reporter.advance()
     for width in sorted(config.min_box_width_candidates_px):
         model.set_min_box_width(camera_id, width)
-        summary = error_summary(model, common, config.eval_batch_size)
+        summary = error_summary(model, common, config.eval_batch_size, features=features)
         if all(b["euclidean_m_mean"] <= limit[b["bin_nm"]] for b in summary["bins"] if b["n"]):
             admissible[float(width)] = summary["mean_error_m"]
         reporter.advance()

@@ -36,6 +36,10 @@ class RunSettings(BaseModel):
     batch_size: PositiveInt = 512
     eval_batch_size: PositiveInt = 8192
     val_scenarios: Annotated[int, Field(ge=0)] = 3
+    #: The validation after every epoch (early stopping, the best epoch, history.csv) reads every k-th validation
+    #: frame-set, k = n // epoch_val_frames (at least 1; at 30 fps neighbours are near-duplicates): ~4x fewer on the
+    #: benchmark's 3 validation approaches, all of a small set. None: all. The final figures (config.json) read all.
+    epoch_val_frames: PositiveInt | None = 4096
     loss: LossKind = "huber"
     #: Huber threshold in normalised target units (about 0.01 std = tens of metres along track).
     huber_beta: Annotated[float, Field(gt=0.0)] = 0.01

@@ -23,6 +23,7 @@ from towerkit.errors import DataError
 from towerkit.geo import RunwayFrame
 from towerkit.model import CameraShape, NetworkConfig, PositionModel
 from towerkit.model.geometry import CameraPose
+from towerkit.model.recurrence import fast_recurrence
 from towerkit.train.augment import BoxJitter, add_virtual_camera
 from towerkit.train.checkpoint import CameraRecord, RunConfig, airport_record, save_run
 from towerkit.train.config import TrainConfig
@@ -33,7 +34,7 @@ from towerkit.train.losses import calibration_loss, drop_one_camera, estimator_l
 from towerkit.train.progress import Reporter, SilentReporter
 from towerkit.train.resolve import dataset_cameras
 from towerkit.train.split import fit_scenario_records, split_scenarios
-from towerkit.train.tensors import TensorSet, fit_normalisation, to_tensors
+from towerkit.train.tensors import TensorSet, epoch_subset, fit_normalisation, predict_features, to_tensors
 
 #: Share of --max-minutes each phase may use (unused time passes on to the next phase).
 BUDGET_SHARES = {"calibration": 0.2, "estimator": 0.65, "finetune": 0.15}
@@ -114,7 +115,17 @@ def train(
                       noise=(jitter.centre_sigma_px, jitter.size_sigma_px, jitter.size_sigma_frac + spread))
     data = {role: to_tensors(part, model) for role, part in parts.items()}
     val = data["val"] if len(data["val"]) else data["train"]
+    val = epoch_subset(val, config.epoch_val_frames)  # the per-epoch validation; the final metrics read all
     train_set = data["train"]
+    # The calibration nets are frozen in the estimator phase: their features of the training and validation
+    # frame-sets are computed once when it starts (`frozen`), not in every step (the finetune phase computes its own).
+    frozen: dict[str, torch.Tensor] = {}
+
+    def frozen_features(role: str) -> torch.Tensor:
+        if role not in frozen:
+            source = train_set if role == "train" else val
+            frozen[role] = predict_features(model, source.boxes, source.detected, config.eval_batch_size)
+        return frozen[role]
     kind, beta = config.loss, config.huber_beta
     budget_s = None if config.max_minutes is None else config.max_minutes * 60.0
     used_share = 0.0
@@ -144,7 +155,7 @@ def train(
         boxes, detected, target = batch(index)
         used = dropped(detected)
         with torch.no_grad():
-            features, used = augmented(boxes, model.features(boxes, detected), used)
+            features, used = augmented(boxes, frozen_features("train")[index], used)
         return estimator_loss(model.estimator(features, used), target, used, kind, beta)
 
     def finetune_step(index: torch.Tensor) -> torch.Tensor:
@@ -159,6 +170,10 @@ def train(
         return loss
 
     def check_estimator() -> tuple[float, list[dict[str, Any]]]:
+        return validate_estimator(model, val, frame, kind, beta, config.eval_batch_size,
+                                  features=frozen_features("val"))
+
+    def check_finetune() -> tuple[float, list[dict[str, Any]]]:
         return validate_estimator(model, val, frame, kind, beta, config.eval_batch_size)
 
     def check_aux() -> tuple[float, list[dict[str, Any]]]:
@@ -180,16 +195,20 @@ def train(
         n_train=len(train_set), batch_size=config.batch_size, samples_per_epoch=config.samples_per_epoch, rng=rng,
         reporter=reporter, grad_clip=config.grad_clip, weight_decay=config.weight_decay, on_epoch=record,
     )
-    phases = [
-        run_phase("calibration", model, calibration_params, calibration_step, check_aux, config.calibration,
-                  deadline=deadline("calibration"), **common),  # type: ignore[arg-type]
-        run_phase("estimator", model, list(model.estimator.parameters()), estimator_step, check_estimator,
-                  config.estimator, deadline=deadline("estimator"), **common),  # type: ignore[arg-type]
-        run_phase("finetune", model, [*calibration_params, *model.estimator.parameters()], finetune_step,
-                  check_estimator, config.finetune, deadline=deadline("finetune"), validate_first=True, **common),  # type: ignore[arg-type]
-    ]
+    # The estimator's LSTM runs without its padded steps while training (towerkit.model.recurrence: same
+    # weights, same numbers); what leaves train() runs nn.LSTM itself.
+    with fast_recurrence(model.estimator):
+        phases = [
+            run_phase("calibration", model, calibration_params, calibration_step, check_aux, config.calibration,
+                      deadline=deadline("calibration"), **common),  # type: ignore[arg-type]
+            run_phase("estimator", model, list(model.estimator.parameters()), estimator_step, check_estimator,
+                      config.estimator, deadline=deadline("estimator"), **common),  # type: ignore[arg-type]
+            run_phase("finetune", model, [*calibration_params, *model.estimator.parameters()], finetune_step,
+                      check_finetune, config.finetune, deadline=deadline("finetune"), validate_first=True,
+                      **common),  # type: ignore[arg-type]
+        ]
+        metrics = _final_metrics(model, data, config.eval_batch_size, phases)
     write_history(out_dir / "history.csv", history)
-    metrics = _final_metrics(model, data, config.eval_batch_size, phases)
     run_config = RunConfig(
         cameras=tuple(
             CameraRecord(id=c.camera_id, sha256=dataset.camera_sha256.get(c.camera_id, ""), width_px=c.width_px,

@@ -34,6 +34,15 @@ def subset_rows(data: TensorSet, rows: np.ndarray) -> TensorSet:
     return TensorSet(data.frames.take(index), data.boxes[picked], data.detected[picked], data.target[picked])
 
 
+def epoch_subset(data: TensorSet, frames: int | None) -> TensorSet:
+    """Every k-th sample of `data`, k = len // frames (all when k < 2 or `frames` is None): the per-epoch
+    validation set (`RunSettings.epoch_val_frames`)."""
+    stride = 1 if frames is None else len(data) // frames
+    if stride < 2:
+        return data
+    return subset_rows(data, np.arange(len(data)) % stride == 0)
+
+
 def to_tensors(frames: FrameSets, model: PositionModel) -> TensorSet:
     """Frame-sets (already in the model's camera slots) -> tensors, targets normalised by the model's scaler."""
     if frames.camera_ids != model.camera_ids:
@@ -121,3 +130,49 @@ def predict(
     if not estimates:
         return torch.zeros(0, n_outputs), torch.zeros(0, n_slots, n_outputs)
     return torch.cat(estimates), torch.cat(auxes)
+
+
+@torch.no_grad()
+def predict_features(model: PositionModel, boxes: torch.Tensor, detected: torch.Tensor,
+                     batch_size: int = 8192) -> torch.Tensor:
+    """(S, N, F) feature vectors of every camera slot (`PositionModel.features`) in batches, without gradients."""
+    was_training = model.training
+    model.eval()
+    parts = [model.features(boxes[start : start + batch_size], detected[start : start + batch_size])
+             for start in range(0, boxes.shape[0], batch_size)]
+    model.train(was_training)
+    if not parts:
+        return torch.zeros(0, len(model.camera_ids), 0)
+    return torch.cat(parts)
+
+
+@torch.no_grad()
+def predict_aux(model: PositionModel, boxes: torch.Tensor, detected: torch.Tensor, batch_size: int = 8192) -> torch.Tensor:
+    """(S, N, O) aux-head predictions alone (no estimator pass): what the calibration phase validates."""
+    was_training = model.training
+    model.eval()
+    parts = [model.aux_predictions(model.features(boxes[start : start + batch_size], detected[start : start + batch_size]))
+             for start in range(0, boxes.shape[0], batch_size)]
+    model.train(was_training)
+    if not parts:
+        return torch.zeros(0, len(model.camera_ids), model.config.n_outputs)
+    return torch.cat(parts)
+
+
+@torch.no_grad()
+def predict_estimate(model: PositionModel, boxes: torch.Tensor, detected: torch.Tensor, batch_size: int = 8192,
+                     features: torch.Tensor | None = None) -> torch.Tensor:
+    """(S, O) normalised estimator predictions alone (no aux heads), as `predict` gives them; `features` (S, N, F)
+    = `predict_features` of the same boxes, when the calibration nets are frozen and they were computed once."""
+    was_training = model.training
+    model.eval()
+    parts = []
+    for start in range(0, boxes.shape[0], batch_size):
+        part = slice(start, start + batch_size)
+        used = model.usable(boxes[part], detected[part])
+        vectors = model.features(boxes[part], detected[part]) if features is None else features[part]
+        parts.append(model.estimator(vectors, used))
+    model.train(was_training)
+    if not parts:
+        return torch.zeros(0, model.config.n_outputs)
+    return torch.cat(parts)

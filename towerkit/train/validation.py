@@ -11,7 +11,7 @@ from towerkit.geo import RunwayFrame
 from towerkit.model import PositionModel
 from towerkit.train.losses import LossKind, elementwise_loss, masked_mean
 from towerkit.train.scoring import mape_pct, position_errors, summarise
-from towerkit.train.tensors import TensorSet, predict
+from towerkit.train.tensors import TensorSet, predict_aux, predict_estimate
 
 
 def head_row(
@@ -37,11 +37,12 @@ def head_row(
 
 def validate_estimator(
     model: PositionModel, data: TensorSet, frame: RunwayFrame, kind: LossKind, beta: float, batch_size: int,
-    detected: torch.Tensor | None = None,
+    detected: torch.Tensor | None = None, features: torch.Tensor | None = None,
 ) -> tuple[float, list[dict[str, Any]]]:
-    """Score = mean Euclidean error (m) of the estimator on samples with >= 1 camera; one history row."""
+    """Score = mean Euclidean error (m) of the estimator on samples with >= 1 camera; one history row.
+    `features`: the frozen calibration nets' features of `data` (tensors.predict_features), computed once."""
     detected = data.detected if detected is None else detected
-    estimate, _ = predict(model, data.boxes, detected, batch_size)
+    estimate = predict_estimate(model, data.boxes, detected, batch_size, features)
     located = detected.any(dim=1)
     loss = float(masked_mean(elementwise_loss(estimate, data.target, kind, beta), located))
     pred_m = model.target_scaler.to_metres(estimate).numpy()
@@ -54,7 +55,7 @@ def validate_aux(
     cameras: list[int] | None = None,
 ) -> tuple[float, list[dict[str, Any]]]:
     """Score = mean over cameras of the aux heads' truth loss (Eq. 1, first term); one history row per camera."""
-    _, aux = predict(model, data.boxes, data.detected, batch_size)
+    aux = predict_aux(model, data.boxes, data.detected, batch_size)
     slots = list(range(len(model.camera_ids))) if cameras is None else cameras
     rows, losses = [], []
     for i in slots:
@@ -66,11 +67,12 @@ def validate_aux(
     return float(np.mean(losses)), rows
 
 
-def error_summary(model: PositionModel, data: TensorSet, batch_size: int, detected: torch.Tensor | None = None) -> dict:
+def error_summary(model: PositionModel, data: TensorSet, batch_size: int, detected: torch.Tensor | None = None,
+                  features: torch.Tensor | None = None) -> dict:
     """Per-bin error summary (train.metrics.summarise) of the estimator on samples with >= 1 camera in `detected`
-    (default: every detection of `data`)."""
+    (default: every detection of `data`); `features` as in `validate_estimator`."""
     detected = data.detected if detected is None else detected
     located = detected.any(dim=1).numpy()
-    estimate, _ = predict(model, data.boxes, detected, batch_size)
+    estimate = predict_estimate(model, data.boxes, detected, batch_size, features)
     pred_m = model.target_scaler.to_metres(estimate).numpy()
     return summarise(pred_m[located], data.frames.runway_m[located], data.frames.dtt_nm[located])
