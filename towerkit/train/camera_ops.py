@@ -17,6 +17,7 @@ from towerkit.descriptors import Airport, Camera, descriptor_sha256
 from towerkit.errors import DataError, ModelMismatchError
 from towerkit.geo import RunwayFrame
 from towerkit.model import CameraShape, PositionModel, with_cameras
+from towerkit.camera.usable import ONLY_WHEN_ALONE_PX
 from towerkit.model.geometry import CameraPose
 from towerkit.model.recurrence import fast_recurrence
 from towerkit.train.checkpoint import RunConfig, camera_record, load_run, run_cameras, save_run
@@ -27,6 +28,7 @@ from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed
 from towerkit.train.losses import calibration_loss, elementwise_loss, estimator_loss, masked_mean
 from towerkit.train.observations import block_roles, load_observations
 from towerkit.train.progress import Reporter, SilentReporter
+from towerkit.train.scoring import summarise
 from towerkit.train.split import split_scenarios
 from towerkit.train.tensors import (
     TensorSet, epoch_subset, fit_normalisation, predict_estimate, predict_features, subset_rows, to_tensors,
@@ -308,11 +310,22 @@ def _choose_min_box_width(
                                                          config.usable_bin_tolerance_frac * b["euclidean_m_mean"])
              for b in before["bins"]}
     admissible: dict[float, float] = {}
-    features = predict_features(model, common.boxes, common.detected, config.eval_batch_size)  # the same for each width
+    # A width keeps the new camera's view of a sample iff its box is at least that wide (towerkit.camera.usable), so
+    # each sample has two estimates over all candidates: with the view (width 0) and without it (never used beside
+    # another camera). Two estimator passes, each candidate a per-sample choice between them.
+    features = predict_features(model, common.boxes, common.detected, config.eval_batch_size)
+    estimates = []
+    for width in (0.0, ONLY_WHEN_ALONE_PX):
+        model.set_min_box_width(camera_id, width)
+        estimate = predict_estimate(model, common.boxes, common.detected, config.eval_batch_size, features)
+        estimates.append(model.target_scaler.to_metres(estimate).numpy())
+    located = common.detected.any(dim=1).numpy()
+    new_width = common.boxes[:, slot, 2].numpy()
+    truth = common.frames
     reporter.advance()
     for width in sorted(config.min_box_width_candidates_px):
-        model.set_min_box_width(camera_id, width)
-        summary = error_summary(model, common, config.eval_batch_size, features=features)
+        pred_m = np.where((new_width >= width)[:, None], estimates[0], estimates[1])
+        summary = summarise(pred_m[located], truth.runway_m[located], truth.dtt_nm[located])
         if all(b["euclidean_m_mean"] <= limit[b["bin_nm"]] for b in summary["bins"] if b["n"]):
             admissible[float(width)] = summary["mean_error_m"]
         reporter.advance()
@@ -340,18 +353,26 @@ def _compare(
     old_detected = data.detected[:, old_slots].any(dim=1).numpy()
     common = subset_rows(data, held & old_detected)
     everything = subset_rows(data, held & data.detected.any(dim=1).numpy())
-    reports: dict[str, Any] = {}
+    reports: dict[str, Any] = {"without_camera": {"n": 0}, "with_camera": {"n": 0}}
     if len(common):
         old_frames = common.frames.select_cameras(old_model.camera_ids)
         old_data = to_tensors(old_frames, old_model)
         reports["without_camera"] = error_summary(old_model, old_data, batch_size)
-        reports["with_camera"] = error_summary(model, common, batch_size)
-    else:
-        reports["without_camera"] = reports["with_camera"] = {"n": 0}
-    reports["with_camera_all_frames"] = error_summary(model, everything, batch_size) if len(everything) else {"n": 0}
+    reports["with_camera_all_frames"] = {"n": 0}
     alone = torch.zeros_like(everything.detected)
     alone[:, slot] = everything.detected[:, slot]
-    reports["camera_alone"] = error_summary(model, everything, batch_size, alone) if alone.any() else {"n": 0}
+    if len(everything):
+        # one pass over every held-out frame-set a camera saw; "with_camera" is its subset the old cameras saw
+        features = predict_features(model, everything.boxes, everything.detected, batch_size)
+        pred_m = model.target_scaler.to_metres(
+            predict_estimate(model, everything.boxes, everything.detected, batch_size, features)).numpy()
+        truth = everything.frames
+        reports["with_camera_all_frames"] = summarise(pred_m, truth.runway_m, truth.dtt_nm)
+        seen = old_detected[held & data.detected.any(dim=1).numpy()]
+        if seen.any():
+            reports["with_camera"] = summarise(pred_m[seen], truth.runway_m[seen], truth.dtt_nm[seen])
+    reports["camera_alone"] = (error_summary(model, everything, batch_size, alone, features=features)
+                               if alone.any() else {"n": 0})
     return reports
 
 
