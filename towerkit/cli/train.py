@@ -53,7 +53,7 @@ def _bins_table(title: str, summary: dict[str, Any]) -> Table:
 def train(
     data: Path = typer.Option(..., "--data", help="Dataset directory written by `towerkit simulate`"),
     out: Path = typer.Option(..., "--out", help="Run directory to write (model.safetensors, config.json, history.csv)"),
-    epochs: int = typer.Option(None, "--epochs", help="Max estimator epochs (calibration N/4, --finetune N/8; default 40)"),
+    epochs: int = typer.Option(None, "--epochs", help="Max estimator epochs (calibration N/4, --finetune N/8; default 60)"),
     seed: int = typer.Option(0, "--seed", help=SEED_HELP),
     with_height: bool = typer.Option(False, "--with-height", help="Also predict ellipsoidal height"),
     anchor: Anchor = typer.Option(

@@ -71,12 +71,12 @@ VIDEO_STAGE = "video: render, detect, score"
 #: Stage callback: (stage description, stages done, stages in all).
 StageProgress = Callable[[str, int, int], None]
 
-#: The measured default schedule (towerkit.train.config.TrainConfig: 20 calibration + 40 estimator epochs x 50k
+#: The measured default schedule (towerkit.train.config.TrainConfig: 20 calibration + 60 estimator epochs x 50k
 #: frame-sets, docs/TRAINING.md "Training in minutes"); the 30 min wall-clock cap (which keeps the whole benchmark
 #: under 45 min) only matters on a loaded machine, and the report then says which phases it cut short.
 PAPER_TRAINING = TrainConfig(seed=MASTER_SEED, max_minutes=30.0)
-#: The short schedule: 22 epochs x 30k = 0.66M frame-sets, capped at 12 min; 4.5x fewer frame-sets than the
-#: default's 20 + 40 epochs x 50k. The one-view model, the two-view model of the same budget (the one- versus two-view
+#: The short schedule: 22 epochs x 30k = 0.66M frame-sets, capped at 12 min; 6.1x fewer frame-sets than the
+#: default's 20 + 60 epochs x 50k. The one-view model, the two-view model of the same budget (the one- versus two-view
 #: comparison at equal training) and the models trained on miscalibrated descriptors use it.
 SHORT_TRAINING = PAPER_TRAINING.model_copy(update={
     "samples_per_epoch": 30_000,
