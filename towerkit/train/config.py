@@ -59,9 +59,9 @@ class TrainConfig(RunSettings):
     samples_per_epoch: PositiveInt | None = 50_000
     #: The schedule measured on the 25-scenario WSSS benchmark (docs/TRAINING.md): the calibration phase is cheap
     #: and a long one makes much better single-camera features; the estimator improves slowly with the frame-sets
-    #: it has seen (a 40-epoch cosine schedule tracked the 80-epoch one epoch for epoch on the development seed's
-    #: validation; issue 15 cut 80 to 60 epochs). The joint fine-tune is off by default: after the long schedule it
-    #: never beat its starting point (FINETUNE enables it).
+    #: it has seen: issue 15 cut its 80 epochs to 60 on the development seed's validation (40 left the 2 and 10 NM
+    #: bins 4-6 % worse; docs/TRAINING.md, "Training in minutes"). The joint fine-tune is off by default: after the
+    #: long schedule it never beat its starting point (FINETUNE enables it).
     calibration: PhaseConfig = PhaseConfig(epochs=20, lr=2e-3, patience=6)
     estimator: PhaseConfig = PhaseConfig(epochs=60, lr=1e-3, patience=16)
     finetune: PhaseConfig = PhaseConfig(epochs=0, lr=3e-4, warmup_epochs=0.0, patience=4)
