@@ -17,7 +17,9 @@ from towerkit.descriptors import Airport, Camera, descriptor_sha256
 from towerkit.errors import DataError, ModelMismatchError
 from towerkit.geo import RunwayFrame
 from towerkit.model import CameraShape, PositionModel, with_cameras
+from towerkit.camera.usable import ONLY_WHEN_ALONE_PX
 from towerkit.model.geometry import CameraPose
+from towerkit.model.recurrence import fast_recurrence
 from towerkit.train.checkpoint import RunConfig, camera_record, load_run, run_cameras, save_run
 from towerkit.train.config import AddCameraConfig
 from towerkit.train.validation import error_summary, head_row
@@ -26,8 +28,11 @@ from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed
 from towerkit.train.losses import calibration_loss, elementwise_loss, estimator_loss, masked_mean
 from towerkit.train.observations import block_roles, load_observations
 from towerkit.train.progress import Reporter, SilentReporter
+from towerkit.train.scoring import summarise
 from towerkit.train.split import split_scenarios
-from towerkit.train.tensors import TensorSet, fit_normalisation, predict, subset_rows, to_tensors
+from towerkit.train.tensors import (
+    TensorSet, epoch_subset, fit_normalisation, predict_estimate, predict_features, subset_rows, to_tensors,
+)
 
 
 @dataclass
@@ -163,14 +168,25 @@ def add_camera(
     train_set = subset_rows(data, train_rows)
     val_rows = (roles == "val") & new_detected
     val_set = subset_rows(data, val_rows if val_rows.any() else train_rows)
+    val_set = epoch_subset(val_set, config.epoch_val_frames)  # the per-epoch validation (config.epoch_val_frames)
     kind, beta = config.loss, config.huber_beta
     alone = torch.zeros(1, len(model.camera_ids), dtype=torch.bool)
     alone[0, slot] = True
     subset_generator = torch.Generator().manual_seed(config.seed + 1)
 
+    # The frozen cameras' features never change: computed once (the new slot's column is recomputed in each step).
+    with torch.no_grad():
+        frozen_features = predict_features(model, train_set.boxes, train_set.detected, config.eval_batch_size)
+        val_frozen = predict_features(model, val_set.boxes, val_set.detected, config.eval_batch_size)
+
+    def with_new(frozen: torch.Tensor, boxes: torch.Tensor, detected: torch.Tensor) -> torch.Tensor:
+        """`model.features(boxes, detected)`, the frozen cameras' columns taken from `frozen`."""
+        live = model.camera_features(camera.id, boxes[:, slot], detected[:, slot])
+        return torch.cat([frozen[:, :slot], live.unsqueeze(1), frozen[:, slot + 1:]], dim=1)
+
     def step(index: torch.Tensor) -> torch.Tensor:
         boxes, detected, target = train_set.boxes[index], train_set.detected[index], train_set.target[index]
-        features = model.features(boxes, detected)
+        features = with_new(frozen_features[index], boxes, detected)
         aux = model.aux_predictions(features)
         loss = calibration_loss(aux, target, detected, kind, beta, config.consistency_weight, cameras=[slot])[0]
         if config.estimator_weight > 0.0:
@@ -184,8 +200,10 @@ def add_camera(
 
     def validate() -> tuple[float, list[dict[str, Any]]]:
         rows = []
+        with torch.no_grad():
+            features = with_new(val_frozen, val_set.boxes, val_set.detected)
         for head, detected in (("estimator", val_set.detected), (f"estimator:{camera.id}", val_set.detected & alone)):
-            estimate, _ = predict(model, val_set.boxes, detected, config.eval_batch_size)
+            estimate = predict_estimate(model, val_set.boxes, detected, config.eval_batch_size, features)
             loss = float(estimator_loss(estimate, val_set.target, detected, kind, beta))
             pred_m = model.target_scaler.to_metres(estimate).numpy()
             rows.append(head_row(head, pred_m, val_set, detected.any(dim=1).numpy(), frame, loss))
@@ -202,11 +220,8 @@ def add_camera(
     frozen_aux = torch.zeros(0)
     if config.calibration.epochs > 0:
         with torch.no_grad():
-            frozen_aux = torch.cat([
-                model.aux_predictions(model.features(train_set.boxes[i:i + config.eval_batch_size],
-                                                     train_set.detected[i:i + config.eval_batch_size]))
-                for i in range(0, len(train_set), config.eval_batch_size)
-            ])
+            frozen_aux = torch.cat([model.aux_predictions(frozen_features[i:i + config.eval_batch_size])
+                                    for i in range(0, len(train_set), config.eval_batch_size)])
     reporter.advance()
     reporter.end_phase("prepare")
 
@@ -231,20 +246,24 @@ def add_camera(
         len(train_set), config.batch_size, config.calibration_samples_per_epoch,
         np.random.default_rng(config.seed + 2), reporter, deadline=stage_one_deadline, grad_clip=config.grad_clip,
     )
-    outcome = run_phase(
-        f"add {camera.id}", model, trainable, step, validate, config.phase, len(train_set), config.batch_size,
-        config.samples_per_epoch, np.random.default_rng(config.seed), reporter, deadline=deadline,
-        grad_clip=config.grad_clip, validate_first=True,
-    )
-    for parameter in model.parameters():
-        parameter.requires_grad_(True)
-    model.eval()
-    gate = _choose_min_box_width(old_model, model, camera.id, data, roles, config, reporter) if config.usable_range else 0.0
-    model.set_min_box_width(camera.id, gate)
-    reporter.start_phase("score", 1, 1)
-    reports = _compare(old_model, model, data, roles, slot, config.eval_batch_size)
-    reporter.advance()
-    reporter.end_phase("score")
+    # The frozen estimator's LSTM runs without its padded steps from here on (towerkit.model.recurrence: same
+    # numbers); the model written below runs nn.LSTM.
+    with fast_recurrence(model.estimator, old_model.estimator):
+        outcome = run_phase(
+            f"add {camera.id}", model, trainable, step, validate, config.phase, len(train_set), config.batch_size,
+            config.samples_per_epoch, np.random.default_rng(config.seed), reporter, deadline=deadline,
+            grad_clip=config.grad_clip, validate_first=True,
+        )
+        for parameter in model.parameters():
+            parameter.requires_grad_(True)
+        model.eval()
+        gate = (_choose_min_box_width(old_model, model, camera.id, data, roles, config, reporter)
+                if config.usable_range else 0.0)
+        model.set_min_box_width(camera.id, gate)
+        reporter.start_phase("score", 1, 1)
+        reports = _compare(old_model, model, data, roles, slot, config.eval_batch_size)
+        reporter.advance()
+        reporter.end_phase("score")
     reports["min_box_width_px"] = gate
     record = camera_record(camera).model_copy(update={"min_box_width_px": gate})
     new_config = old_config.model_copy(update={
@@ -291,10 +310,22 @@ def _choose_min_box_width(
                                                          config.usable_bin_tolerance_frac * b["euclidean_m_mean"])
              for b in before["bins"]}
     admissible: dict[float, float] = {}
+    # A width keeps the new camera's view of a sample iff its box is at least that wide (towerkit.camera.usable), so
+    # each sample has two estimates over all candidates: with the view (width 0) and without it (never used beside
+    # another camera). Two estimator passes, each candidate a per-sample choice between them.
+    features = predict_features(model, common.boxes, common.detected, config.eval_batch_size)
+    estimates = []
+    for width in (0.0, ONLY_WHEN_ALONE_PX):
+        model.set_min_box_width(camera_id, width)
+        estimate = predict_estimate(model, common.boxes, common.detected, config.eval_batch_size, features)
+        estimates.append(model.target_scaler.to_metres(estimate).numpy())
+    located = common.detected.any(dim=1).numpy()
+    new_width = common.boxes[:, slot, 2].numpy()
+    truth = common.frames
     reporter.advance()
     for width in sorted(config.min_box_width_candidates_px):
-        model.set_min_box_width(camera_id, width)
-        summary = error_summary(model, common, config.eval_batch_size)
+        pred_m = np.where((new_width >= width)[:, None], estimates[0], estimates[1])
+        summary = summarise(pred_m[located], truth.runway_m[located], truth.dtt_nm[located])
         if all(b["euclidean_m_mean"] <= limit[b["bin_nm"]] for b in summary["bins"] if b["n"]):
             admissible[float(width)] = summary["mean_error_m"]
         reporter.advance()
@@ -322,18 +353,26 @@ def _compare(
     old_detected = data.detected[:, old_slots].any(dim=1).numpy()
     common = subset_rows(data, held & old_detected)
     everything = subset_rows(data, held & data.detected.any(dim=1).numpy())
-    reports: dict[str, Any] = {}
+    reports: dict[str, Any] = {"without_camera": {"n": 0}, "with_camera": {"n": 0}}
     if len(common):
         old_frames = common.frames.select_cameras(old_model.camera_ids)
         old_data = to_tensors(old_frames, old_model)
         reports["without_camera"] = error_summary(old_model, old_data, batch_size)
-        reports["with_camera"] = error_summary(model, common, batch_size)
-    else:
-        reports["without_camera"] = reports["with_camera"] = {"n": 0}
-    reports["with_camera_all_frames"] = error_summary(model, everything, batch_size) if len(everything) else {"n": 0}
+    reports["with_camera_all_frames"] = {"n": 0}
     alone = torch.zeros_like(everything.detected)
     alone[:, slot] = everything.detected[:, slot]
-    reports["camera_alone"] = error_summary(model, everything, batch_size, alone) if alone.any() else {"n": 0}
+    if len(everything):
+        # one pass over every held-out frame-set a camera saw; "with_camera" is its subset the old cameras saw
+        features = predict_features(model, everything.boxes, everything.detected, batch_size)
+        pred_m = model.target_scaler.to_metres(
+            predict_estimate(model, everything.boxes, everything.detected, batch_size, features)).numpy()
+        truth = everything.frames
+        reports["with_camera_all_frames"] = summarise(pred_m, truth.runway_m, truth.dtt_nm)
+        seen = old_detected[held & data.detected.any(dim=1).numpy()]
+        if seen.any():
+            reports["with_camera"] = summarise(pred_m[seen], truth.runway_m[seen], truth.dtt_nm[seen])
+    reports["camera_alone"] = (error_summary(model, everything, batch_size, alone, features=features)
+                               if alone.any() else {"n": 0})
     return reports
 
 

@@ -36,6 +36,10 @@ class RunSettings(BaseModel):
     batch_size: PositiveInt = 512
     eval_batch_size: PositiveInt = 8192
     val_scenarios: Annotated[int, Field(ge=0)] = 3
+    #: The validation after every epoch (early stopping, the best epoch, history.csv) reads every k-th validation
+    #: frame-set, k = n // epoch_val_frames (at least 1; at 30 fps neighbours are near-duplicates): ~4x fewer on the
+    #: benchmark's 3 validation approaches, all of a small set. None: all. The final figures (config.json) read all.
+    epoch_val_frames: PositiveInt | None = 4096
     loss: LossKind = "huber"
     #: Huber threshold in normalised target units (about 0.01 std = tens of metres along track).
     huber_beta: Annotated[float, Field(gt=0.0)] = 0.01
@@ -54,10 +58,12 @@ class TrainConfig(RunSettings):
     #: frames are near-duplicates, so shorter epochs mostly buy more frequent validation and early stopping.
     samples_per_epoch: PositiveInt | None = 50_000
     #: The schedule measured on the 25-scenario WSSS benchmark (docs/TRAINING.md): the calibration phase is cheap
-    #: and a long one makes much better single-camera features; the estimator keeps improving to ~80 epochs. The
-    #: joint fine-tune is off by default: after this schedule it never beat its starting point (FINETUNE enables it).
+    #: and a long one makes much better single-camera features; the estimator improves slowly with the frame-sets
+    #: it has seen: issue 15 cut its 80 epochs to 60 on the development seed's validation (40 left the 2 and 10 NM
+    #: bins 4-6 % worse; docs/TRAINING.md, "Training in minutes"). The joint fine-tune is off by default: after the
+    #: long schedule it never beat its starting point (FINETUNE enables it).
     calibration: PhaseConfig = PhaseConfig(epochs=20, lr=2e-3, patience=6)
-    estimator: PhaseConfig = PhaseConfig(epochs=80, lr=1e-3, patience=16)
+    estimator: PhaseConfig = PhaseConfig(epochs=60, lr=1e-3, patience=16)
     finetune: PhaseConfig = PhaseConfig(epochs=0, lr=3e-4, warmup_epochs=0.0, patience=4)
     #: Aux-head loss weight during the joint fine-tune (keeps the features camera-independent for add-camera).
     finetune_aux_weight: Annotated[float, Field(ge=0.0)] = 0.1
