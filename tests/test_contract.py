@@ -9,7 +9,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 TEXT_SUFFIXES = {".py", ".md", ".toml", ".sh", ".yaml", ".yml", ".cfg", ".in", ".txt"}
 SKIP_DIRS = {".git", ".venv", "__pycache__", ".pytest_cache", ".hypothesis", "build", "dist"}
-OUTSIDE = re.compile(r"\.\./shared|DESIGN\.md|PERFORMANCE\.md|/work/main")
+OUTSIDE = re.compile(r"\.\./shared|DESIGN\.md|PERFORMANCE\.md|/work/")
 
 
 def _repository_text_files() -> list[Path]:
