@@ -4,9 +4,10 @@ One stage, built from a `DetectorSpec`, serves `towerkit detect`, the detector b
 detected on the command line and the same clip run through a bundle give the same boxes. Per frame it
 1. folds the frame into the running mean the spec (or the backend's info) asks for (`RunningMean`; 6 frames for
    `contrast`): a distant aircraft keeps its contrast while the sensor noise averages down; once the aircraft it
-   follows moves fast (near the threshold), only so many of the latest frames that it smears by at most 1 px; the mean is evaluated
-   only over the windows the backend reads (an ROI pass: one 256-px window), of grey frames when the backend
-   reads grey (`DetectorInfo.accepts_grey`; frames may then be H x W grey, as `towerkit.detect.decode` reads them);
+   follows moves fast (near the threshold), only as many of the latest frames as smear it by at most 1 px; the mean
+   is evaluated only over the windows the backend reads (an ROI pass: one 256-px window), of grey frames when the
+   backend reads grey (`DetectorInfo.accepts_grey`; frames may then be H x W grey, as `towerkit.detect.decode` reads
+   them);
 2. detects as the mode says: `direct` (whole frame), `tiled` (the paper's six tiles plus second pass) or `roi`
    (tiles to acquire, then one small tile around the aircraft's predicted box, a full pass in the same call on a
    miss, `roi.full_every_n_frames` for periodic full passes); `auto` is resolved here, once;
@@ -132,7 +133,7 @@ class DetectionStage:
 
     @property
     def mean_frames(self) -> int:
-        """The frames the latest running mean averaged (1 without one)."""
+        """The frames the next running mean will average (1 without one)."""
         return 1 if self.temporal is None else (self._mean_frames() or self.temporal.frames)
 
     def __call__(self, image: np.ndarray) -> StageResult:
