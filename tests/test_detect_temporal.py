@@ -88,11 +88,12 @@ def test_a_fast_aircraft_is_not_smeared_by_the_running_mean():
     # near the threshold an aircraft crosses pixels a frame: the mean of 6 frames would draw its box 15 px wide
     # and 7 px behind; the stage averages only as many frames as keep the smear within 1 px
     stage = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", temporal_frames=6))
-    for k in range(20):
+    for k in range(45):
         result = stage(frame_with([(500 + 3 * k, 400, 12, 6)]))
-    assert stage.mean_frames == 1
-    np.testing.assert_allclose(result.chosen_xywh, extent_box(500 + 3 * 19, 400, 12, 6))
+    assert stage.mean_frames == 1  # once followed for 30 frames
+    np.testing.assert_allclose(result.chosen_xywh, extent_box(500 + 3 * 44, 400, 12, 6))
     slow = DetectionStage(BlobDetector(), DetectorSpec(mode="roi", temporal_frames=6))
-    for k in range(20):
-        slow(frame_with([(500 + k // 10, 400, 12, 6)]))  # 0.1 px a frame: the whole mean
+    for k in range(45):
+        # 0.1 px a frame with a pixel of jitter every other frame (a detector's centre noise): the whole mean
+        slow(frame_with([(500 + k // 10 + k % 2, 400, 12, 6)]))
     assert slow.mean_frames == 6

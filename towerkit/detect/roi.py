@@ -4,8 +4,8 @@ towerkit positions one aircraft per camera, so every frame one box is chosen amo
 where the aircraft should be (the previous choice moved by its last displacement) when it lies within `gate_px`
 (growing with each frame the aircraft was missed), otherwise the highest score among those the backend lets start
 a track (`DetectorInfo.continuation_score`: the contrast detector's blobs below the horizon only continue one).
-That prediction is also ROI mode's hint: an aircraft on final moves a few pixels per frame, so after one full tiled pass the next frames need only a
-small tile around it (`TilingConfig.roi_tile_px`, 256 px by default). Every other blob (a bird, a cloud edge, sensor
+That prediction is also ROI mode's hint: an aircraft on final moves a few pixels per frame, so after one full tiled
+pass the next frames need only a small tile around it (`TilingConfig.roi_tile_px`, 256 px by default). Every other blob (a bird, a cloud edge, sensor
 noise) is ignored, so false detections never keep a camera in slow full passes; when the hint finds nothing the
 tiled detector runs a full pass in the same call, so a lost aircraft costs one slow frame, never a dropped frame.
 """
@@ -70,11 +70,11 @@ class BoxSelector:
         self._seen = 0  # consecutive frames the followed box was seen (handed on from confirm_frames)
         self._path: list[np.ndarray] = []  # the latest continued centres (speed_px)
 
-    def speed_px(self, frames: int = 8) -> float:
-        """The followed aircraft's mean image speed (px a frame) over its latest `frames` continued frames, 0 when
-        it has fewer than 2 (none followed, or just acquired)."""
+    def speed_px(self, frames: int = 30) -> float:
+        """The followed aircraft's mean image speed (px a frame) over its latest `frames` continued frames, 0 until
+        it has been followed that long (none followed, just acquired, or missed since)."""
         path = self._path[-(frames + 1):]
-        if len(path) < 2:
+        if len(path) < frames + 1:
             return 0.0
         return float(np.linalg.norm(path[-1] - path[0]) / (len(path) - 1))
 

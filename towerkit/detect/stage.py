@@ -4,7 +4,8 @@ One stage, built from a `DetectorSpec`, serves `towerkit detect`, the detector b
 detected on the command line and the same clip run through a bundle give the same boxes. Per frame it
 1. folds the frame into the running mean the spec (or the backend's info) asks for (`RunningMean`; 6 frames for
    `contrast`): a distant aircraft keeps its contrast while the sensor noise averages down; once the aircraft it
-   follows moves fast (near the threshold), only as many of the latest frames as smear it by at most 1 px; the mean
+   follows moves fast (near the threshold), only as many of the latest frames as smear it by at most 1 px (its speed
+   over the last 30 frames); the mean
    is evaluated only over the windows the backend reads (an ROI pass: one 256-px window), of grey frames when the
    backend reads grey (`DetectorInfo.accepts_grey`; frames may then be H x W grey, as `towerkit.detect.decode` reads
    them);
@@ -162,8 +163,10 @@ class DetectionStage:
 
 #: The running mean may smear the followed aircraft by at most this (px: frames averaged x its speed a frame).
 MAX_SMEAR_PX = 1.0
-#: Its speed is its mean displacement over this many frames (one displacement is a detection's noise).
-MOTION_FRAMES = 8
+#: Its speed is its mean displacement over this many frames, 0 until it has been followed that long: a box centre
+#: jitters by most of a pixel, so over 8 frames an aircraft at 5 NM (0.07 px a frame) read 0.3-0.5 px a frame and
+#: was averaged over 3 frames instead of 6 (the demo's rendered clip); over 30 the jitter adds about 0.03.
+MOTION_FRAMES = 30
 
 #: A chosen box this close to the frame's edge is taken as cut by it: a detector's own box edges fall a few pixels
 #: short of an edge that cuts the aircraft (rendered approaches leaving wsss-cam2: the contrast box stopped 3 px
