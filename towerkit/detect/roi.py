@@ -2,12 +2,13 @@
 
 towerkit positions one aircraft per camera, so every frame one box is chosen among the detections: the one nearest
 where the aircraft should be (the previous choice moved by its last displacement) when it lies within `gate_px`
-(growing with each frame the aircraft was missed), otherwise the highest score among those the backend lets start
-a track (`DetectorInfo.continuation_score`: the contrast detector's blobs below the horizon only continue one).
-That prediction is also ROI mode's hint: an aircraft on final moves a few pixels per frame, so after one full tiled
-pass the next frames need only a small tile around it (`TilingConfig.roi_tile_px`, 256 px by default). Every other
-blob (a bird, a cloud edge, sensor noise) is ignored, so false detections never keep a camera in slow full passes; when the hint finds nothing the
-tiled detector runs a full pass in the same call, so a lost aircraft costs one slow frame, never a dropped frame.
+(growing with each frame the aircraft was missed), otherwise the highest score among those the backend lets start a
+track (`DetectorInfo.continuation_score`: the contrast detector's blobs below the horizon only continue one). That
+prediction is also ROI mode's hint: an aircraft on final moves a few pixels per frame, so after one full tiled pass
+the next frames need only a small tile around it (`TilingConfig.roi_tile_px`, 256 px by default). Every other blob
+(a bird, a cloud edge, sensor noise) is ignored, so false detections never keep a camera in slow full passes; when
+the hint finds nothing the tiled detector runs a full pass in the same call, so a lost aircraft costs one slow
+frame, never a dropped frame.
 """
 
 from __future__ import annotations
