@@ -101,7 +101,7 @@ def test_roi_fast_path_gives_the_boxes_of_the_full_mean_path_on_a_real_video(cli
     mean = RunningMean(6, grey=True)
     passes = []
     for frame in frames:
-        latest = fast.mean_frames if fast._speed > 0 else None
+        latest = fast.mean_frames  # what the lazy stage is about to average
         a = fast(frame)
         b = plain(mean.push(frame, latest).full().copy())
         passes.append(fast.last_pass)

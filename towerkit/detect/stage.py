@@ -95,7 +95,6 @@ class DetectionStage:
         self.selector = BoxSelector(spec.roi.gate_px, float(getattr(info, "continuation_score", 0.0) or 0.0), confirm)
         self.last_pass = "none"  # "direct", "full" or "roi": what the latest frame ran
         self._frames = 0
-        self._speed = 0.0  # the followed aircraft's image speed, px a frame (0: none followed)
 
     @property
     def description(self) -> str:
@@ -108,7 +107,6 @@ class DetectionStage:
             self.temporal.reset()
         self.selector.reset()
         self._frames = 0
-        self._speed = 0.0
 
     def _without_stray_continuations(self, found: Detections) -> Detections:
         """`found` less the detections that may only continue a track (below `continuation_score`: the contrast
@@ -128,9 +126,10 @@ class DetectionStage:
         moves so fast that they would smear it by more than MAX_SMEAR_PX (near the threshold it crosses 1-2 px a
         frame: the mean of 6 drew its box 5-10 % wide and 2-4 px behind, and the triangulation 20 m off; there it
         is bright, and needs no averaging)."""
-        if self.temporal is None or self._speed <= 0.0:
+        speed = self.selector.speed_px(MOTION_FRAMES)  # 0 when none is followed
+        if self.temporal is None or speed <= 0.0:
             return None
-        return max(1, min(self.temporal.frames, 1 + int(MAX_SMEAR_PX / self._speed)))
+        return max(1, min(self.temporal.frames, 1 + int(MAX_SMEAR_PX / speed)))
 
     @property
     def mean_frames(self) -> int:
@@ -155,7 +154,6 @@ class DetectionStage:
         self._frames += 1
         found = self._without_stray_continuations(found)
         choice = self.selector.choose(found.xywh, found.score)
-        self._speed = self.selector.speed_px(MOTION_FRAMES)
         if choice is not None and _cut_by_frame(found.xywh[choice], image.shape, FRAME_EDGE_MARGIN_PX):
             return StageResult(found, None, cut=True)
         return StageResult(found, choice)

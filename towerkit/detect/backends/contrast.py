@@ -131,7 +131,8 @@ class ContrastDetector:
         gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         h, w = gray.shape
         line = self._horizon(gray)
-        sky_end = self._sky_rows(line, h, w)  # first row per band where no blob may lie
+        horizon = horizon_rows(line, w, s.band_px, h)  # first ground row per band (h: no horizon)
+        sky_end = self._sky_rows(horizon, line is not None, h)  # first row per band where no blob may lie
         if sky_end.max() <= 0:
             return Detections.empty()
         rows = int(min(h, sky_end.max() + s.kernel_px))  # nothing further down can reach a sky pixel
@@ -142,7 +143,7 @@ class ContrastDetector:
             g = cv2.blur(g, s.smooth_px)
         response = self._smooth(self._local_contrast(g))
         sky = self._sky_mask(sky_end, rows, w)
-        threshold, centre, spread = self._threshold(response, self._statistics_mask(sky, line, rows, w))
+        threshold, centre, spread = self._threshold(response, self._statistics_mask(sky, horizon, line is not None))
         binary = cv2.compare(response, threshold, cv2.CMP_GT) & sky
         if self._dilate is not None:
             binary = cv2.dilate(binary, self._dilate)
@@ -150,7 +151,6 @@ class ContrastDetector:
         if not contours:
             return Detections.empty()
         rects = np.array([cv2.boundingRect(c) for c in contours], dtype=np.int64).reshape(-1, 4)
-        horizon = horizon_rows(line, w, s.band_px, h)
         return self._boxes(rects, g, response, threshold, centre, spread, sky_end, horizon)
 
     # stages -------------------------------------------------------------------------------------------------
@@ -228,31 +228,27 @@ class ContrastDetector:
             return estimate_horizon(gray, s.band_px, s.horizon_min_step)
         return float(s.horizon), 0.0
 
-    def _sky_rows(self, line: tuple[float, float] | None, height: int, width: int) -> np.ndarray:
-        """Per band of columns, the first row where no blob may lie: below_horizon_px under the horizon (or
-        horizon_margin_px above it when that is 0); the image's height without a horizon."""
-        from towerkit.detect.backends.horizon import horizon_rows
-
+    def _sky_rows(self, horizon: np.ndarray, seen: bool, height: int) -> np.ndarray:
+        """Per band of columns, the first row where no blob may lie: below_horizon_px under the `horizon` rows (or
+        horizon_margin_px above them when that is 0); the image's height when no horizon is `seen`."""
         s = self.settings
-        rows = horizon_rows(line, width, s.band_px, height)
-        if line is None:
-            return rows
+        if not seen:
+            return horizon
         if s.below_horizon_px > 0:
-            return np.minimum(rows + s.below_horizon_px, height)
-        return np.maximum(rows - s.horizon_margin_px, 0)
+            return np.minimum(horizon + s.below_horizon_px, height)
+        return self._sky_only_rows(horizon)
 
-    def _statistics_mask(self, mask: np.ndarray, line: tuple[float, float] | None, rows: int, width: int
-                         ) -> np.ndarray:
+    def _sky_only_rows(self, horizon: np.ndarray) -> np.ndarray:
+        """Where the sky-only mask ends: horizon_margin_px above the horizon (the background box sees past it)."""
+        return np.maximum(horizon - self.settings.horizon_margin_px, 0)
+
+    def _statistics_mask(self, mask: np.ndarray, horizon: np.ndarray, seen: bool) -> np.ndarray:
         """Where the threshold's statistics are read: the sky only, ending horizon_margin_px above the horizon
         (ground texture in the band below it would raise the threshold for the sky's faint aircraft), or the whole
         detection `mask` when that leaves too little sky (a window mostly below the horizon)."""
-        from towerkit.detect.backends.horizon import horizon_rows
-
-        s = self.settings
-        if line is None or s.below_horizon_px == 0:
+        if not seen or self.settings.below_horizon_px == 0:
             return mask
-        sky_end = np.maximum(horizon_rows(line, width, s.band_px, rows) - s.horizon_margin_px, 0)
-        sky = self._sky_mask(sky_end, rows, width)
+        sky = self._sky_mask(self._sky_only_rows(horizon), *mask.shape)
         return sky if int(np.count_nonzero(sky)) >= 256 * 64 else mask
 
     def _sky_mask(self, sky_end: np.ndarray, rows: int, width: int) -> np.ndarray:
