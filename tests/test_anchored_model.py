@@ -230,3 +230,26 @@ def test_relative_correction_cannot_see_where_the_aircraft_is(registry, wsss, fl
             other = model.estimator(moved, used) - fuse_views(moved[..., -GEOMETRIC_DIMS:], used)[:, :2]
         gap = float((base - other).abs().max())
         assert (gap < 1e-5) == invariant, (anchor, gap)
+
+
+def test_reads_learned_features_says_whether_the_learned_part_moves_the_estimate(registry, wsss, flown):
+    """Add-camera skips its alignment stage when `reads_learned_features` is false (issue 15): the claim must be
+    the estimator's behaviour. Replace every view's learned features with noise: only the estimators that say they
+    read them change their estimate."""
+    boxes, visible, _, _ = flown
+    rows = visible.all(axis=1)
+    for anchor in ("relative", "geometric", "none"):
+        if anchor == "none":
+            model = PositionModel(NetworkConfig(calibration_hidden=(8,), feature_dim=8, lstm_hidden=8, anchor="none"),
+                                  [CameraShape("wsss-cam1", 1920, 1080), CameraShape("wsss-cam2", 1920, 1080)])
+        else:
+            model = _anchored_model(registry, wsss, flown, seed=3, anchor=anchor)
+        with torch.no_grad():
+            b = torch.tensor(boxes[rows], dtype=torch.float32)
+            used = torch.ones(int(rows.sum()), 2, dtype=torch.bool)
+            features = model.features(b, used)
+            noisy = features.clone()
+            learned = model.config.feature_dim
+            noisy[..., :learned] = torch.randn(noisy[..., :learned].shape, generator=torch.Generator().manual_seed(1))
+            gap = float((model.estimator(features, used) - model.estimator(noisy, used)).abs().max())
+        assert (gap > 1e-4) == model.estimator.reads_learned_features, (anchor, gap)

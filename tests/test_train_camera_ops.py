@@ -83,9 +83,16 @@ def test_add_camera_trains_the_new_camera(added, base_run: Path, data_dir: Path)
     config = json.loads((added.run_dir / "config.json").read_text())
     assert [c["id"] for c in config["cameras"]] == [NEW_ID, "wsss-cam1", "wsss-cam2"]
     assert config["lineage"][-1].startswith(f"added camera {NEW_ID}")
-    assert set(config["metrics"]["add_camera"][NEW_ID]) == {
-        "without_camera", "with_camera", "with_camera_all_frames", "camera_alone", "min_box_width_px"
+    report = config["metrics"]["add_camera"][NEW_ID]
+    assert set(report) == {
+        "without_camera", "with_camera", "with_camera_all_frames", "camera_alone", "min_box_width_px", "stages",
+        "seconds",
     }
+    # The paper's network reads the learned features: both stages ran, and the record says what each did.
+    assert [stage["name"] for stage in report["stages"]] == [f"calibrate {NEW_ID}", f"add {NEW_ID}"]
+    assert report["stages"][1]["epochs_run"] == added.phase.epochs_run >= 1
+    assert 0.0 < report["seconds"] <= added.seconds
+    assert load_run(base_run)[0].estimator.reads_learned_features  # why stage 2 ran
     positioner = TorchPositioner.load(added.run_dir)
     assert positioner.camera_ids == (NEW_ID, "wsss-cam1", "wsss-cam2")
     # The usable range chosen on validation frames is one of the candidates and travels with the checkpoint.
@@ -210,13 +217,41 @@ def test_add_camera_progress_covers_all_of_its_time(base_run: Path, data_dir: Pa
     assert total - inside < 0.1 * total, (total, clock.phases)
 
 
+def test_relative_model_skips_the_alignment_stage_it_cannot_use(data_dir: Path, new_camera, wsss, tmp_path):
+    """Issue 15: a relative estimator reads no learned feature, so add-camera's stage 2 (the alignment to it) is
+    skipped by default; the new camera positions through its geometry all the same, and stage 1 still trains its
+    calibration net and aux head (Eq. 1). With estimator_alignment "always" the stage runs (next test)."""
+    two = load_dataset(data_dir).select_cameras(["wsss-cam1", "wsss-cam2"])
+    train(two, wsss, "02L", tmp_path / "base", FAST, SMALL_NET.model_copy(update={"anchor": "relative"}))
+    base_model, _ = load_run(tmp_path / "base")
+    assert not base_model.estimator.reads_learned_features
+    result = add_camera(tmp_path / "base", new_camera, data_dir, tmp_path / "added", QUICK_ADD)
+    assert result.phase.epochs_run == 0 and result.phase.stopped.startswith("skipped")
+    assert result.calibration_phase is not None and result.calibration_phase.epochs_run >= 1
+    history = pd.read_csv(result.run_dir / "history.csv")
+    assert f"add {NEW_ID}" not in set(history["phase"]) and f"calibrate {NEW_ID}" in set(history["phase"])
+    model, _ = load_run(result.run_dir)
+    assert model.calibration[NEW_ID].geometry.pose_correction.abs().max() == 0.0  # nothing trained it
+    assert result.with_camera["n"] > 0 and result.camera_alone["n"] > 0
+    frames = load_dataset(data_dir).frames
+    config = load_run(tmp_path / "base")[1]
+    test = frames.of_scenarios(config.dataset["split"]["test"]).with_any_detection()
+    mean = frames.of_scenarios(config.dataset["split"]["train"]).runway_m[:, :2].mean(axis=0)
+    constant_error = float(np.linalg.norm(test.runway_m[:, :2] - mean, axis=1).mean())
+    assert result.camera_alone["mean_error_m"] < 0.5 * constant_error
+    stages = json.loads((result.run_dir / "config.json").read_text())["metrics"]["add_camera"][NEW_ID]["stages"]
+    assert stages[1]["epochs_run"] == 0 and stages[1]["stopped"] == result.phase.stopped
+
+
 def test_relative_model_positions_with_a_new_camera_before_its_network_trains(data_dir: Path, new_camera, wsss,
                                                                               tmp_path):
     """The default (relative) model reads a new camera's geometry from its descriptor: alone through the frozen
-    estimator it is already far better than a constant at epoch 0, and add-camera fits its pose correction."""
+    estimator it is already far better than a constant at epoch 0, and with stage 2 forced add-camera fits its
+    pose correction."""
     two = load_dataset(data_dir).select_cameras(["wsss-cam1", "wsss-cam2"])
     train(two, wsss, "02L", tmp_path / "base", FAST, SMALL_NET.model_copy(update={"anchor": "relative"}))
-    result = add_camera(tmp_path / "base", new_camera, data_dir, tmp_path / "added", QUICK_ADD)
+    always = QUICK_ADD.model_copy(update={"estimator_alignment": "always"})
+    result = add_camera(tmp_path / "base", new_camera, data_dir, tmp_path / "added", always)
     frames = load_dataset(data_dir).frames
     config = load_run(tmp_path / "base")[1]
     test = frames.of_scenarios(config.dataset["split"]["test"]).with_any_detection()

@@ -127,7 +127,8 @@ def camera_add(
     out: Path = typer.Option(..., "--out", help="New run directory to write"),
     data: Path = typer.Option(None, "--data", help="Dataset directory holding boxes for the new camera"),
     observations: Path = typer.Option(None, "--observations", help="Recorded detections + truth CSV"),
-    epochs: int = typer.Option(None, "--epochs", help="Max epochs (default 6)"),
+    epochs: int = typer.Option(None, "--epochs", help="Max epochs of stage 2, the alignment to the frozen "
+                               "estimator (default 7; it runs only for an estimator that reads the learned features)"),
     seed: int = typer.Option(0, "--seed", help=SEED_HELP),
     max_minutes: float = typer.Option(None, "--max-minutes", help="Wall-clock budget"),
     threads: int = typer.Option(2, "--threads", help="torch CPU threads"),

@@ -132,6 +132,13 @@ class CoordinateEstimator(nn.Module):
         #: parameter or buffer: the checkpoint and the exported graph (nn.LSTM) are unchanged.
         self.fast_recurrence = False
 
+    @property
+    def reads_learned_features(self) -> bool:
+        """Whether the estimate depends on the calibration nets' learned features. A "relative" estimator reads only
+        each view's geometry (its disagreement with the fused point, spreads and aspect): add-camera then has
+        nothing to align to it (towerkit.train.camera_ops)."""
+        return not (self.anchored and self.relative is not None)
+
     def _last_hidden(self, sequence: torch.Tensor, used: torch.Tensor) -> torch.Tensor:
         compacted, lengths = compact_used(sequence, used)
         if self.fast_recurrence and supports(self.lstm):

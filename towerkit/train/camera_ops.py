@@ -52,6 +52,16 @@ class AddCameraResult:
     min_box_width_px: float = 0.0  # the usable range chosen on validation frames (towerkit.camera.usable)
 
 
+#: Why stage 2 did not run (`AddCameraConfig.estimator_alignment` "auto" and an estimator that reads no learned feature).
+SKIPPED_ALIGNMENT = "skipped: the frozen estimator reads only the cameras' geometry"
+
+
+def _stage_record(outcome: PhaseOutcome) -> dict[str, Any]:
+    """What one add-camera stage did, for config.json's metrics (the benchmark's budgets read it)."""
+    return {"name": outcome.name, "epochs_run": outcome.epochs_run, "best_epoch": outcome.best_epoch,
+            "stopped": outcome.stopped, "seconds": round(outcome.seconds, 2)}
+
+
 def _check_new_camera(config: RunConfig, camera: Camera) -> None:
     if camera.id in config.camera_ids:
         raise ModelMismatchError(
@@ -125,7 +135,8 @@ def add_camera(
     Two stages, like the original cameras' training: (1) Eq. 1 alone for the new camera, the frozen cameras' aux
     outputs as the consistency target (cheap, no LSTM pass); (2) Eq. 1 plus the frozen estimator's loss with the new
     camera's vector fed with a random subset of the others (all, some, or none), which aligns the new features to
-    what the frozen estimator reads. Then the camera's usable range (towerkit.camera.usable) is chosen on
+    what the frozen estimator reads (skipped for an estimator that reads none: `AddCameraConfig.estimator_alignment`).
+    Then the camera's usable range (towerkit.camera.usable) is chosen on
     validation frames (`_choose_min_box_width`) and stored with its camera record.
     """
     started = time.perf_counter()
@@ -249,11 +260,14 @@ def add_camera(
     # The frozen estimator's LSTM runs without its padded steps from here on (towerkit.model.recurrence: same
     # numbers); the model written below runs nn.LSTM.
     with fast_recurrence(model.estimator, old_model.estimator):
-        outcome = run_phase(
-            f"add {camera.id}", model, trainable, step, validate, config.phase, len(train_set), config.batch_size,
-            config.samples_per_epoch, np.random.default_rng(config.seed), reporter, deadline=deadline,
-            grad_clip=config.grad_clip, validate_first=True,
-        )
+        if config.estimator_alignment == "always" or model.estimator.reads_learned_features:
+            outcome = run_phase(
+                f"add {camera.id}", model, trainable, step, validate, config.phase, len(train_set), config.batch_size,
+                config.samples_per_epoch, np.random.default_rng(config.seed), reporter, deadline=deadline,
+                grad_clip=config.grad_clip, validate_first=True,
+            )
+        else:
+            outcome = PhaseOutcome(f"add {camera.id}", stopped=SKIPPED_ALIGNMENT)
         for parameter in model.parameters():
             parameter.requires_grad_(True)
         model.eval()
@@ -265,6 +279,8 @@ def add_camera(
         reporter.advance()
         reporter.end_phase("score")
     reports["min_box_width_px"] = gate
+    reports["stages"] = [_stage_record(o) for o in (calibration_outcome, outcome)]
+    reports["seconds"] = round(time.perf_counter() - started, 2)  # up to the report (writing the run follows)
     record = camera_record(camera).model_copy(update={"min_box_width_px": gate})
     new_config = old_config.model_copy(update={
         "cameras": tuple(sorted([*old_config.cameras, record], key=lambda c: c.id)),

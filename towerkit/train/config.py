@@ -86,11 +86,19 @@ class AddCameraConfig(RunSettings):
     #: Stage 1, Eq. 1 only (aux truth + consistency with the frozen cameras' aux heads), as the original cameras
     #: were trained before the estimator saw them: cheap (only the new net runs), and it gives the new camera
     #: features of the kind the frozen estimator learned to read (measured: without it the usable range chosen for
-    #: wsss-cam3 was "only when alone"; docs/TRAINING.md). 0 epochs skips it.
-    calibration: PhaseConfig = PhaseConfig(epochs=20, lr=2e-3, patience=6)
+    #: wsss-cam3 was "only when alone"; docs/TRAINING.md). 0 epochs skips it. 5 epochs (was 20, early-stopped
+    #: after 13): issue 15, chosen on the development seed's validation for both estimators (docs/TRAINING.md).
+    calibration: PhaseConfig = PhaseConfig(epochs=5, lr=2e-3, patience=3)
     calibration_samples_per_epoch: PositiveInt | None = 50_000
-    #: Stage 2: Eq. 1 plus the frozen estimator's loss (below), a short alignment to the estimator.
+    #: Stage 2: Eq. 1 plus the frozen estimator's loss (below), the alignment of the new features to what the
+    #: frozen estimator reads.
     phase: PhaseConfig = PhaseConfig(epochs=7, lr=2e-3, patience=3)
+    #: "auto": stage 2 runs only when the frozen estimator reads the calibration nets' learned features (the
+    #: paper's network, `anchor` none or geometric). A "relative" estimator reads only each view's geometry; its one
+    #: trainable link to the new camera, the 3-angle pose correction, was measured not to gain from stage 2 on the
+    #: development seed (exact descriptor: the starting point kept; a descriptor 0.2 / 0.15 deg off: no bin
+    #: better; docs/TRAINING.md), so the stage is skipped. "always": run it anyway.
+    estimator_alignment: Literal["auto", "always"] = "auto"
     #: Weight of the frozen estimator's loss (fed the new camera with a random subset of the others).
     estimator_weight: Annotated[float, Field(ge=0.0)] = 2.0
     #: Probability that each other camera is in that subset (0: the new camera alone only; 1: always with all).

@@ -378,11 +378,10 @@ def run_budget(run_dir: Path) -> dict[str, Any]:
     phases = config.metrics.get("phases", []) if isinstance(config.metrics, dict) else []
     run = {p["name"]: int(p["epochs_run"]) for p in phases}
     added = planned.get("add_camera") or {}
-    if added:  # camera add: only the new camera's network trained (stage 1 and stage 2 planned budgets)
+    if added:  # camera add: only the new camera's network trained (its two stages' budgets)
+        reports = config.metrics.get("add_camera", {}) if isinstance(config.metrics, dict) else {}
         return {"run_dir": str(run_dir), "lineage": list(config.lineage), "add_camera": {
-            camera: {"stage1_frame_sets": a["calibration"]["epochs"] * (a.get("calibration_samples_per_epoch") or 0),
-                     "stage2_frame_sets": a["phase"]["epochs"] * (a.get("samples_per_epoch") or 0),
-                     "planned": True} for camera, a in added.items()}}
+            camera: _add_camera_budget(a, reports.get(camera, {})) for camera, a in added.items()}}
     return {
         "run_dir": str(run_dir),
         "planned_epochs": {k: planned[k]["epochs"] for k in ("calibration", "estimator", "finetune") if k in planned},
@@ -393,6 +392,20 @@ def run_budget(run_dir: Path) -> dict[str, Any]:
         "training_minutes": round(sum(float(p.get("seconds", 0.0)) for p in phases) / 60.0, 2),
         "lineage": list(config.lineage),
     }
+
+
+def _add_camera_budget(planned: dict[str, Any], report: dict[str, Any]) -> dict[str, Any]:
+    """Frame-sets drawn by each add-camera stage: epochs run x samples per epoch where the run recorded its stages
+    (`stages`, since issue 15: stage 2 may be skipped), else the planned epochs ("planned": true)."""
+    sizes = (planned.get("calibration_samples_per_epoch") or 0, planned.get("samples_per_epoch") or 0)
+    stages = report.get("stages")
+    if stages:
+        return {"stage1_frame_sets": stages[0]["epochs_run"] * sizes[0],
+                "stage2_frame_sets": stages[1]["epochs_run"] * sizes[1],
+                "stopped": [stage["stopped"] for stage in stages], "seconds": report.get("seconds"),
+                "planned": False}
+    return {"stage1_frame_sets": planned["calibration"]["epochs"] * sizes[0],
+            "stage2_frame_sets": planned["phase"]["epochs"] * sizes[1], "planned": True}
 
 
 def _robustness(out: Path, data_dir: Path, reference_run: Path, config: BenchmarkConfig, registry: Registry,
