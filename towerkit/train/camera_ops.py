@@ -136,8 +136,8 @@ def add_camera(
     outputs as the consistency target (cheap, no LSTM pass); (2) Eq. 1 plus the frozen estimator's loss with the new
     camera's vector fed with a random subset of the others (all, some, or none), which aligns the new features to
     what the frozen estimator reads (skipped for an estimator that reads none: `AddCameraConfig.estimator_alignment`).
-    Then the camera's usable range (towerkit.camera.usable) is chosen on
-    validation frames (`_choose_min_box_width`) and stored with its camera record.
+    Then the camera's usable range (towerkit.camera.usable) is chosen on validation frames (`_choose_min_box_width`)
+    and stored with its camera record.
     """
     started = time.perf_counter()
     reporter = reporter or SilentReporter()
@@ -271,7 +271,7 @@ def add_camera(
         for parameter in model.parameters():
             parameter.requires_grad_(True)
         model.eval()
-        gate = (_choose_min_box_width(old_model, model, camera.id, data, roles, config, reporter)
+        gate = (_choose_min_box_width(model, camera.id, data, roles, config, reporter)
                 if config.usable_range else 0.0)
         model.set_min_box_width(camera.id, gate)
         reporter.start_phase("score", 1, 1)
@@ -302,8 +302,8 @@ def add_camera(
 
 
 def _choose_min_box_width(
-    old_model: PositionModel, model: PositionModel, camera_id: str, data: TensorSet, roles: np.ndarray,
-    config: AddCameraConfig, reporter: Reporter | None = None,
+    model: PositionModel, camera_id: str, data: TensorSet, roles: np.ndarray, config: AddCameraConfig,
+    reporter: Reporter | None = None,
 ) -> float:
     """The new camera's usable range (towerkit.camera.usable), chosen on validation frames the old cameras saw.
 
@@ -320,11 +320,6 @@ def _choose_min_box_width(
     reporter = reporter or SilentReporter()
     reporter.start_phase("usable range", 1, len(config.min_box_width_candidates_px) + 1)
     common = subset_rows(data, rows)
-    before = error_summary(old_model, to_tensors(common.frames.select_cameras(old_model.camera_ids), old_model),
-                           config.eval_batch_size)
-    limit = {b["bin_nm"]: b["euclidean_m_mean"] + max(config.usable_bin_tolerance_m,
-                                                         config.usable_bin_tolerance_frac * b["euclidean_m_mean"])
-             for b in before["bins"]}
     admissible: dict[float, float] = {}
     # A width keeps the new camera's view of a sample iff its box is at least that wide (towerkit.camera.usable), so
     # each sample has two estimates over all candidates: with the view (width 0) and without it (never used beside
@@ -338,6 +333,12 @@ def _choose_min_box_width(
     located = common.detected.any(dim=1).numpy()
     new_width = common.boxes[:, slot, 2].numpy()
     truth = common.frames
+    # Every one of these frames has another camera's view, so "without the view" is the old model's estimate (the
+    # same frozen estimator over the same frozen features): the reference each bin must not fall behind.
+    before = summarise(estimates[1][located], truth.runway_m[located], truth.dtt_nm[located])
+    limit = {b["bin_nm"]: b["euclidean_m_mean"] + max(config.usable_bin_tolerance_m,
+                                                         config.usable_bin_tolerance_frac * b["euclidean_m_mean"])
+             for b in before["bins"]}
     reporter.advance()
     for width in sorted(config.min_box_width_candidates_px):
         pred_m = np.where((new_width >= width)[:, None], estimates[0], estimates[1])
@@ -387,8 +388,9 @@ def _compare(
         seen = old_detected[held & data.detected.any(dim=1).numpy()]
         if seen.any():
             reports["with_camera"] = summarise(pred_m[seen], truth.runway_m[seen], truth.dtt_nm[seen])
-    reports["camera_alone"] = (error_summary(model, everything, batch_size, alone, features=features)
-                               if alone.any() else {"n": 0})
+    own = everything.detected[:, slot]  # the camera alone: only the frames it saw need an estimator pass
+    reports["camera_alone"] = (error_summary(model, subset_rows(everything, own.numpy()), batch_size, alone[own],
+                                             features=features[own]) if own.any() else {"n": 0})
     return reports
 
 
