@@ -69,8 +69,12 @@ class CalibrationNet(nn.Module):
         log_size = torch.log(boxes_px[:, 2:].clamp_min(MIN_SIDE_PX) / size)
         return (torch.cat([centre, log_size], dim=1) - self.feature_mean) / self.feature_std
 
+    def learned(self, boxes_px: torch.Tensor) -> torch.Tensor:
+        """(B, 4) pixel boxes -> (B, F): the MLP's features alone (an anchored model's first F of `forward`)."""
+        return self.mlp(self.box_features(boxes_px))
+
     def forward(self, boxes_px: torch.Tensor) -> torch.Tensor:
-        learned = self.mlp(self.box_features(boxes_px))
+        learned = self.learned(boxes_px)
         if self.geometry is None:
             return learned
         return torch.cat([learned, self.geometry(boxes_px)], dim=1)

@@ -117,11 +117,15 @@ class PositionModel(nn.Module):
             dim=1,
         )
 
-    def camera_features(self, camera_id: str, boxes_px: torch.Tensor, detected: torch.Tensor) -> torch.Tensor:
+    def camera_features(self, camera_id: str, boxes_px: torch.Tensor, detected: torch.Tensor,
+                        learned_only: bool = False) -> torch.Tensor:
         """(B, 4) px boxes of one camera, (B,) detected -> (B, F); missed rows get the feature of a dummy box
-        (finite, so a masked-out slot never turns a loss or a gradient into NaN)."""
+        (finite, so a masked-out slot never turns a loss or a gradient into NaN). `learned_only`: the calibration
+        MLP's part alone, without an anchored model's geometry (what the aux head reads; add-camera's stage 1)."""
         dummy = torch.tensor([0.0, 0.0, 8.0, 8.0], dtype=boxes_px.dtype)
-        return self.calibration[camera_id](torch.where(detected.unsqueeze(-1), boxes_px, dummy))
+        net = self.calibration[camera_id]
+        boxes = torch.where(detected.unsqueeze(-1), boxes_px, dummy)
+        return net.learned(boxes) if learned_only else net(boxes)
 
     def aux_predictions(self, features: torch.Tensor) -> torch.Tensor:
         """(B, N, F) -> (B, N, O) each camera's aux-head prediction (normalised)."""

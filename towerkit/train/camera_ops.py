@@ -225,8 +225,8 @@ def add_camera(
     # Stage 1 runs only the new camera's net: the frozen cameras' aux outputs (the consistency targets) are
     # computed once, and validation scores the new aux head alone (no estimator pass).
     def new_aux(boxes: torch.Tensor, detected: torch.Tensor) -> torch.Tensor:
-        features = model.camera_features(camera.id, boxes[:, slot], detected)
-        return model.aux[camera.id](features[:, : model.config.feature_dim])  # the learned part, as aux_predictions
+        # the learned part alone, as aux_predictions reads it (an anchored model's geometry is not computed)
+        return model.aux[camera.id](model.camera_features(camera.id, boxes[:, slot], detected, learned_only=True))
 
     frozen_aux = torch.zeros(0)
     if config.calibration.epochs > 0:
