@@ -110,10 +110,12 @@ class PositionModel(nn.Module):
     def camera_ids(self) -> tuple[str, ...]:
         return tuple(c.camera_id for c in self.cameras)
 
-    def features(self, boxes_px: torch.Tensor, detected: torch.Tensor) -> torch.Tensor:
-        """(B, N, 4) px boxes, (B, N) detected -> (B, N, F) features; other slots get the feature of a dummy box."""
+    def features(self, boxes_px: torch.Tensor, detected: torch.Tensor, learned_only: bool = False) -> torch.Tensor:
+        """(B, N, 4) px boxes, (B, N) detected -> (B, N, F) features; other slots get the feature of a dummy box.
+        `learned_only` as in `camera_features`."""
         return torch.stack(
-            [self.camera_features(camera_id, boxes_px[:, i], detected[:, i]) for i, camera_id in enumerate(self.camera_ids)],
+            [self.camera_features(camera_id, boxes_px[:, i], detected[:, i], learned_only)
+             for i, camera_id in enumerate(self.camera_ids)],
             dim=1,
         )
 

@@ -185,10 +185,15 @@ def add_camera(
     alone[0, slot] = True
     subset_generator = torch.Generator().manual_seed(config.seed + 1)
 
+    # Stage 2 runs only for an estimator that reads the learned features (or when asked: estimator_alignment).
+    align = config.estimator_alignment == "always" or model.estimator.reads_learned_features
     # The frozen cameras' features never change: computed once (the new slot's column is recomputed in each step).
+    # Without stage 2 only their learned part is read (stage 1's consistency targets).
     with torch.no_grad():
-        frozen_features = predict_features(model, train_set.boxes, train_set.detected, config.eval_batch_size)
-        val_frozen = predict_features(model, val_set.boxes, val_set.detected, config.eval_batch_size)
+        frozen_features = predict_features(model, train_set.boxes, train_set.detected, config.eval_batch_size,
+                                           learned_only=not align)
+        val_frozen = (predict_features(model, val_set.boxes, val_set.detected, config.eval_batch_size) if align
+                      else torch.zeros(0))
 
     def with_new(frozen: torch.Tensor, boxes: torch.Tensor, detected: torch.Tensor) -> torch.Tensor:
         """`model.features(boxes, detected)`, the frozen cameras' columns taken from `frozen`."""
@@ -260,7 +265,7 @@ def add_camera(
     # The frozen estimator's LSTM runs without its padded steps from here on (towerkit.model.recurrence: same
     # numbers); the model written below runs nn.LSTM.
     with fast_recurrence(model.estimator, old_model.estimator):
-        if config.estimator_alignment == "always" or model.estimator.reads_learned_features:
+        if align:
             outcome = run_phase(
                 f"add {camera.id}", model, trainable, step, validate, config.phase, len(train_set), config.batch_size,
                 config.samples_per_epoch, np.random.default_rng(config.seed), reporter, deadline=deadline,

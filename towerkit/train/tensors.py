@@ -134,11 +134,12 @@ def predict(
 
 @torch.no_grad()
 def predict_features(model: PositionModel, boxes: torch.Tensor, detected: torch.Tensor,
-                     batch_size: int = 8192) -> torch.Tensor:
-    """(S, N, F) feature vectors of every camera slot (`PositionModel.features`) in batches, without gradients."""
+                     batch_size: int = 8192, learned_only: bool = False) -> torch.Tensor:
+    """(S, N, F) feature vectors of every camera slot (`PositionModel.features`, `learned_only` as there) in
+    batches, without gradients."""
     was_training = model.training
     model.eval()
-    parts = [model.features(boxes[start : start + batch_size], detected[start : start + batch_size])
+    parts = [model.features(boxes[start : start + batch_size], detected[start : start + batch_size], learned_only)
              for start in range(0, boxes.shape[0], batch_size)]
     model.train(was_training)
     if not parts:
