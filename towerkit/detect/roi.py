@@ -87,6 +87,20 @@ class BoxSelector:
         predicted[:2] += self._velocity * (1 + self._missed)
         return predicted
 
+    def strays(self, boxes_xywh: np.ndarray, scores: np.ndarray) -> np.ndarray:
+        """(k,) bool: the detections that may only continue the followed aircraft (scored below acquire_min_score:
+        the contrast detector's ground blobs) and are not within the plain gate of its predicted box. Ground clutter
+        is no detection of anything: the detection stage neither chooses nor reports these. The plain gate, not the
+        one that grows while the aircraft is missed: a grown gate would reach whatever clutter is near."""
+        boxes = np.asarray(boxes_xywh, dtype=np.float64).reshape(-1, 4)
+        weak = np.asarray(scores, dtype=np.float64).reshape(-1) < self.acquire_min_score
+        if self.acquire_min_score <= 0.0 or not weak.any():
+            return np.zeros(len(boxes), bool)
+        predicted = self.predict()
+        if predicted is None:
+            return weak
+        return weak & (np.linalg.norm(boxes[:, :2] - predicted[:2], axis=1) > self.gate_px)
+
     def choose(self, boxes_xywh: np.ndarray, scores: np.ndarray) -> int | None:
         """(k, 4) boxes and (k,) scores -> the index of the aircraft's box, or None (no box, or none within the
         gate and none allowed to start a track)."""
@@ -96,10 +110,8 @@ class BoxSelector:
         predicted = self.predict()
         if predicted is not None and len(boxes):
             distance = np.linalg.norm(boxes[:, :2] - predicted[:2], axis=1)
-            # the gate grows while the aircraft is missed, but a detection that may not start a track (ground
-            # clutter) continues one only within the plain gate: a grown gate would reach whatever clutter is near
-            gate = np.where(scores >= self.acquire_min_score, self.gate_px * (1 + self._missed), self.gate_px)
-            inside = np.flatnonzero(distance <= gate)
+            # the gate grows while the aircraft is missed; a stray (`strays`) continues nothing
+            inside = np.flatnonzero(~self.strays(boxes, scores) & (distance <= self.gate_px * (1 + self._missed)))
             if len(inside):
                 choice, continued = int(inside[np.argmin(distance[inside])]), True
         if choice is None:

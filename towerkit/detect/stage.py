@@ -108,18 +108,6 @@ class DetectionStage:
         self.selector.reset()
         self._frames = 0
 
-    def _without_stray_continuations(self, found: Detections) -> Detections:
-        """`found` less the detections that may only continue a track (below `continuation_score`: the contrast
-        detector's ground blobs) and are not within the gate of the followed aircraft: ground clutter is no
-        detection of anything, so it is neither chosen nor reported."""
-        floor = self.selector.acquire_min_score
-        weak = found.score < floor
-        if floor <= 0.0 or not weak.any():
-            return found
-        predicted = self.selector.predict()
-        near = np.zeros(len(found), bool) if predicted is None else (
-            np.linalg.norm(found.xywh[:, :2] - predicted[:2], axis=1) <= self.selector.gate_px)
-        return found.filter(~weak | near)
 
     def _mean_frames(self) -> int | None:
         """How many of the latest frames the running mean averages: all of them, unless the followed aircraft
@@ -152,7 +140,7 @@ class DetectionStage:
             found = self.tiled.detect(frame, hints=None if hint is None or periodic else [tuple(hint)])
             self.last_pass = self.tiled.last_pass
         self._frames += 1
-        found = self._without_stray_continuations(found)
+        found = found.filter(~self.selector.strays(found.xywh, found.score))
         choice = self.selector.choose(found.xywh, found.score)
         if choice is not None and _cut_by_frame(found.xywh[choice], image.shape, FRAME_EDGE_MARGIN_PX):
             return StageResult(found, None, cut=True)
