@@ -11,7 +11,9 @@ as processes (wall seconds, imports included) and by what each writes (config.js
     towerkit train --data DATA --out DIR/run --seed SEED --threads T
     towerkit camera add CAMERA --model DIR/run --data DATA --out DIR/run-added --seed SEED --threads T
 
-The ratio is add-camera over training, both measured in this run, so a busy machine moves both. The reference
+Two ratios of add-camera over training, both measured in this run (a busy machine moves both): the processes'
+wall times, and the work alone (add_camera's own clock over the training phases' seconds: no interpreter start,
+imports or data loading, which a 15-second command cannot amortise as a 5-minute one does). The reference
 workload (benchmarks/reference.py) is timed before, between and after, and the load average is recorded with
 each, because the two cores are shared.
 """
@@ -81,6 +83,8 @@ def main() -> None:
         "add_camera_process_s": round(add_wall, 1), "add_camera_seconds": report.get("seconds"),
         "add_camera_stages": report.get("stages"), "add_camera_min_box_width_px": report.get("min_box_width_px"),
         "add_camera_over_train_process": round(add_wall / train_wall, 4),
+        # the work alone: add_camera's own clock over the training phases' (no interpreter start, imports, loading)
+        "add_camera_over_train_phases": round(float(report.get("seconds") or 0.0) / max(sum(phases.values()), 1e-9), 4),
         "train_test_euclidean_m": [round(b["euclidean_m_mean"], 2) for b in trained["metrics"]["test"]["bins"]],
         "with_camera_test_euclidean_m": [round(b["euclidean_m_mean"], 2) for b in report["with_camera"]["bins"]],
         "train_process_ref": clock.ratio(train_wall * 1000.0), "add_camera_process_ref": clock.ratio(add_wall * 1000.0),
