@@ -226,3 +226,131 @@ def test_the_fleet_stage_s_tracked_rows_and_bound_fields_on_one_approach():
     first = bounds["(0,2]"]
     assert first["fleet_prior_m"] >= first["known_m"] and first["posterior_fleet_prior_m"] >= 0.99 * first["posterior_known_m"]
     assert "span-height" in size_state_words(prior)
+
+
+def _bank_run(bank, samples, seeds: np.ndarray):
+    positions, best = np.full((len(samples), 3), np.nan), np.full(len(samples), -1)
+    estimates = []
+    for i in range(len(samples)):
+        estimate = bank.step(float(samples.t_s[i]), samples.boxes_px[i], samples.detected[i], seeds[i],
+                             np.array([40.0, 4.0]), 300.0)
+        positions[i], best[i] = estimate.position_m, bank.best
+        estimates.append(estimate)
+    return positions, best, estimates
+
+
+def test_a_hull_bank_of_one_member_is_that_filter_and_reports_its_box_likelihood():
+    from towerkit.track.box_ekf import HullBank
+
+    geometry = wsss_geometry()
+    samples = eval_set(seeds=(1,)).with_any_detection()
+    samples = samples.take(np.arange(min(len(samples), 120)))
+    rng = np.random.default_rng(0)
+    seeds = samples.runway_m[:, :2] + rng.normal(size=(len(samples), 2)) * np.array([40.0, 4.0])
+    projector = geometry.projector()
+    ekf = BoxEkf(projector, geometry.frame.runway.course_deg, geometry.assumed_pitch_deg, geometry.noise)
+    alone = [ekf.step(float(samples.t_s[i]), samples.boxes_px[i], samples.detected[i], seeds[i],
+                      np.array([40.0, 4.0]), 300.0) for i in range(len(samples))]
+    bank = HullBank([(projector, geometry.assumed_pitch_deg, BoxEkfConfig())], geometry.frame.runway.course_deg,
+                    geometry.noise)
+    positions, best, banked = _bank_run(bank, samples, seeds)
+    np.testing.assert_array_equal(positions, np.array([e.position_m for e in alone]))
+    assert (best == 0).all() and [e.status for e in banked] == [e.status for e in alone]
+    assert alone[0].status == "init" and alone[0].log_likelihood is None
+    # beside a hull far too large (an A333's, size fixed) the right one wins from the start; the wrong one is pruned
+    from towerkit.sim.flight.aircraft import aircraft_type
+
+    wrong = BoxProjector.build(projector.frame, projector.cameras, aircraft_type("A333").box_points_body())
+    pair = HullBank([(projector, geometry.assumed_pitch_deg, BoxEkfConfig()),
+                     (wrong, geometry.assumed_pitch_deg, BoxEkfConfig())], geometry.frame.runway.course_deg,
+                    geometry.noise, prune_log=30.0)
+    paired, best_pair, _ = _bank_run(pair, samples, seeds)
+    np.testing.assert_array_equal(paired, positions)
+    assert (best_pair == 0).all() and pair.active.tolist() == [True, False] and pair.scores[0] > pair.scores[1] + 30.0
+    tracked = [e.log_likelihood for e in alone if e.status == "tracking"]
+    assert tracked and all(np.isfinite(tracked))
+    with pytest.raises(ValueError):
+        HullBank([], 0.0, geometry.noise)
+
+
+def test_fleet_hull_bank_has_one_hull_per_class_the_trained_type_s_for_its_own():
+    from towerkit.evaluate.box_ekf import fleet_hull_bank
+    from towerkit.evaluate.size_bound import fleet_span_height_prior
+    from towerkit.sim.flight.aircraft import aircraft_type
+
+    counts = {"A320": 2, "B738": 2, "E190": 1, "A333": 1, "A359": 1, "B789": 1}
+    prior = fleet_span_height_prior(counts)
+    bank = fleet_hull_bank(counts, "b738", BoxEkfConfig(), prior)
+    assert [h.code for h in bank.hulls] == ["B738", "E190", "A333"]  # trained class first; A333: the central wide-body
+    np.testing.assert_allclose(np.exp(bank.log_priors), [4 / 8, 1 / 8, 3 / 8])
+    for hull, config in zip(bank.hulls, bank.configs):
+        assert config.size_state and config.size_axes == "span-height"
+        assert config.size_prior_log + math.log(hull.span_m) == pytest.approx(prior[0])
+        assert config.size_height_prior_log + math.log(hull.height_m) == pytest.approx(prior[2])
+    assert [h.code for h in fleet_hull_bank({"A359": 3, "B789": 1}, "A320", BoxEkfConfig(), prior).hulls] == ["A359"]
+    assert aircraft_type("A333").span_m > 50.0
+    with pytest.raises(ValueError):
+        fleet_hull_bank({"B738": 0}, "B738", BoxEkfConfig(), prior)
+
+
+def test_the_hull_bank_reads_a_wide_body_through_a_wide_body_s_shape():
+    """An A359 told to nobody: the B738 hull scaled to its span and height still puts its wing tips and fin where a
+    narrow-body has them, and reads the range short near the runway; the bank's boxes pick the wide-body hull (the
+    fleet's A333) and its error there is the smaller (one 2 fps approach: far less evidence than 30 fps gives)."""
+    from dataclasses import replace
+
+    from towerkit.evaluate.box_ekf import fleet_hull_bank, with_span_height_state
+    from towerkit.evaluate.size_bound import fleet_span_height_prior
+    from towerkit.sim.flight.aircraft import aircraft_type
+    from towerkit.sim.flight.fleet import DEFAULT_FLEET
+    from towerkit.track.box_ekf import HullBank
+
+    hull = aircraft_type("B738")
+    geometry = replace(wsss_geometry(), aircraft=hull)
+    samples = eval_set(seeds=(1,), aircraft_code="A359").with_any_detection()
+    rng = np.random.default_rng(0)
+    seeds = samples.runway_m[:, :2] + rng.normal(size=(len(samples), 2)) * np.array([40.0, 4.0])
+    counts = {c: 1 for c in DEFAULT_FLEET.codes}
+    prior = fleet_span_height_prior(counts)
+    spec = fleet_hull_bank(counts, "B738", BoxEkfConfig(), prior)
+    base = geometry.projector()
+    members = [(BoxProjector.build(base.frame, base.cameras, h.box_points_body()),
+                h.angle_of_attack_deg - geometry.frame.runway.ils.glide_slope_deg, c)
+               for h, c in zip(spec.hulls, spec.configs)]
+    bank = HullBank(members, geometry.frame.runway.course_deg, geometry.noise, list(spec.log_priors), spec.prune_log)
+    positions, best, _ = _bank_run(bank, samples, seeds)
+    narrow, _ = _run(base, geometry, samples, seeds, with_span_height_state(BoxEkfConfig(), hull.span_m, hull.height_m, prior))
+    near = distance_bin_index(samples.dtt_nm) == 0
+    assert spec.hulls[best[-1]].code == "A333" and np.mean(best[near] == best[-1]) > 0.9
+    error = {name: np.nanmean(np.hypot(*(p[near, :2] - samples.runway_m[near, :2]).T))
+             for name, p in (("bank", positions), ("narrow", narrow))}
+    assert error["bank"] < 0.9 * error["narrow"], error
+
+
+def test_the_fleet_stage_s_no_type_row_runs_the_hull_bank():
+    from dataclasses import replace
+
+    from towerkit.evaluate.box_ekf import fleet_hull_bank
+    from towerkit.evaluate.size_bound import fleet_span_height_prior
+    from towerkit.sim.flight.aircraft import aircraft_type
+    from towerkit.track import MeasurementNoise
+    from towerkit.workflows.fleet import method_names, size_state_words, tracked_rows
+
+    geometry = replace(wsss_geometry(), aircraft=aircraft_type("A333"))
+    samples = eval_set(seeds=(1,), aircraft_code="A333").with_any_detection()
+    samples = samples.take(np.arange(min(len(samples), 80)))
+    rng = np.random.default_rng(1)
+    seeds = np.hstack([samples.runway_m[:, :2] + rng.normal(size=(len(samples), 2)) * np.array([40.0, 4.0]),
+                       samples.runway_m[:, 2:]])
+    estimate = score("seeds", geometry.frame, samples, seeds)
+    noise = MeasurementNoise(bins_nm=(10.0,), along_sigma_m=(40.0,), cross_sigma_m=(4.0,), source="test")
+    counts = {"B738": 1, "A333": 1, "A359": 1}
+    prior = fleet_span_height_prior(counts)
+    bank = fleet_hull_bank(counts, "B738", BoxEkfConfig(), prior)
+    names = method_names("learned")
+    rows = tracked_rows(names, geometry, aircraft_type("B738"), samples, estimate, estimate, (noise, noise),
+                        BoxEkfConfig(), prior, bank)
+    row = rows[names["tracked_without_type"]]
+    assert "one filter per hull of the fleet's classes (B738, A333" in row.metrics.description
+    assert np.isfinite(row.pred_runway_m[5:]).all()
+    assert "(B738, A333)" in size_state_words(prior, bank) and "hull" not in size_state_words(prior)

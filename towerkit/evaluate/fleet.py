@@ -12,11 +12,12 @@ The check (issue 17's "done when"): without the type input, no type and no bin w
 single-type figure, the single-type model trained with the same schedule on its own type's nominal test.
 
 Over time (when the suite tracks): the box EKF with the type (seeded by the reference + type input, the type's hull)
-and the box EKF without it (seeded by the fleet-trained model, the trained type's hull with a size state whose prior
-is the fleet mix's log-span mean and spread: towerkit.track.box_ekf); the tracked check holds the second within the
-same ratio of the first. Beside them each bin carries the per-frame Cramer-Rao bound with the type known, with the
-size unknown and no prior, and with the fleet prior (towerkit.evaluate.size_bound), and the bound over time: how far
-the per-frame check is from what any estimator without a trajectory prior could reach.
+and the box EKF without it (seeded by the fleet-trained model: a bank of filters, one per hull of the fleet's type
+classes, each with a span-height size state whose prior is the fleet mix's, the output the member whose boxes fit
+best: towerkit.track.box_ekf.HullBank, towerkit.evaluate.box_ekf.fleet_hull_bank); the tracked check holds the
+second within the same ratio of the first. Beside them each bin carries the per-frame Cramer-Rao bound with the
+type known, with the size unknown and no prior, and with the fleet prior (towerkit.evaluate.size_bound), and the
+bound over time: how far the per-frame check is from what any estimator without a trajectory prior could reach.
 
 Pure: the result models and the checks; towerkit.workflows.fleet simulates, trains and scores.
 """

@@ -29,6 +29,11 @@ one camera's width too. The shape (the hull's proportions, pitch) stays the hull
 "span-height": then two states scale the hull, one its horizontal extents (body x and y: length and span) and one
 its vertical (body z: height), with a joint prior (the fleet's log span and log height: means, sigmas and their
 correlation), so a narrow-body hull can take a wide-body's flatter proportions.
+
+Hull bank (`HullBank`): scaled, a hull keeps its shape (where its wing tips, engines and fin sit relative to its
+reference point), and a narrow-body's shape read as a wide-body's puts the range a few metres off near the runway.
+The bank runs one filter per hull (a tower's fleet's shapes, each with its size state) on the same frames and
+outputs the one whose boxes it has explained best (the summed box log-likelihoods plus a log prior).
 """
 
 from __future__ import annotations
@@ -118,6 +123,10 @@ class BoxEkfEstimate:
     status: str
     state: np.ndarray | None = None
     covariance: np.ndarray | None = None
+    #: This step's box log-likelihood under the prediction, log N(y; 0, S) with the normalised innovation capped at
+    #: the gate (a rejected frame counts as one at the gate); None when no box was compared (init, coast, reseed,
+    #: lost). A bank of filters with different hulls compares its members by it (HullBank).
+    log_likelihood: float | None = None
 
     @property
     def size_scale(self) -> float | None:
@@ -198,6 +207,7 @@ class BoxEkf:
         self._accepted_t: float | None = None
         self._disagree = 0
         self._gates: dict[int, float] = {}
+        self._log_likelihood: float | None = None
         self._sizes = 0 if not config.size_state else (2 if config.size_axes == "span-height" else 1)
         self._n = 7 + self._sizes
         self._scaled: tuple[tuple[float, ...], BoxProjector] | None = None
@@ -244,7 +254,8 @@ class BoxEkf:
         if self._x is None or self._p is None:
             nan = np.full(3, np.nan)
             return BoxEkfEstimate(nan, nan.copy(), status)
-        return BoxEkfEstimate(self._x[:3].copy(), np.sqrt(np.diag(self._p)[:3]), status, self._x.copy(), self._p.copy())
+        return BoxEkfEstimate(self._x[:3].copy(), np.sqrt(np.diag(self._p)[:3]), status, self._x.copy(), self._p.copy(),
+                              self._log_likelihood if status in ("tracking", "rejected") else None)
 
     def step(self, t_s: float, boxes_px: np.ndarray, detected: np.ndarray, seed_m: np.ndarray | None,
              seed_sigma_m: np.ndarray, seed_up_m: float) -> BoxEkfEstimate:
@@ -340,10 +351,55 @@ class BoxEkf:
             s_inv = np.linalg.inv(s)
         except np.linalg.LinAlgError:
             return "coast"
-        if float(y @ s_inv @ y) > self._gate(y.size):
+        nis, gate = float(y @ s_inv @ y), self._gate(y.size)
+        self._log_likelihood = -0.5 * (min(nis, gate) + float(np.linalg.slogdet(s)[1]) + y.size * math.log(2.0 * math.pi))
+        if nis > gate:
             return "rejected"
         gain = self._p @ h.T @ s_inv
         self._x = self._x + gain @ y
         identity_minus = np.eye(n) - gain @ h
         self._p = identity_minus @ self._p @ identity_minus.T + gain @ r @ gain.T  # Joseph form: stays symmetric PSD
         return "tracking"
+
+
+class HullBank:
+    """Box EKFs of one aircraft over the same frames, one per hull (the shapes of a fleet's types, each with its
+    size state), whose output is the member that has explained the boxes best so far.
+
+    Why: a size state scales a hull, it does not change its shape; a narrow-body hull scaled to a wide-body's span
+    and height still puts its wing tips, engines and fin where a narrow-body has them, and the box's centre and
+    aspect then read a few metres off in range near the runway (docs/TRAINING.md, "Hull bank"). A
+    tower that does not know the type knows the shapes its fleet can show: each member carries one (`members`:
+    projector of the hull, the type's approach pitch, the filter's configuration with its size state), the boxes
+    decide between them. Each member's score is its log prior (`log_priors`, e.g. the log share of its shape's
+    types in the training split) plus the sum of its box log-likelihoods (`BoxEkfEstimate.log_likelihood`) over
+    the frames every member compared (so a member that restarts or coasts gains nothing from not being compared);
+    the estimate is the best-scoring member's (ties: the first). A member whose score falls more than `prune_log`
+    below the best is no longer stepped (its shape has lost; it saves the work). Each member restarts on its own
+    rules (BoxEkf.step); the scores run over the whole approach, as the shape they compare does not change.
+    """
+
+    def __init__(self, members: list[tuple[BoxProjector, float, BoxEkfConfig]], course_deg: float, noise: BoxNoise,
+                 log_priors: list[float] | None = None, prune_log: float | None = None) -> None:
+        if not members:
+            raise ValueError("a hull bank needs at least one member")
+        self.filters = [BoxEkf(projector, course_deg, pitch_deg, noise, config) for projector, pitch_deg, config in members]
+        self.scores = np.array(log_priors if log_priors is not None else np.zeros(len(members)), np.float64)
+        if self.scores.shape != (len(members),):
+            raise ValueError("one log prior per member")
+        self.prune_log = prune_log
+        self.active = np.ones(len(members), bool)
+        self.best = int(np.argmax(self.scores))
+
+    def step(self, t_s: float, boxes_px: np.ndarray, detected: np.ndarray, seed_m: np.ndarray | None,
+             seed_sigma_m: np.ndarray, seed_up_m: float) -> BoxEkfEstimate:
+        """BoxEkf.step of every active member; the best-scoring member's estimate (`self.best` its index)."""
+        live = np.flatnonzero(self.active)
+        estimates = {int(k): self.filters[k].step(t_s, boxes_px, detected, seed_m, seed_sigma_m, seed_up_m) for k in live}
+        logs = [estimates[int(k)].log_likelihood for k in live]
+        if len(live) > 1 and all(v is not None for v in logs):
+            self.scores[live] += np.asarray(logs, np.float64)
+        self.best = int(live[np.argmax(self.scores[live])])
+        if self.prune_log is not None:
+            self.active &= self.scores >= self.scores[self.best] - self.prune_log
+        return estimates[self.best]

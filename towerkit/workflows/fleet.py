@@ -22,6 +22,7 @@ from pydantic import BaseModel, ConfigDict
 
 from towerkit.descriptors import Registry
 from towerkit.evaluate.bootstrap import MethodIntervals, method_intervals
+from towerkit.evaluate.box_ekf import fleet_hull_bank
 from towerkit.evaluate.fleet import FleetReport, fleet_report, fleet_type_result, two_camera_means
 from towerkit.evaluate.samples import load_eval_set
 from towerkit.evaluate.size_bound import fleet_size_prior, fleet_span_height_prior
@@ -86,12 +87,13 @@ def seed_noise_of(run_dir: Path, tracker: Any) -> Any:
 def tracked_rows(names: Mapping[str, str], typed_geometry: Any, hull: Any, samples: Any, with_type: Any,
                  fleet_estimate: Any, seed_noise: tuple[Any, Any], ekf: Any,
                  size_prior: tuple[float, float] | tuple[float, float, float, float, float],
-                 ) -> dict[str, Any]:
+                 bank: Any = None) -> dict[str, Any]:
     """The two box EKF rows of one type: with the type (its hull, seeded by the reference + type input) and
     without it (the `hull` type's hull with the size state, seeded by the fleet model); `size_prior` = (mean log
     span, sigma): the uniform size state, or (mean log span, sigma, mean log height, sigma, correlation): the
-    span-height one (the fleet stage's, chosen on the development seed: docs/TRAINING.md); `seed_noise` =
-    (reference's, fleet run's) seed sigma tables."""
+    span-height one; `seed_noise` = (reference's, fleet run's) seed sigma tables. With `bank`
+    (towerkit.evaluate.box_ekf.HullBankSpec: the fleet stage's, chosen on the development seed: docs/TRAINING.md)
+    the no-type row is a hull bank of span-height filters instead (`hull` and `size_prior` unused for it)."""
     from dataclasses import replace
 
     from towerkit.evaluate.box_ekf import box_ekf_result, with_size_state, with_span_height_state
@@ -103,7 +105,7 @@ def tracked_rows(names: Mapping[str, str], typed_geometry: Any, hull: Any, sampl
         names["tracked_with_type"]: box_ekf_result(typed_geometry, samples, with_type, seed_noise[0], ekf,
                                                    names["tracked_with_type"])[0],
         names["tracked_without_type"]: box_ekf_result(untyped_geometry, samples, fleet_estimate, seed_noise[1], sized,
-                                                      names["tracked_without_type"])[0],
+                                                      names["tracked_without_type"], bank)[0],
     }
 
 
@@ -164,11 +166,12 @@ def run_fleet(
     counts = size_prior_counts(fleet_data, fleet_run)
     size_prior = fleet_size_prior(counts)
     shape_prior = fleet_span_height_prior(counts)  # the tracked row's span-height size state
+    hull = aircraft_type(trained)
+    bank = fleet_hull_bank(counts, hull.code, options.box_ekf, shape_prior) if options.box_ekf is not None else None
     # each run's own validation table seeds its track (seed_noise_of), so no sigma table is needed in `options`
     tracked = options.track and options.box_ekf is not None
     seeds = ((seed_noise_of(Path(models[reference]), options.tracker), seed_noise_of(fleet_run, options.tracker))
              if tracked else None)
-    hull = aircraft_type(trained)
     if not tracked:
         names = {k: v for k, v in names.items() if not k.startswith("tracked_")}
     results = []
@@ -193,7 +196,7 @@ def run_fleet(
         }
         if seeds is not None and samples.t_s is not None and typed_geometry.profile_up_m is not None:
             scored.update(tracked_rows(names, typed_geometry, hull, samples, scored[names["with_type"]],
-                                       scored[names["fleet"]], seeds, options.box_ekf, shape_prior))
+                                       scored[names["fleet"]], seeds, options.box_ekf, shape_prior, bank))
         bounds = type_bounds(typed_geometry, samples, size_prior[1], options.tracker) if options.bound else None
         rows: list[MethodIntervals] = [method_intervals(name, r.errors.euclidean_m, samples.scenario_id, samples.dtt_nm, code)
                                        for name, r in scored.items()]
@@ -208,14 +211,16 @@ def run_fleet(
         progress("done", len(config.mix.codes) + 1, len(config.mix.codes) + 1)
     return fleet_report(config.mix.types, trained, str(fleet_data), str(fleet_run), names, nominal_rows, results,
                         time.perf_counter() - started, (math.exp(size_prior[0]), size_prior[1]),
-                        size_state_words(shape_prior))
+                        size_state_words(shape_prior, bank))
 
 
-def size_state_words(prior: tuple[float, float, float, float, float]) -> str:
-    """The fleet report's words for the no-type track's span-height size state and its prior."""
+def size_state_words(prior: tuple[float, float, float, float, float], bank: Any = None) -> str:
+    """The fleet report's words for the no-type track's span-height size state and its prior (and its hull bank)."""
     ms, ss, mh, sh, rho = prior
-    return (f"span-height size state, prior span {math.exp(ms):.1f} m (log sigma {ss:.3f}), height {math.exp(mh):.1f} m "
-            f"(log sigma {sh:.3f}), correlation {rho:.3f}, from the fleet run's training split")
+    hulls = "" if bank is None else (f"one filter per hull of the fleet's classes ({', '.join(h.code for h in bank.hulls)}), "
+                                     "the best-fitting one's output, each with the ")
+    return (f"{hulls}span-height size state, prior span {math.exp(ms):.1f} m (log sigma {ss:.3f}), height "
+            f"{math.exp(mh):.1f} m (log sigma {sh:.3f}), correlation {rho:.3f}, from the fleet run's training split")
 
 
 def with_fleet(output: SuiteOutput, fleet: FleetReport) -> SuiteOutput:
