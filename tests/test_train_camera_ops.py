@@ -263,3 +263,15 @@ def test_relative_model_positions_with_a_new_camera_before_its_network_trains(da
     assert model.calibration[NEW_ID].geometry.pose_correction.abs().max() > 0.0  # trained by add-camera
     for camera_id in ("wsss-cam1", "wsss-cam2"):  # the others' corrections stay at zero (frozen)
         assert model.calibration[camera_id].geometry.pose_correction.abs().max() == 0.0
+
+
+def test_benchmark_budget_reads_what_each_add_camera_stage_ran(added):
+    """The benchmark's `runs[]` budget of an add-camera run comes from the stages it recorded (issue 15: stage 2
+    may be skipped), not from the planned epochs."""
+    from towerkit.workflows.benchmark import run_budget
+
+    budget = run_budget(added.run_dir)["add_camera"][NEW_ID]
+    assert budget["planned"] is False
+    assert budget["stage1_frame_sets"] == added.calibration_phase.epochs_run * QUICK_ADD.calibration_samples_per_epoch
+    assert budget["stopped"] == [added.calibration_phase.stopped, added.phase.stopped]
+    assert 0.0 < budget["seconds"] <= added.seconds
