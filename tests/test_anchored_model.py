@@ -211,19 +211,23 @@ def test_train_command_default_anchor_is_the_network_default():
     assert DEFAULT_ANCHOR.value == NetworkConfig().anchor
 
 
+def _two_view_features(model: PositionModel, flown) -> tuple[torch.Tensor, torch.Tensor]:
+    """The features of the flown approach's frames both cameras saw, and their all-true used mask."""
+    boxes, visible, _, _ = flown
+    rows = visible.all(axis=1)
+    used = torch.ones(int(rows.sum()), 2, dtype=torch.bool)
+    return model.features(torch.tensor(boxes[rows], dtype=torch.float32), used), used
+
+
 def test_relative_correction_cannot_see_where_the_aircraft_is(registry, wsss, flown):
     """Move every view's geometry by the same offset (an aircraft 30 m higher seen consistently by both cameras):
     the "relative" model's correction is unchanged, so its estimate moves by exactly that offset; the "geometric"
     model's correction reads absolute features and changes."""
-    boxes, visible, _, _ = flown
-    rows = visible.all(axis=1)
     shift = torch.tensor([0.0, 0.0, 30.0 / 5000.0])
     for anchor, invariant in (("relative", True), ("geometric", False)):
         model = _anchored_model(registry, wsss, flown, seed=3, anchor=anchor)
         with torch.no_grad():
-            b = torch.tensor(boxes[rows], dtype=torch.float32)
-            used = torch.ones(int(rows.sum()), 2, dtype=torch.bool)
-            features = model.features(b, used)
+            features, used = _two_view_features(model, flown)
             moved = features.clone()
             moved[..., -GEOMETRIC_DIMS:-GEOMETRIC_DIMS + 3] += shift
             base = model.estimator(features, used) - fuse_views(features[..., -GEOMETRIC_DIMS:], used)[:, :2]
@@ -236,8 +240,6 @@ def test_reads_learned_features_says_whether_the_learned_part_moves_the_estimate
     """Add-camera skips its alignment stage when `reads_learned_features` is false (issue 15): the claim must be
     the estimator's behaviour. Replace every view's learned features with noise: only the estimators that say they
     read them change their estimate."""
-    boxes, visible, _, _ = flown
-    rows = visible.all(axis=1)
     for anchor in ("relative", "geometric", "none"):
         if anchor == "none":
             model = PositionModel(NetworkConfig(calibration_hidden=(8,), feature_dim=8, lstm_hidden=8, anchor="none"),
@@ -245,9 +247,7 @@ def test_reads_learned_features_says_whether_the_learned_part_moves_the_estimate
         else:
             model = _anchored_model(registry, wsss, flown, seed=3, anchor=anchor)
         with torch.no_grad():
-            b = torch.tensor(boxes[rows], dtype=torch.float32)
-            used = torch.ones(int(rows.sum()), 2, dtype=torch.bool)
-            features = model.features(b, used)
+            features, used = _two_view_features(model, flown)
             noisy = features.clone()
             learned = model.config.feature_dim
             noisy[..., :learned] = torch.randn(noisy[..., :learned].shape, generator=torch.Generator().manual_seed(1))

@@ -158,23 +158,32 @@ def test_tracked_fleet_bins_and_their_check_follow_from_the_numbers():
     assert fleet_bins(per_frame, typed, single)[0].tracked_ratio is None
 
 
-def test_a_wide_body_seen_through_a_narrow_body_hull_needs_the_height_state():
-    """An A333 through the B738 hull: one uniform scale cannot give it the flatter proportions (h/w 0.28 against
-    0.36); the span-height state with the fleet's joint prior learns both and locates it near the typed filter."""
+def _through_the_b738_hull(code: str):
+    """An approach flown by `code` seen through the B738 hull (the geometry a tower not told the type has), its
+    noisy seeds, and the default mix's counts and joint span-height prior."""
     from dataclasses import replace
 
-    from towerkit.evaluate.box_ekf import with_size_state, with_span_height_state
     from towerkit.evaluate.size_bound import fleet_span_height_prior
     from towerkit.sim.flight.aircraft import aircraft_type
     from towerkit.sim.flight.fleet import DEFAULT_FLEET
 
-    wide, hull = aircraft_type("A333"), aircraft_type("B738")
+    hull = aircraft_type("B738")
     geometry = replace(wsss_geometry(), aircraft=hull)
-    samples = eval_set(seeds=(1,), aircraft_code="A333").with_any_detection()
+    samples = eval_set(seeds=(1,), aircraft_code=code).with_any_detection()
     rng = np.random.default_rng(0)
     seeds = samples.runway_m[:, :2] + rng.normal(size=(len(samples), 2)) * np.array([40.0, 4.0])
     counts = {c: 1 for c in DEFAULT_FLEET.codes}
-    joint = fleet_span_height_prior(counts)
+    return hull, geometry, samples, seeds, counts, fleet_span_height_prior(counts)
+
+
+def test_a_wide_body_seen_through_a_narrow_body_hull_needs_the_height_state():
+    """An A333 through the B738 hull: one uniform scale cannot give it the flatter proportions (h/w 0.28 against
+    0.36); the span-height state with the fleet's joint prior learns both and locates it near the typed filter."""
+    from towerkit.evaluate.box_ekf import with_size_state, with_span_height_state
+    from towerkit.sim.flight.aircraft import aircraft_type
+
+    wide = aircraft_type("A333")
+    hull, geometry, samples, seeds, _, joint = _through_the_b738_hull("A333")
     assert joint[4] > 0.9  # across the mix, height grows with span
     uniform = with_size_state(BoxEkfConfig(), hull.span_m, joint[0], joint[1])
     both = with_span_height_state(BoxEkfConfig(), hull.span_m, hull.height_m, joint)
@@ -297,27 +306,14 @@ def test_the_hull_bank_reads_a_wide_body_through_a_wide_body_s_shape():
     """An A359 told to nobody: the B738 hull scaled to its span and height still puts its wing tips and fin where a
     narrow-body has them, and reads the range short near the runway; the bank's boxes pick the wide-body hull (the
     fleet's A333) and its error there is the smaller (one 2 fps approach: far less evidence than 30 fps gives)."""
-    from dataclasses import replace
-
-    from towerkit.evaluate.box_ekf import fleet_hull_bank, with_span_height_state
-    from towerkit.evaluate.size_bound import fleet_span_height_prior
-    from towerkit.sim.flight.aircraft import aircraft_type
-    from towerkit.sim.flight.fleet import DEFAULT_FLEET
+    from towerkit.evaluate.box_ekf import fleet_hull_bank, hull_bank_members, with_span_height_state
     from towerkit.track.box_ekf import HullBank
 
-    hull = aircraft_type("B738")
-    geometry = replace(wsss_geometry(), aircraft=hull)
-    samples = eval_set(seeds=(1,), aircraft_code="A359").with_any_detection()
-    rng = np.random.default_rng(0)
-    seeds = samples.runway_m[:, :2] + rng.normal(size=(len(samples), 2)) * np.array([40.0, 4.0])
-    counts = {c: 1 for c in DEFAULT_FLEET.codes}
-    prior = fleet_span_height_prior(counts)
+    hull, geometry, samples, seeds, counts, prior = _through_the_b738_hull("A359")
     spec = fleet_hull_bank(counts, "B738", BoxEkfConfig(), prior)
     base = geometry.projector()
-    members = [(BoxProjector.build(base.frame, base.cameras, h.box_points_body()),
-                h.angle_of_attack_deg - geometry.frame.runway.ils.glide_slope_deg, c)
-               for h, c in zip(spec.hulls, spec.configs)]
-    bank = HullBank(members, geometry.frame.runway.course_deg, geometry.noise, list(spec.log_priors), spec.prune_log)
+    bank = HullBank(hull_bank_members(spec, geometry, base), geometry.frame.runway.course_deg, geometry.noise,
+                    list(spec.log_priors), spec.prune_log)
     positions, best, _ = _bank_run(bank, samples, seeds)
     narrow, _ = _run(base, geometry, samples, seeds, with_span_height_state(BoxEkfConfig(), hull.span_m, hull.height_m, prior))
     near = distance_bin_index(samples.dtt_nm) == 0

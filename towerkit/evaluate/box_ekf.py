@@ -99,6 +99,21 @@ def fleet_hull_bank(counts: Mapping[str, int], trained: str, config: BoxEkfConfi
     return HullBankSpec(tuple(hulls), tuple(configs), tuple(log_priors), prune_log)
 
 
+def hull_bank_members(bank: HullBankSpec, geometry: "Geometry", projector: BoxProjector | None = None
+                      ) -> list[tuple[BoxProjector, float, BoxEkfConfig]]:
+    """HullBank's members for `bank` over `geometry`'s cameras: each hull's projector (the cameras of `projector`,
+    built once), the pitch it flies (`Geometry.assumed_pitch_deg` with that hull) and its filter configuration."""
+    from dataclasses import replace
+
+    cameras = (projector or geometry.projector()).cameras
+    members = []
+    for hull, config in zip(bank.hulls, bank.configs):
+        flown = replace(geometry, aircraft=hull)
+        members.append((BoxProjector.build(geometry.frame, cameras, hull.box_points_body()), flown.assumed_pitch_deg,
+                        config))
+    return members
+
+
 def box_ekf_positions(geometry: "Geometry", samples: EvalSet, learned: MethodResult, seed_noise: MeasurementNoise,
                       config: BoxEkfConfig = BoxEkfConfig(), bank: HullBankSpec | None = None
                       ) -> tuple[np.ndarray, np.ndarray]:
@@ -111,10 +126,7 @@ def box_ekf_positions(geometry: "Geometry", samples: EvalSet, learned: MethodRes
     if geometry.profile_up_m is None:
         raise ValueError("the box EKF starts a track at the runway's nominal profile height: the geometry has none")
     projector = geometry.projector()
-    members = None if bank is None else [
-        (BoxProjector.build(geometry.frame, projector.cameras, hull.box_points_body()),
-         hull.angle_of_attack_deg - geometry.frame.runway.ils.glide_slope_deg, member_config)
-        for hull, member_config in zip(bank.hulls, bank.configs)]
+    members = None if bank is None else hull_bank_members(bank, geometry, projector)
     out = np.full((len(samples), 3), np.nan)
     status = np.full(len(samples), "lost", dtype=object)
     seeds = learned.pred_runway_m
