@@ -12,7 +12,7 @@ from towerkit.evaluate.accuracy import score
 from towerkit.evaluate.box_ekf import BOX_EKF, box_ekf_positions, box_ekf_result
 from towerkit.evaluate.stats import distance_bin_index
 from towerkit.track import MeasurementNoise
-from towerkit.track.box_ekf import coordinated_turn
+from towerkit.track.box_ekf import BoxEkf, BoxEkfConfig, coordinated_turn
 
 from .evaluate_helpers import eval_set, wsss_geometry
 
@@ -74,3 +74,25 @@ def test_a_wild_first_seed_is_recovered_from():
     settled = samples.t_s > samples.t_s[0] + 30.0
     assert np.nanmedian(error[settled]) < 20.0
     assert {"reseed", "rejected"} & set(status.tolist()) or error[5] < 100.0
+
+
+def test_the_iterated_update_lands_a_far_seed_on_the_boxes_with_an_honest_sigma():
+    """A track started 4 km off its aircraft at 10 NM (a fleet model's seed can be; its sigma says 1 km): one
+    linear update stops about 670 m short claiming a 114 m sigma and the next frames are gated out; relinearising
+    while the step is large lands within its sigma and keeps the following frames."""
+    geometry = wsss_geometry()
+    samples = eval_set(seeds=(1,)).with_any_detection()
+    start = int(np.flatnonzero(samples.detected.all(axis=1) & (samples.dtt_nm > 9.0))[0])
+    sigma = np.array([1000.0, 100.0])
+    up = float(geometry.profile_up_m(np.array([samples.runway_m[start, 0] + 4000.0]))[0])
+    landed = {}
+    for iterations in (1, BoxEkfConfig().max_iterations):
+        ekf = BoxEkf(geometry.projector(), geometry.frame.runway.course_deg, geometry.assumed_pitch_deg, geometry.noise,
+                     BoxEkfConfig(max_iterations=iterations))
+        steps = [ekf.step(float(samples.t_s[k]), samples.boxes_px[k], samples.detected[k],
+                          samples.runway_m[k, :2] + np.array([4000.0, 0.0]), sigma, up) for k in range(start, start + 3)]
+        error = steps[1].position_m[0] - samples.runway_m[start + 1, 0]
+        landed[iterations] = (abs(error), abs(error) / steps[1].sigma_m[0], [s.status for s in steps[1:]])
+    plain, iterated = landed[1], landed[BoxEkfConfig().max_iterations]
+    assert plain[1] > 4.0 and plain[2][1] == "rejected"  # short of the aircraft and sure of it: the next box is gated out
+    assert iterated[0] < 250.0 and iterated[1] < 2.0 and iterated[2] == ["tracking", "tracking"]

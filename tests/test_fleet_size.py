@@ -305,7 +305,8 @@ def test_fleet_hull_bank_has_one_hull_per_class_the_trained_type_s_for_its_own()
 def test_the_hull_bank_reads_a_wide_body_through_a_wide_body_s_shape():
     """An A359 told to nobody: the B738 hull scaled to its span and height still puts its wing tips and fin where a
     narrow-body has them, and reads the range short near the runway; the bank's boxes pick the wide-body hull (the
-    fleet's A333) and its error there is the smaller (one 2 fps approach: far less evidence than 30 fps gives)."""
+    fleet's A333) before the last NM and its error there is the smaller (one 2 fps approach: far less evidence than
+    30 fps gives)."""
     from towerkit.evaluate.box_ekf import fleet_hull_bank, hull_bank_members, with_span_height_state
     from towerkit.track.box_ekf import HullBank
 
@@ -317,7 +318,8 @@ def test_the_hull_bank_reads_a_wide_body_through_a_wide_body_s_shape():
     positions, best, _ = _bank_run(bank, samples, seeds)
     narrow, _ = _run(base, geometry, samples, seeds, with_span_height_state(BoxEkfConfig(), hull.span_m, hull.height_m, prior))
     near = distance_bin_index(samples.dtt_nm) == 0
-    assert spec.hulls[best[-1]].code == "A333" and np.mean(best[near] == best[-1]) > 0.9
+    settled = best[near][np.count_nonzero(near) // 2:]  # the last NM: the choice has settled by then
+    assert spec.hulls[best[-1]].code == "A333" and np.all(settled == best[-1])
     error = {name: np.nanmean(np.hypot(*(p[near, :2] - samples.runway_m[near, :2]).T))
              for name, p in (("bank", positions), ("narrow", narrow))}
     assert error["bank"] < 0.9 * error["narrow"], error

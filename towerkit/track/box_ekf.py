@@ -9,6 +9,14 @@ and the type's shape (towerkit.camera.box_projection.BoxProjector: the geometric
 sequence of boxes (growth, drift, the aspect change in a bank) informs the state directly. The learned estimate
 only starts (and, when it persistently disagrees, restarts) the track.
 
+Iterated update (`BoxEkfConfig.max_iterations`, `iterate_above_m`): a track starts where the learned estimate puts
+it, and at 10 NM a fleet model's estimate can be kilometres off. One linear update from there stops short (the
+boxes' Jacobian at the wrong range) and its covariance claims a precision it does not have, so the next boxes are
+gated out and the filter explains what is left with a wrong speed (the master seed's fleet stage lost one track
+that way). While an update moves the position more than `iterate_above_m`, the update is repeated from the same
+prior, relinearised at the new estimate (Gauss-Newton on the frame's posterior, the iterated EKF); a tracking
+update moves the position centimetres to metres, so only starts, restarts and long coasts pay for it.
+
 State x = (along, cross, up, ground speed V, course chi relative to the runway course (+ to the right), turn
 rate omega, vertical speed), runway frame. Motion: the exact coordinated-turn step
     along += V / omega (sin(chi + omega dt) - sin chi),  cross += V / omega (cos chi - cos(chi + omega dt)),
@@ -88,6 +96,10 @@ class BoxEkfConfig(BaseModel):
     #: `reseed_frames` frames in a row (the filter locked onto a wrong solution).
     reseed_sigma: PositiveFloat = 6.0
     reseed_frames: Annotated[int, Field(ge=1, le=1000)] = 30
+    #: Iterated update: while an update moves the position more than `iterate_above_m`, relinearise at the new
+    #: estimate and update the same prior again, at most `max_iterations` linearisations (1: the plain EKF).
+    iterate_above_m: PositiveFloat = 25.0
+    max_iterations: Annotated[int, Field(ge=1, le=50)] = 6
     #: Start: the seed's position sigma is the learned estimate's (given per frame); the rest of the state's prior.
     initial_up_sigma_m: PositiveFloat = 100.0
     initial_speed_mps: float = 75.0
@@ -320,26 +332,39 @@ class BoxEkf:
             self._scaled = (key, built)
         return self._scaled[1]
 
-    def _update(self, boxes_px: np.ndarray, seen: np.ndarray) -> str:
-        assert self._x is not None and self._p is not None
+    def _linearise(self, x: np.ndarray, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The boxes of the `seen` cameras predicted at state `x` (n, 4) and their Jacobian (4 n, state size), or
+        None where a box cannot be predicted (behind a camera, off every ray)."""
         n = self._n
-        projector = self.projector if n == 7 else self._projector(self._x[7:])
+        projector = self.projector if n == 7 else self._projector(x[7:])
         # the box at the prediction and at a step along each axis, in one projection call (forward differences)
-        positions = self._x[None, :3] + np.vstack([np.zeros(3), np.diag(JACOBIAN_STEPS_M)])
-        boxes = projector.project(positions, self.attitude(self._x, 4)).boxes[:, seen]  # (4, n, 4)
+        positions = x[None, :3] + np.vstack([np.zeros(3), np.diag(JACOBIAN_STEPS_M)])
+        boxes = projector.project(positions, self.attitude(x, 4)).boxes[:, seen]  # (4, n, 4)
         predicted = boxes[0]
         if not np.isfinite(boxes).all():
-            return "coast"
+            return None
         jac = np.moveaxis((boxes[1:] - predicted[None]) / np.asarray(JACOBIAN_STEPS_M)[:, None, None], 0, -1)  # (n, 4, 3)
         h = np.zeros((4 * seen.size, n))
         h[:, :3] = jac.reshape(-1, 3)
         for k in range(7, n):  # d box / d log size: the hull a step larger along that state (forward difference)
-            larger = self._x[7:].copy()
+            larger = x[7:].copy()
             larger[k - 7] += SIZE_STEP
-            grown = self._projector(larger, cache=False).project(self._x[None, :3], self.attitude(self._x, 1)).boxes[0, seen]
+            grown = self._projector(larger, cache=False).project(x[None, :3], self.attitude(x, 1)).boxes[0, seen]
             if not np.isfinite(grown).all():
-                return "coast"
+                return None
             h[:, k] = ((grown - predicted) / SIZE_STEP).reshape(-1)
+        return predicted, h
+
+    def _update(self, boxes_px: np.ndarray, seen: np.ndarray) -> str:
+        """The measurement update of this frame's boxes: gated at the prediction, then iterated (Gauss-Newton on
+        the same prior, relinearised at each new estimate) while a step still moves the position more than
+        `iterate_above_m`: a track started or coasted far from the boxes is pulled onto them in one frame, with the
+        covariance of where it lands, instead of a single linear step that stops short and claims to be sure."""
+        assert self._x is not None and self._p is not None
+        linear = self._linearise(self._x, seen)
+        if linear is None:
+            return "coast"
+        predicted, h = linear
         z = np.asarray(boxes_px, np.float64)[seen].reshape(-1)
         sigma = np.empty_like(predicted)
         sigma[:, :2] = self.noise.centre_sigma_px
@@ -355,9 +380,25 @@ class BoxEkf:
         self._log_likelihood = -0.5 * (min(nis, gate) + float(np.linalg.slogdet(s)[1]) + y.size * math.log(2.0 * math.pi))
         if nis > gate:
             return "rejected"
+        prior = self._x
         gain = self._p @ h.T @ s_inv
-        self._x = self._x + gain @ y
-        identity_minus = np.eye(n) - gain @ h
+        estimate, previous = prior + gain @ y, prior
+        for _ in range(self.config.max_iterations - 1):
+            if float(np.linalg.norm(estimate[:3] - previous[:3])) <= self.config.iterate_above_m:
+                break
+            previous = estimate
+            linear = self._linearise(previous, seen)
+            if linear is None:
+                break
+            at, h_at = linear
+            try:
+                gain_at = self._p @ h_at.T @ np.linalg.inv(h_at @ self._p @ h_at.T + r)
+            except np.linalg.LinAlgError:
+                break
+            estimate = prior + gain_at @ (z - at.reshape(-1) - h_at @ (prior - previous))
+            gain, h = gain_at, h_at
+        self._x = estimate
+        identity_minus = np.eye(self._n) - gain @ h
         self._p = identity_minus @ self._p @ identity_minus.T + gain @ r @ gain.T  # Joseph form: stays symmetric PSD
         return "tracking"
 
