@@ -12,8 +12,8 @@ only starts (and, when it persistently disagrees, restarts) the track.
 Iterated update (`BoxEkfConfig.max_iterations`, `iterate_above_m`): a track starts where the learned estimate puts
 it, and at 10 NM a fleet model's estimate can be kilometres off. One linear update from there stops short (the
 boxes' Jacobian at the wrong range) and its covariance claims a precision it does not have, so the next boxes are
-gated out and the filter explains what is left with a wrong speed (the master seed's fleet stage lost one track
-that way). While an update moves the position more than `iterate_above_m`, the update is repeated from the same
+gated out and the filter explains what is left with a wrong speed (development tracks seeded 1-2 km off were
+lost that way: docs/TRAINING.md, "Track starts far off"). While an update moves the position more than `iterate_above_m`, the update is repeated from the same
 prior, relinearised at the new estimate (Gauss-Newton on the frame's posterior, the iterated EKF); a tracking
 update moves the position centimetres to metres, so only starts, restarts and long coasts pay for it.
 
