@@ -96,3 +96,35 @@ def test_the_iterated_update_lands_a_far_seed_on_the_boxes_with_an_honest_sigma(
     plain, iterated = landed[1], landed[BoxEkfConfig().max_iterations]
     assert plain[1] > 4.0 and plain[2][1] == "rejected"  # short of the aircraft and sure of it: the next box is gated out
     assert iterated[0] < 250.0 and iterated[1] < 2.0 and iterated[2] == ["tracking", "tracking"]
+
+
+def test_a_track_started_on_one_camera_trusts_that_seed_as_the_one_view_table_says():
+    """A two-camera rig's first frame of an approach that one camera alone saw: its estimate reads range from the
+    box width only (7 km off here, as the master's s04 fleet seed was). With the all-frames sigma (650 m, the
+    master's) the triangulated frames after it are gated out until the coasting limit drops the track; with the
+    one-view table's sigma (2 km, about 3x, as the validation tables show) the first of them is accepted and the
+    iterated update lands the track on the boxes."""
+    from dataclasses import replace
+
+    geometry = wsss_geometry()
+    samples = eval_set(seeds=(1,)).with_any_detection()
+    start = int(np.flatnonzero(samples.detected.all(axis=1) & (samples.dtt_nm > 9.0))[0])
+    samples = samples.take(np.arange(start, len(samples)))
+    detected, boxes = samples.detected.copy(), samples.boxes_px.copy()
+    detected[0, 1], boxes[0, 1] = False, np.nan
+    samples = replace(samples, detected=detected, boxes_px=boxes)
+    seeds = _seeds(samples)
+    seeds[0, 0] += 7000.0
+    learned = score("seeds", geometry.frame, samples, seeds)
+    all_frames = MeasurementNoise(bins_nm=(10.0,), along_sigma_m=(650.0,), cross_sigma_m=(50.0,), source="test")
+    one_view = all_frames.model_copy(update={"one_view_along_sigma_m": (2000.0,), "one_view_cross_sigma_m": (150.0,)})
+    first_10_s = samples.t_s < samples.t_s[0] + 10.0
+    outcome = {}
+    for name, table in (("all frames", all_frames), ("one view", one_view)):
+        positions, status = box_ekf_positions(geometry, samples, learned, table)
+        error = np.hypot(*(positions[:, :2] - samples.runway_m[:, :2]).T)
+        outcome[name] = (status, float(np.mean(error[first_10_s][1:])))
+    status, error = outcome["all frames"]
+    assert status[0] == "init" and (status[1:5] == "rejected").all() and error > 1000.0
+    status, error = outcome["one view"]
+    assert status[0] == "init" and (status[1:] == "tracking").mean() > 0.95 and error < 150.0

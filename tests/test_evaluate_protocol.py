@@ -85,8 +85,12 @@ def test_the_sigma_table_never_comes_from_the_test_split(run_dir, dataset, tmp_p
     config = json.loads((run_dir / "config.json").read_text())
     assert "bins" in config["metrics"]["test"] and "val" in config["metrics"]
     assert measurement_noise_from_metrics({"test": config["metrics"]["test"]}) is None
+    # the one-view columns are the validation split's too, and never a table on their own
+    assert measurement_noise_from_metrics({"test": config["metrics"]["test"],
+                                           "val_one_view": config["metrics"]["val_one_view"]}) is None
     output = evaluate_runs({REFERENCE: run_dir}, dataset, None, NO_EXTRAS.model_copy(update={"track": True}), registry())
-    assert output.report.tracker_sigma_source == f"metrics.val (rms x{WHITE_FRACTION:g})"
+    assert output.report.tracker_sigma_source == (f"metrics.val (rms x{WHITE_FRACTION:g}); "
+                                                  "one view: metrics.val_one_view")
     no_val = tmp_path / "run-without-validation"  # as `train --val-scenarios 0` writes it: test metrics only
     shutil.copytree(run_dir, no_val)
     config["metrics"].pop("val")

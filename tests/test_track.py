@@ -138,6 +138,28 @@ def test_sigma_table_from_training_metrics_interpolates_between_bin_centres():
     assert DEFAULT_MEASUREMENT.sigma_m(9.0, 3).shape == (3,)
 
 
+def test_a_one_view_table_is_read_beside_the_all_frames_one_and_never_below_it():
+    def bins(along: float) -> list[dict]:
+        return [{"bin_nm": float(e), "n": 10, "along_m_mean": along * e, "along_m_std": 0.0, "cross_m_mean": 1.0,
+                 "cross_m_std": 0.0, "euclidean_m_mean": 1.2 * along * e, "euclidean_m_std": 0.0} for e in (2, 4, 6, 8, 10)]
+    one_view = bins(30.0)
+    one_view[0]["along_m_mean"] = 1.0  # a one-view bin better than all frames is held at the all-frames sigma
+    noise = measurement_noise_from_metrics({"val": {"bins": bins(10.0)}, "val_one_view": {"bins": one_view}},
+                                           scale=1.0, with_height=True)
+    assert noise is not None and noise.has_one_view
+    assert noise.one_view_along_sigma_m == (20.0, 120.0, 180.0, 240.0, 300.0)
+    assert noise.sigma_m(9.0, 2, views=1)[0] == pytest.approx(300.0)
+    assert noise.sigma_m(9.0, 2, views=2)[0] == noise.sigma_m(9.0, 2)[0] == pytest.approx(100.0)
+    assert noise.sigma_m(9.0, 3, views=1).shape == (3,)
+    full = noise.scaled(2.0, "x2")
+    assert full.one_view_along_sigma_m[-1] == pytest.approx(600.0) and full.along_sigma_m[-1] == pytest.approx(200.0)
+    plain = measurement_noise_from_metrics({"val": {"bins": bins(10.0)}}, scale=1.0)
+    assert plain is not None and not plain.has_one_view
+    assert plain.sigma_m(9.0, 2, views=1)[0] == pytest.approx(100.0)  # no one-view table: one sigma for all
+    with pytest.raises(ValueError, match="come together"):
+        MeasurementNoise(bins_nm=(10.0,), along_sigma_m=(1.0,), cross_sigma_m=(1.0,), one_view_along_sigma_m=(3.0,))
+
+
 def test_chi2_quantiles_match_tables():
     assert chi2_quantile(0.95, 1) == pytest.approx(3.841, abs=1e-3)
     assert chi2_quantile(0.999, 2) == pytest.approx(-2 * math.log(0.001), abs=1e-6)

@@ -60,6 +60,23 @@ def test_run_directory_records_what_the_model_is_for(run, data_dir: Path, wsss):
     assert not set(split["train"]) & set(split["val"]) and len(split["val"]) == 1
 
 
+def test_the_validation_split_seen_by_each_camera_alone_gives_the_one_view_sigma_table(run):
+    """config.json's `val_one_view` pools every camera's validation detections estimated alone: one estimate per
+    detected view, worse than the all-frames figure (range from the box width alone), and the track filters'
+    seed table reads it as its one-view columns."""
+    from towerkit.track.config import measurement_noise_from_metrics
+
+    metrics = json.loads((run.run_dir / "config.json").read_text())["metrics"]
+    one, both = metrics["val_one_view"], metrics["val"]
+    assert [b["bin_nm"] for b in one["bins"]] == [b["bin_nm"] for b in both["bins"]]
+    assert one["n"] > both["n"]  # frames both cameras saw count once per camera
+    assert one["mean_error_m"] > both["mean_error_m"]
+    noise = measurement_noise_from_metrics(metrics, scale=1.0)
+    assert noise is not None and noise.has_one_view and noise.source.endswith("one view: metrics.val_one_view")
+    assert all(o >= a for o, a in zip(noise.one_view_along_sigma_m, noise.along_sigma_m))
+    assert noise.sigma_m(9.0, 2, views=1)[0] > noise.sigma_m(9.0, 2, views=2)[0] == noise.sigma_m(9.0, 2)[0]
+
+
 def test_history_has_mape_curves_per_epoch_and_head(run):
     history = pd.read_csv(run.run_dir / "history.csv")
     assert list(history.columns[: len(COLUMNS)]) == list(COLUMNS)

@@ -118,7 +118,8 @@ def box_ekf_positions(geometry: "Geometry", samples: EvalSet, learned: MethodRes
                       config: BoxEkfConfig = BoxEkfConfig(), bank: HullBankSpec | None = None
                       ) -> tuple[np.ndarray, np.ndarray]:
     """(S, 3) positions and (S,) statuses. The seed sigma per frame comes from `seed_noise` (the learned model's
-    validation table at its full RMS: a seed must not be trusted more than the model is); a new track starts at
+    validation table at its full RMS: a seed must not be trusted more than the model is; its one-view table for a
+    frame one camera saw, when it has one); a new track starts at
     the nominal profile's height there (the boxes' elevation fixes it within frames). With `bank` the filter is a
     HullBank of its members (`config` and the geometry's aircraft unused; each member flies its hull's pitch)."""
     if samples.t_s is None:
@@ -141,7 +142,8 @@ def box_ekf_positions(geometry: "Geometry", samples: EvalSet, learned: MethodRes
         for row in rows:
             seed = seeds[row, :2]
             along = float(seed[0]) if np.isfinite(seed[0]) else touchdown - 5.0 * METRES_PER_NM
-            sigma = seed_noise.sigma_m(abs(touchdown - along) / METRES_PER_NM, 2)
+            views = int(np.count_nonzero(samples.detected[row]))
+            sigma = seed_noise.sigma_m(abs(touchdown - along) / METRES_PER_NM, 2, views)
             up = float(geometry.profile_up_m(np.array([along]))[0])
             estimate = ekf.step(float(samples.t_s[row]), samples.boxes_px[row], samples.detected[row], seed, sigma, up)
             out[row], status[row] = estimate.position_m, estimate.status

@@ -72,7 +72,9 @@ class BoxEkfStage:
         self._last_t_s = t_s
         seed = position.runway_m if position.located else None
         along = float(seed[0]) if seed is not None else self.frame.touchdown_along_m - 5.0 * METRES_PER_NM
-        sigma = self.seed_noise.sigma_m(abs(self.frame.touchdown_along_m - along) / METRES_PER_NM, 2)
+        # one camera's estimate is trusted as the one-view validation table says (when the model has one)
+        sigma = self.seed_noise.sigma_m(abs(self.frame.touchdown_along_m - along) / METRES_PER_NM, 2,
+                                        len(position.cameras_used) or None)
         if seed is not None and self.with_height and np.isfinite(seed[2]):
             start_up = float(seed[2])
         else:

@@ -35,13 +35,23 @@ class MeasurementNoise(BaseModel):
     cross_sigma_m: tuple[PositiveFloat, ...]
     #: Height sigma per bin (only used when the estimator regresses height).
     up_sigma_m: tuple[PositiveFloat, ...] | None = None
+    #: The same table for an estimate that one camera alone gave (`sigma_m(..., views=1)`; None: one table for
+    #: every estimate). Why: at 10 NM a two-camera rig's one-view estimate is about 3x its all-frames RMS (range
+    #: from the box width alone), so a track started or restarted on such a frame with the all-frames sigma trusts
+    #: a seed kilometres off and gates out the triangulated frames after it (docs/TRAINING.md, "One-view seeds").
+    one_view_along_sigma_m: tuple[PositiveFloat, ...] | None = None
+    one_view_cross_sigma_m: tuple[PositiveFloat, ...] | None = None
+    one_view_up_sigma_m: tuple[PositiveFloat, ...] | None = None
     #: Where the numbers come from (e.g. "config.json metrics.val, rms"), for reports.
     source: str = ""
 
     @model_validator(mode="after")
     def _parallel(self) -> "MeasurementNoise":
         n = len(self.bins_nm)
-        lengths = {len(self.along_sigma_m), len(self.cross_sigma_m)} | ({len(self.up_sigma_m)} if self.up_sigma_m else set())
+        optional = (self.up_sigma_m, self.one_view_along_sigma_m, self.one_view_cross_sigma_m, self.one_view_up_sigma_m)
+        lengths = {len(self.along_sigma_m), len(self.cross_sigma_m)} | {len(c) for c in optional if c}
+        if (self.one_view_along_sigma_m is None) != (self.one_view_cross_sigma_m is None):
+            raise ValueError("one_view_along_sigma_m and one_view_cross_sigma_m come together (or neither)")
         if n == 0 or lengths != {n}:
             raise ValueError(f"bins_nm and the sigma tuples must be parallel and non-empty (got {n} bins, lengths {lengths})")
         if list(self.bins_nm) != sorted(set(self.bins_nm)):
@@ -50,23 +60,36 @@ class MeasurementNoise(BaseModel):
 
     def scaled(self, factor: float, source: str | None = None) -> "MeasurementNoise":
         """Every sigma times `factor` (e.g. the full per-frame RMS back from the filter's white part)."""
-        up = None if self.up_sigma_m is None else tuple(v * factor for v in self.up_sigma_m)
-        return MeasurementNoise(bins_nm=self.bins_nm, along_sigma_m=tuple(v * factor for v in self.along_sigma_m),
-                                cross_sigma_m=tuple(v * factor for v in self.cross_sigma_m), up_sigma_m=up,
-                                source=source if source is not None else f"{self.source} x{factor:g}")
+        def times(column: tuple[float, ...] | None) -> tuple[float, ...] | None:
+            return None if column is None else tuple(v * factor for v in column)
+
+        return self.model_copy(update={
+            "along_sigma_m": times(self.along_sigma_m), "cross_sigma_m": times(self.cross_sigma_m),
+            "up_sigma_m": times(self.up_sigma_m), "one_view_along_sigma_m": times(self.one_view_along_sigma_m),
+            "one_view_cross_sigma_m": times(self.one_view_cross_sigma_m),
+            "one_view_up_sigma_m": times(self.one_view_up_sigma_m),
+            "source": source if source is not None else f"{self.source} x{factor:g}"})
 
     def centres_nm(self) -> np.ndarray:
         edges = np.concatenate([[0.0], np.asarray(self.bins_nm, np.float64)])
         return (edges[:-1] + edges[1:]) / 2.0
 
-    def sigma_m(self, dtt_nm: float, dims: int) -> np.ndarray:
-        """(dims,) sigma of (along, cross[, up]) at `dtt_nm` NM to touchdown."""
+    @property
+    def has_one_view(self) -> bool:
+        return self.one_view_along_sigma_m is not None
+
+    def sigma_m(self, dtt_nm: float, dims: int, views: int | None = None) -> np.ndarray:
+        """(dims,) sigma of (along, cross[, up]) at `dtt_nm` NM to touchdown, for an estimate from `views` cameras
+        (1: the one-view columns when the table has them; None or more: the all-frames columns)."""
         centres = self.centres_nm()
-        columns = [self.along_sigma_m, self.cross_sigma_m]
+        one = views == 1 and self.has_one_view
+        columns = ([self.one_view_along_sigma_m, self.one_view_cross_sigma_m] if one
+                   else [self.along_sigma_m, self.cross_sigma_m])
         if dims > 2:
-            if self.up_sigma_m is None:
+            up = self.one_view_up_sigma_m if one else self.up_sigma_m
+            if up is None:
                 raise ValueError("this measurement-noise table has no up_sigma_m; the estimator predicts height")
-            columns.append(self.up_sigma_m)
+            columns.append(up)
         return np.array([np.interp(dtt_nm, centres, np.asarray(c, np.float64)) for c in columns[:dims]])
 
 
@@ -152,31 +175,49 @@ def measurement_noise_from_metrics(
     (issue 11). Each sigma is `scale` x the statistic.
 
     Bins without samples take the nearest bin's values. The up sigma (models with height) follows from the
-    Euclidean error: E e_euclid^2 = E e_along^2 + E e_cross^2 + E e_up^2.
+    Euclidean error: E e_euclid^2 = E e_along^2 + E e_cross^2 + E e_up^2. When the metrics also hold
+    `val_one_view` (the validation split seen by each camera alone, towerkit.train.validation.one_view_summary),
+    its columns become the one-view table, each bin at least the all-frames one.
     """
-    for split in ("val",):
-        bins = (metrics.get(split) or {}).get("bins") if isinstance(metrics.get(split), Mapping) else None
-        if not bins:
-            continue
-        rows = sorted((r for r in bins if "bin_nm" in r), key=lambda r: float(r["bin_nm"]))
-        edges = [float(r["bin_nm"]) for r in rows]
-        table = {name: [_bin_sigma(r, name, statistic) * scale for r in rows] for name in ("along_m", "cross_m", "euclidean_m")}
-        if with_height:
-            table["up_m"] = [math.sqrt(max(e * e - a * a - c * c, 0.0)) if all(map(math.isfinite, (a, c, e))) else math.nan
-                             for a, c, e in zip(table["along_m"], table["cross_m"], table["euclidean_m"])]
-        names = ("along_m", "cross_m", "up_m") if with_height else ("along_m", "cross_m")
-        filled = {name: _fill_nearest(edges, table[name]) for name in names}
-        if any(v is None for v in filled.values()):
-            continue
-        up = filled.get("up_m")
-        if up is not None:  # a bin whose Euclidean error is all horizontal still has some height noise
-            up = [max(u, 0.1 * a) for u, a in zip(up, filled["along_m"])]
-        return MeasurementNoise(
-            bins_nm=tuple(edges), along_sigma_m=tuple(filled["along_m"]), cross_sigma_m=tuple(filled["cross_m"]),
-            up_sigma_m=None if up is None else tuple(up),
-            source=f"metrics.{split} ({statistic}{'' if scale == 1.0 else f' x{scale:g}'})",
-        )
-    return None
+    columns = _sigma_columns(metrics.get("val"), statistic, scale, with_height)
+    if columns is None:
+        return None
+    edges, table = columns
+    one_view = _sigma_columns(metrics.get("val_one_view"), statistic, scale, with_height)
+    extra: dict[str, Any] = {}
+    if one_view is not None and one_view[0] == edges:
+        for name, field in (("along_m", "one_view_along_sigma_m"), ("cross_m", "one_view_cross_sigma_m"),
+                            ("up_m", "one_view_up_sigma_m")):
+            if name in table:
+                extra[field] = tuple(max(a, b) for a, b in zip(one_view[1][name], table[name]))
+    return MeasurementNoise(
+        bins_nm=tuple(edges), along_sigma_m=tuple(table["along_m"]), cross_sigma_m=tuple(table["cross_m"]),
+        up_sigma_m=None if "up_m" not in table else tuple(table["up_m"]), **extra,
+        source=(f"metrics.val ({statistic}{'' if scale == 1.0 else f' x{scale:g}'})"
+                + ("; one view: metrics.val_one_view" if extra else "")),
+    )
+
+
+def _sigma_columns(summary: Any, statistic: SigmaStatistic, scale: float, with_height: bool
+                   ) -> tuple[list[float], dict[str, list[float]]] | None:
+    """Bin edges and the along, cross (and up) sigma columns of one split's summary; None without per-bin rows."""
+    bins = summary.get("bins") if isinstance(summary, Mapping) else None
+    if not bins:
+        return None
+    rows = sorted((r for r in bins if "bin_nm" in r), key=lambda r: float(r["bin_nm"]))
+    edges = [float(r["bin_nm"]) for r in rows]
+    table = {name: [_bin_sigma(r, name, statistic) * scale for r in rows] for name in ("along_m", "cross_m", "euclidean_m")}
+    if with_height:
+        table["up_m"] = [math.sqrt(max(e * e - a * a - c * c, 0.0)) if all(map(math.isfinite, (a, c, e))) else math.nan
+                         for a, c, e in zip(table["along_m"], table["cross_m"], table["euclidean_m"])]
+    names = ("along_m", "cross_m", "up_m") if with_height else ("along_m", "cross_m")
+    filled = {name: _fill_nearest(edges, table[name]) for name in names}
+    if any(v is None for v in filled.values()):
+        return None
+    out: dict[str, list[float]] = {name: list(v) for name, v in filled.items() if v is not None}
+    if "up_m" in out:  # a bin whose Euclidean error is all horizontal still has some height noise
+        out["up_m"] = [max(u, 0.1 * a) for u, a in zip(out["up_m"], out["along_m"])]
+    return edges, out
 
 
 def _fill_nearest(edges: list[float], values: list[float]) -> list[float] | None:

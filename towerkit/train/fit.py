@@ -27,7 +27,7 @@ from towerkit.model.recurrence import fast_recurrence
 from towerkit.train.augment import BoxJitter, add_virtual_camera
 from towerkit.train.checkpoint import CameraRecord, RunConfig, airport_record, save_run
 from towerkit.train.config import TrainConfig
-from towerkit.train.validation import error_summary, validate_aux, validate_estimator
+from towerkit.train.validation import error_summary, one_view_summary, validate_aux, validate_estimator
 from towerkit.train.history import write_history
 from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed
 from towerkit.train.losses import calibration_loss, drop_one_camera, estimator_loss
@@ -240,6 +240,9 @@ def _final_metrics(model: PositionModel, data: dict[str, TensorSet], batch_size:
     }
     if len(data["val"]):
         metrics["val"] = error_summary(model, data["val"], batch_size)
+        one_view = one_view_summary(model, data["val"], batch_size)
+        if one_view is not None:
+            metrics["val_one_view"] = one_view
     if len(test):
         metrics["test"] = error_summary(model, test, batch_size)
         metrics["test_single_camera"] = {

@@ -76,3 +76,22 @@ def error_summary(model: PositionModel, data: TensorSet, batch_size: int, detect
     estimate = predict_estimate(model, data.boxes, detected, batch_size, features)
     pred_m = model.target_scaler.to_metres(estimate).numpy()
     return summarise(pred_m[located], data.frames.runway_m[located], data.frames.dtt_nm[located])
+
+
+def one_view_summary(model: PositionModel, data: TensorSet, batch_size: int) -> dict | None:
+    """`error_summary` of the estimator on every camera's detections alone, pooled over the cameras (each
+    detected view of `data` once): the one-view sigma table of the track filters' seeds
+    (towerkit.track.MeasurementNoise.one_view_*). None for a one-camera model, whose every estimate is one view."""
+    n = data.detected.shape[1]
+    if n < 2 or not len(data):
+        return None
+    preds, truth, dtt = [], [], []
+    for i in range(n):
+        only = torch.zeros_like(data.detected)
+        only[:, i] = data.detected[:, i]
+        seen = only[:, i].numpy()
+        estimate = predict_estimate(model, data.boxes, only, batch_size)
+        preds.append(model.target_scaler.to_metres(estimate).numpy()[seen])
+        truth.append(data.frames.runway_m[seen])
+        dtt.append(data.frames.dtt_nm[seen])
+    return summarise(np.concatenate(preds), np.concatenate(truth), np.concatenate(dtt))
