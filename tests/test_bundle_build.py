@@ -228,6 +228,9 @@ def test_cli_build_inspect(run_dir, tmp_path):
     assert bundle.detector.settings == {"k_sigma": 6}
     shown = cli("bundle", "inspect", str(out))
     assert shown.returncode == 0 and "wsss-cam2" in shown.stdout and "features float32[batch, cameras, 32]" in shown.stdout
+    # the sigma table the temporal estimators will trust: sqrt(20^2 + 16^2) m at 2 NM from the run's validation bins
+    assert "validation RMS along, m" in shown.stdout and "2 NM 26, 4 NM 51" in shown.stdout
+    assert "one camera alone" not in shown.stdout  # this run scored no one-view table
     bad = runner.invoke(app, ["bundle", "build", "--model", str(run_dir), "--out", str(tmp_path / "x.tkb"),
                               "--detector", "nope"])
     assert isinstance(bad.exception, DetectorError) and "unknown detector 'nope'" in str(bad.exception)

@@ -25,6 +25,24 @@ def _metric_lines(metrics: dict[str, Any]) -> list[tuple[str, str]]:
     return rows or [("metrics", "none recorded")]
 
 
+def _sigma_lines(metrics: dict[str, Any]) -> list[tuple[str, str]]:
+    """The per-frame error the temporal estimators trust (validation RMS along the runway per bin; one camera's
+    estimates apart when the run scored them): what a track filter or box EKF made from this bundle assumes."""
+    from towerkit.track.config import measurement_noise_from_metrics
+
+    noise = measurement_noise_from_metrics(metrics, scale=1.0)
+    if noise is None:
+        return [("seed sigma", "no validation table: the track filter uses towerkit's default table")]
+
+    def per_bin(column: tuple[float, ...]) -> str:
+        return ", ".join(f"{edge:g} NM {value:.0f}" for edge, value in zip(noise.bins_nm, column))
+
+    rows = [("validation RMS along, m", per_bin(noise.along_sigma_m))]
+    if noise.one_view_along_sigma_m is not None:
+        rows.append(("  one camera alone, m", per_bin(noise.one_view_along_sigma_m)))
+    return rows
+
+
 def summary_rows(bundle: Bundle) -> dict[str, list[tuple[str, str]]]:
     """Sections of the summary: bundle, airport, cameras, models, detector, training."""
     m = bundle.manifest
@@ -64,6 +82,7 @@ def summary_rows(bundle: Bundle) -> dict[str, list[tuple[str, str]]]:
         "training": [
             ("dataset", ", ".join(f"{k}={v}" for k, v in m.training.get("dataset", {}).items() if k != "split") or "unknown"),
             *_metric_lines(m.metrics),
+            *_sigma_lines(m.metrics),
         ],
     }
     if bundle.detector.camera_settings:

@@ -42,7 +42,8 @@ def inspect(
     bundle: Path = typer.Argument(..., help="Bundle directory or zip"),
     as_json: bool = typer.Option(False, "--json", help="Print the manifest and the detector settings as JSON"),
 ) -> None:
-    """Summarise a bundle: airport, cameras, models, detector, training data and test metrics."""
+    """Summarise a bundle: airport, cameras, models, detector, training data, test metrics and the validation
+    sigma table its track filter and box EKF trust (one camera alone apart, when the run scored it)."""
     from rich.markup import escape
 
     from towerkit.bundle.inspect import summary_rows
