@@ -83,6 +83,9 @@ def test_add_camera_trains_the_new_camera(added, base_run: Path, data_dir: Path)
     config = json.loads((added.run_dir / "config.json").read_text())
     assert [c["id"] for c in config["cameras"]] == [NEW_ID, "wsss-cam1", "wsss-cam2"]
     assert config["lineage"][-1].startswith(f"added camera {NEW_ID}")
+    # the one-view sigma table is rescored with the new camera's views pooled in (validation split)
+    parent_one_view = json.loads((base_run / "config.json").read_text())["metrics"]["val_one_view"]
+    assert config["metrics"]["val_one_view"]["n"] > parent_one_view["n"]
     report = config["metrics"]["add_camera"][NEW_ID]
     assert set(report) == {
         "without_camera", "with_camera", "with_camera_all_frames", "camera_alone", "min_box_width_px", "stages",

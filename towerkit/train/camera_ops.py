@@ -22,7 +22,7 @@ from towerkit.model.geometry import CameraPose
 from towerkit.model.recurrence import fast_recurrence
 from towerkit.train.checkpoint import RunConfig, camera_record, load_run, run_cameras, save_run
 from towerkit.train.config import AddCameraConfig
-from towerkit.train.validation import error_summary, head_row
+from towerkit.train.validation import error_summary, head_row, one_view_summary
 from towerkit.train.history import read_history, write_history
 from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed
 from towerkit.train.losses import calibration_loss, elementwise_loss, estimator_loss, masked_mean
@@ -281,6 +281,10 @@ def add_camera(
         model.set_min_box_width(camera.id, gate)
         reporter.start_phase("score", 1, 1)
         reports = _compare(old_model, model, data, roles, slot, config.eval_batch_size)
+        # The box EKF trusts a one-camera seed as this table says: rescored over every camera, the new one
+        # included, on the validation split (never the test split the report above may use).
+        held = (roles == "val") & data.detected.any(dim=1).numpy()
+        one_view = one_view_summary(model, subset_rows(data, held), config.eval_batch_size) if held.any() else None
         reporter.advance()
         reporter.end_phase("score")
     reports["min_box_width_px"] = gate
@@ -291,7 +295,8 @@ def add_camera(
         "cameras": tuple(sorted([*old_config.cameras, record], key=lambda c: c.id)),
         "training": {**old_config.training, "add_camera": {
             **old_config.training.get("add_camera", {}), camera.id: config.model_dump(mode="json")}},
-        "metrics": {**old_config.metrics, "add_camera": {**old_config.metrics.get("add_camera", {}), camera.id: reports}},
+        "metrics": {**old_config.metrics, **({} if one_view is None else {"val_one_view": one_view}),
+                    "add_camera": {**old_config.metrics.get("add_camera", {}), camera.id: reports}},
         "lineage": (*old_config.lineage, f"added camera {camera.id} from {observations}"),
     })
     reporter.start_phase("write run", 1, 1)
