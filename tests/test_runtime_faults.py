@@ -422,8 +422,15 @@ def test_sigint_mid_run_keeps_complete_rows_in_partial_and_never_the_final_name(
     long_csv = tmp_path / "long.csv"
     pd.concat(long_parts).to_csv(long_csv, index=False)
     out = tmp_path / "tracks.csv"
-    process = subprocess.Popen([str(TOWERKIT), "run", "--bundle", str(setup["bundle"]), "--detections", str(long_csv),
-                                "--out", str(out)], cwd=REPO, stderr=subprocess.PIPE, text=True)
+    # A shell without job control starts background commands with SIGINT ignored, and an ignored signal is
+    # inherited through exec: a suite launched with `... &` would hand the run an immune SIGINT. The run gets
+    # Python's default handler here, as an interactive terminal gives it.
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        process = subprocess.Popen([str(TOWERKIT), "run", "--bundle", str(setup["bundle"]), "--detections",
+                                    str(long_csv), "--out", str(out)], cwd=REPO, stderr=subprocess.PIPE, text=True)
+    finally:
+        signal.signal(signal.SIGINT, inherited)
     partial = tmp_path / "tracks.csv.partial"
     try:
         ends = time.monotonic() + 60
