@@ -27,7 +27,8 @@ from towerkit.model.recurrence import fast_recurrence
 from towerkit.train.augment import BoxJitter, add_virtual_camera
 from towerkit.train.checkpoint import CameraRecord, RunConfig, airport_record, save_run
 from towerkit.train.config import TrainConfig
-from towerkit.train.validation import error_summary, one_view_summary, validate_aux, validate_estimator
+from towerkit.train.validation import (error_summary, one_view_summary, single_camera_detections, validate_aux,
+                                       validate_estimator)
 from towerkit.train.history import write_history
 from towerkit.train.loop import PhaseOutcome, run_phase, set_threads_and_seed
 from towerkit.train.losses import calibration_loss, drop_one_camera, estimator_loss
@@ -62,15 +63,6 @@ def _pose(network: NetworkConfig, camera_id: str, descriptors: dict[str, Camera]
             "pass the descriptor tree the dataset was simulated with (--root), or train with --anchor none"
         )
     return CameraPose.of(camera, airport, runway)
-
-
-def _single_camera_detections(data: TensorSet) -> dict[str, torch.Tensor]:
-    by_camera = {}
-    for i, camera_id in enumerate(data.frames.camera_ids):
-        only = torch.zeros_like(data.detected)
-        only[:, i] = data.detected[:, i]
-        by_camera[camera_id] = only
-    return by_camera
 
 
 def train(
@@ -247,6 +239,6 @@ def _final_metrics(model: PositionModel, data: dict[str, TensorSet], batch_size:
         metrics["test"] = error_summary(model, test, batch_size)
         metrics["test_single_camera"] = {
             camera_id: error_summary(model, test, batch_size, detected)
-            for camera_id, detected in _single_camera_detections(test).items()
+            for camera_id, detected in single_camera_detections(test).items()
         }
     return metrics

@@ -11,7 +11,7 @@ from towerkit.geo import RunwayFrame
 from towerkit.model import PositionModel
 from towerkit.train.losses import LossKind, elementwise_loss, masked_mean
 from towerkit.train.scoring import mape_pct, position_errors, summarise
-from towerkit.train.tensors import TensorSet, predict_aux, predict_estimate
+from towerkit.train.tensors import TensorSet, predict_aux, predict_estimate, predict_features
 
 
 def head_row(
@@ -78,19 +78,28 @@ def error_summary(model: PositionModel, data: TensorSet, batch_size: int, detect
     return summarise(pred_m[located], data.frames.runway_m[located], data.frames.dtt_nm[located])
 
 
+def single_camera_detections(data: TensorSet) -> dict[str, torch.Tensor]:
+    """Each camera's detections of `data` alone (every other camera masked out), keyed by camera id."""
+    by_camera = {}
+    for i, camera_id in enumerate(data.frames.camera_ids):
+        only = torch.zeros_like(data.detected)
+        only[:, i] = data.detected[:, i]
+        by_camera[camera_id] = only
+    return by_camera
+
+
 def one_view_summary(model: PositionModel, data: TensorSet, batch_size: int) -> dict | None:
     """`error_summary` of the estimator on every camera's detections alone, pooled over the cameras (each
     detected view of `data` once): the one-view sigma table of the track filters' seeds
-    (towerkit.track.MeasurementNoise.one_view_*). None for a one-camera model, whose every estimate is one view."""
-    n = data.detected.shape[1]
-    if n < 2 or not len(data):
+    (towerkit.track.MeasurementNoise.one_view_*). None for a one-camera model, whose every estimate is one view.
+    The calibration features are computed once: a camera's feature does not depend on which others are used."""
+    if data.detected.shape[1] < 2 or not len(data):
         return None
+    features = predict_features(model, data.boxes, data.detected, batch_size)
     preds, truth, dtt = [], [], []
-    for i in range(n):
-        only = torch.zeros_like(data.detected)
-        only[:, i] = data.detected[:, i]
+    for i, only in enumerate(single_camera_detections(data).values()):
         seen = only[:, i].numpy()
-        estimate = predict_estimate(model, data.boxes, only, batch_size)
+        estimate = predict_estimate(model, data.boxes, only, batch_size, features)
         preds.append(model.target_scaler.to_metres(estimate).numpy()[seen])
         truth.append(data.frames.runway_m[seen])
         dtt.append(data.frames.dtt_nm[seen])
